@@ -1,0 +1,70 @@
+"""The expert interface: a deterministic labeller of task observations.
+
+An expert reads only the expert's view (the task's ``expert_keys``) and labels one
+observation or a whole batch: the DAgger loop labels every visited state at once.
+"""
+
+from __future__ import annotations
+
+import abc
+from collections.abc import Mapping
+
+import numpy as np
+
+
+class Expert(abc.ABC):
+    """Base class: subclasses set `observation_shapes` and implement `batch`.
+
+    `observation_shapes` maps each observation key the expert reads to the shape of one
+    observation (without the batch dimension).
+    """
+
+    domain: str
+    observation_shapes: Mapping[str, tuple[int, ...]]
+    action_shape: tuple[int, ...]
+
+    @abc.abstractmethod
+    def _act(self, observations: Mapping[str, np.ndarray]) -> np.ndarray:
+        """Actions for checked, stacked float64 observations, shape (B, *action_shape)."""
+
+    def batch(self, observations: Mapping[str, np.ndarray]) -> np.ndarray:
+        """Labels a batch: each key holds an array of shape (B, *shape); returns (B, *action)."""
+        checked = self._check(observations, batched=True)
+        return self._act(checked)
+
+    def __call__(self, observation: Mapping[str, np.ndarray]) -> np.ndarray:
+        """Labels one observation (a task's observation dict)."""
+        checked = self._check(observation, batched=False)
+        return self._act({k: v[None] for k, v in checked.items()})[0]
+
+    def _check(self, observation: Mapping[str, np.ndarray], batched: bool) -> dict:
+        if not isinstance(observation, Mapping):
+            raise ValueError(
+                f"{type(self).__name__} expects an observation dict with keys "
+                f"{sorted(self.observation_shapes)}, got {type(observation).__name__}"
+            )
+        missing = sorted(set(self.observation_shapes) - set(observation))
+        if missing:
+            raise ValueError(
+                f"{type(self).__name__} needs observation keys {sorted(self.observation_shapes)}; "
+                f"missing {missing} (got {sorted(observation)})"
+            )
+        out, batch = {}, None
+        for key, shape in self.observation_shapes.items():
+            value = np.asarray(observation[key], dtype=np.float64)
+            expected = (("B",) if batched else ()) + tuple(shape)
+            got_shape = value.shape[1:] if batched else value.shape
+            if (batched and value.ndim != len(shape) + 1) or got_shape != tuple(shape):
+                raise ValueError(
+                    f"observation[{key!r}] must have shape {expected}, got {value.shape}"
+                )
+            if batched:
+                if batch is not None and value.shape[0] != batch:
+                    raise ValueError(
+                        f"observation[{key!r}] has batch size {value.shape[0]}, other keys {batch}"
+                    )
+                batch = value.shape[0]
+            if not np.all(np.isfinite(value)):
+                raise ValueError(f"observation[{key!r}] must be finite")
+            out[key] = value
+        return out

@@ -1,0 +1,111 @@
+"""The HalfCheetah expert: a (64, 64) tanh-squashed MLP trained by SAC, shipped as package data.
+
+The weights file is checked against the SHA-256 recorded beside it and against the network
+shape it declares, so a corrupt or mismatched file fails loudly instead of acting badly.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from dropdagger.experts.base import Expert
+
+DATA_DIR = Path(__file__).resolve().parent.parent / "data"
+WEIGHTS = DATA_DIR / "half_cheetah_expert.pt"
+FORMAT = "dropdagger-mlp-policy-v1"
+OBS_SIZE, ACT_SIZE = 20, 6
+
+
+class MLPPolicy(nn.Module):
+    """Deterministic policy tanh(mu(obs)); the mean action of a SAC actor."""
+
+    def __init__(self, obs_size: int, act_size: int, hidden: Sequence[int] = (64, 64)) -> None:
+        super().__init__()
+        layers: list[nn.Module] = []
+        size = obs_size
+        for width in hidden:
+            layers += [nn.Linear(size, width), nn.ReLU()]
+            size = width
+        self.body = nn.Sequential(*layers)
+        self.mu = nn.Linear(size, act_size)
+        self.hidden = tuple(hidden)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return torch.tanh(self.mu(self.body(obs)))
+
+
+def sha256(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def save_policy(policy: MLPPolicy, path: Path, metadata: Mapping) -> None:
+    """Writes the weights and a JSON sidecar (checksum, shape, training record)."""
+    path = Path(path)
+    payload = {
+        "format": FORMAT,
+        "obs_size": policy.body[0].in_features,
+        "act_size": policy.mu.out_features,
+        "hidden": list(policy.hidden),
+        "state_dict": policy.state_dict(),
+    }
+    torch.save(payload, path)
+    sidecar = {"sha256": sha256(path), "format": FORMAT, **metadata}
+    path.with_suffix(".json").write_text(json.dumps(sidecar, indent=2) + "\n")
+
+
+def load_policy(path: Path = WEIGHTS) -> tuple[MLPPolicy, dict]:
+    """Loads a policy saved by `save_policy`, verifying checksum and shape."""
+    path = Path(path)
+    sidecar_path = path.with_suffix(".json")
+    if not path.exists() or not sidecar_path.exists():
+        raise FileNotFoundError(
+            f"expert weights {path} or their record {sidecar_path} are missing; "
+            "reinstall the package or run `dropdagger train-expert half_cheetah`"
+        )
+    sidecar = json.loads(sidecar_path.read_text())
+    digest = sha256(path)
+    if digest != sidecar.get("sha256"):
+        raise ValueError(
+            f"expert weights {path} are corrupt or do not match their record: sha256 {digest}, "
+            f"expected {sidecar.get('sha256')}"
+        )
+    payload = torch.load(path, map_location="cpu", weights_only=True)
+    if payload.get("format") != FORMAT:
+        raise ValueError(f"expert weights {path} have format {payload.get('format')!r}, expected {FORMAT!r}")
+    if (payload["obs_size"], payload["act_size"]) != (OBS_SIZE, ACT_SIZE):
+        raise ValueError(
+            f"expert weights {path} map {payload['obs_size']} -> {payload['act_size']}, "
+            f"expected {OBS_SIZE} -> {ACT_SIZE} for half_cheetah"
+        )
+    policy = MLPPolicy(payload["obs_size"], payload["act_size"], payload["hidden"])
+    policy.load_state_dict(payload["state_dict"])
+    policy.eval()
+    return policy, sidecar
+
+
+class HalfCheetahExpert(Expert):
+    """Labels HalfCheetah states from the clean ``state`` observation."""
+
+    domain = "half_cheetah"
+    observation_shapes = {"state": (OBS_SIZE,)}
+    action_shape = (ACT_SIZE,)
+
+    def __init__(self, policy: MLPPolicy, record: Mapping | None = None) -> None:
+        self.policy = policy.eval()
+        self.record = dict(record or {})
+
+    @classmethod
+    def load(cls, path: Path = WEIGHTS) -> "HalfCheetahExpert":
+        return cls(*load_policy(path))
+
+    def _act(self, observations: Mapping[str, np.ndarray]) -> np.ndarray:
+        with torch.no_grad():
+            obs = torch.as_tensor(observations["state"], dtype=torch.float32)
+            return self.policy(obs).double().numpy()

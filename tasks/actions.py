@@ -1,0 +1,28 @@
+"""Action checking shared by every task: one clear error instead of a silent bad step."""
+
+from __future__ import annotations
+
+import numpy as np
+from dm_env import specs
+
+
+def validate_action(action: object, spec: specs.BoundedArray) -> np.ndarray:
+    """Returns `action` as a float64 array clipped to `spec`'s bounds.
+
+    Raises `ValueError` for a wrong shape, a non-numeric dtype, or NaN/inf entries.
+    Out-of-range values are clipped (as MuJoCo clamps `ctrlrange`), not refused, so that
+    a policy whose outputs overshoot slightly still drives the system.
+    """
+    array = np.asarray(action)
+    if array.dtype == object or not (
+        np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)
+    ):
+        raise ValueError(
+            f"action must be a real numeric array of shape {spec.shape}, got dtype {array.dtype}"
+        )
+    if array.shape != spec.shape:
+        raise ValueError(f"action must have shape {spec.shape}, got shape {array.shape}")
+    array = array.astype(np.float64)
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"action must be finite, got {array.tolist()}")
+    return np.clip(array, spec.minimum, spec.maximum)

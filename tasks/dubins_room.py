@@ -1,0 +1,3 @@
+"""Placeholder while the Dubins room is written (replaced by the real domain)."""
+from dm_control.utils import containers
+SUITE = containers.TaggedTasks()

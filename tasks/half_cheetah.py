@@ -1,0 +1,128 @@
+"""HalfCheetah as in rllab (and the DropoutDAgger paper), as a dm_control domain.
+
+Observation keys:
+  * ``state`` - the expert's view: qpos[1:] (8), qvel (9), centre of mass of the torso
+    subtree (3); 20 floats, always clean.
+  * ``novice_state`` - the novice's view of the same 20 numbers: a clean copy in ``run``,
+    plus N(0, ``novice_noise``^2) per dimension, drawn afresh each step, in ``run_noisy``.
+
+Reward per step: forward velocity of the torso subtree's centre of mass minus
+0.05 * |a|^2 (rllab's ``1e-1 * 0.5 * sum(a^2)``). One physics step of 0.01 s per control
+step; episodes last 1 s = 100 steps. Reset noise: qpos + N(0, 0.01^2), qvel + N(0, 0.1^2).
+Actions in [-1, 1]^6; out-of-range actions are clipped, malformed ones raise `ValueError`.
+"""
+
+from __future__ import annotations
+
+import collections
+import os
+
+import numpy as np
+from dm_control import mujoco
+from dm_control.rl import control
+from dm_control.suite import base
+from dm_control.utils import containers
+
+from tasks.actions import validate_action
+
+_MODEL_PATH = os.path.join(os.path.dirname(__file__), "half_cheetah.xml")
+DEFAULT_TIME_LIMIT = 1.0  # seconds: 100 steps of 0.01 s
+CONTROL_COST = 0.05
+QPOS_NOISE = 0.01
+QVEL_NOISE = 0.1
+NOVICE_NOISE = 0.1
+OBSERVATION_SIZE = 20
+
+SUITE = containers.TaggedTasks()
+
+
+def get_model_and_assets() -> tuple[str, dict]:
+    """Returns the model XML string and its (empty) asset dict."""
+    with open(_MODEL_PATH) as f:
+        return f.read(), {}
+
+
+def _make(
+    novice_noise: float,
+    time_limit: float,
+    random: object,
+    environment_kwargs: dict | None,
+) -> control.Environment:
+    if not np.isfinite(time_limit) or time_limit <= 0:
+        raise ValueError(f"time_limit must be a positive number of seconds, got {time_limit!r}")
+    physics = Physics.from_xml_string(*get_model_and_assets())
+    task = HalfCheetah(novice_noise=novice_noise, random=random)
+    return control.Environment(physics, task, time_limit=time_limit, **(environment_kwargs or {}))
+
+
+@SUITE.add("paper")
+def run(
+    time_limit: float = DEFAULT_TIME_LIMIT,
+    random: object = None,
+    environment_kwargs: dict | None = None,
+) -> control.Environment:
+    """The novice sees the expert's clean state (paper Figure 3)."""
+    return _make(0.0, time_limit, random, environment_kwargs)
+
+
+@SUITE.add("paper")
+def run_noisy(
+    novice_noise: float = NOVICE_NOISE,
+    time_limit: float = DEFAULT_TIME_LIMIT,
+    random: object = None,
+    environment_kwargs: dict | None = None,
+) -> control.Environment:
+    """The novice sees the state plus Gaussian noise of std `novice_noise` (paper Figure 4)."""
+    return _make(novice_noise, time_limit, random, environment_kwargs)
+
+
+class Physics(mujoco.Physics):
+    """MuJoCo physics with named accessors for the quantities rllab's HalfCheetah reads."""
+
+    def forward_velocity(self) -> float:
+        """Forward velocity of the torso subtree's centre of mass."""
+        return float(self.named.data.sensordata["torso_subtreelinvel"][0])
+
+    def torso_com(self) -> np.ndarray:
+        """Centre of mass of the torso subtree (3,)."""
+        return self.named.data.sensordata["torso_subtreecom"].copy()
+
+    def state_vector(self) -> np.ndarray:
+        """rllab's 20-d observation: qpos[1:], qvel, torso subtree centre of mass."""
+        return np.concatenate([self.data.qpos[1:], self.data.qvel, self.torso_com()])
+
+
+class HalfCheetah(base.Task):
+    """Run forward as fast as possible for 100 steps."""
+
+    expert_keys = ("state",)
+    novice_keys = ("novice_state",)
+
+    def __init__(self, novice_noise: float = 0.0, random: object = None) -> None:
+        if not np.isfinite(novice_noise) or novice_noise < 0:
+            raise ValueError(f"novice_noise must be a finite number >= 0, got {novice_noise!r}")
+        super().__init__(random=random)
+        self.novice_noise = float(novice_noise)
+        self._last_action = np.zeros(6)
+
+    def initialize_episode(self, physics: Physics) -> None:
+        physics.data.qpos[:] = physics.model.qpos0 + self.random.normal(
+            0.0, QPOS_NOISE, physics.model.nq
+        )
+        physics.data.qvel[:] = self.random.normal(0.0, QVEL_NOISE, physics.model.nv)
+        self._last_action = np.zeros(physics.model.nu)
+        super().initialize_episode(physics)
+
+    def before_step(self, action: object, physics: Physics) -> None:
+        self._last_action = validate_action(action, self.action_spec(physics))
+        physics.set_control(self._last_action)
+
+    def get_observation(self, physics: Physics) -> collections.OrderedDict:
+        state = physics.state_vector()
+        novice = state.copy()
+        if self.novice_noise > 0:
+            novice += self.random.normal(0.0, self.novice_noise, state.shape)
+        return collections.OrderedDict(state=state, novice_state=novice)
+
+    def get_reward(self, physics: Physics) -> float:
+        return physics.forward_velocity() - CONTROL_COST * float(np.sum(self._last_action**2))

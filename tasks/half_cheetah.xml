@@ -1,0 +1,79 @@
+<!--
+  rllab's HalfCheetah (the model OpenAI gym and gymnasium ship as half_cheetah.xml),
+  written as plain MJCF for MuJoCo >= 3. Dynamics are identical to that model:
+  the deprecated `settotalmass="14"` is replaced by the geom density it implies
+  (1000 * 14 / 21.1837... = 660.885 kg/m^3), and tests/test_half_cheetah.py steps
+  both models side by side and checks that the states agree. Only the visuals
+  (materials, cameras) and the two torso sensors the task reads are new.
+-->
+<mujoco model="half_cheetah">
+  <compiler angle="radian" inertiafromgeom="true"/>
+  <option gravity="0 0 -9.81" timestep="0.01"/>
+  <visual>
+    <quality shadowsize="1024"/>
+    <global offwidth="640" offheight="480"/>
+  </visual>
+  <default>
+    <joint armature=".1" damping=".01" limited="true" stiffness="8"
+           solimplimit="0 .8 .03" solreflimit=".02 1"/>
+    <geom density="660.8849500774735" conaffinity="0" condim="3" contype="1"
+          friction=".4 .1 .1" solimp="0.0 0.8 0.01" solref="0.02 1" material="body"/>
+    <motor ctrllimited="true" ctrlrange="-1 1"/>
+  </default>
+  <asset>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1=".4 .6 .8" rgb2="0 0 0" width="256" height="256"/>
+    <texture name="grid" type="2d" builtin="checker" rgb1=".1 .2 .3" rgb2=".2 .3 .4" width="300" height="300" mark="edge" markrgb=".2 .3 .4"/>
+    <material name="grid" texture="grid" texrepeat="1 1" texuniform="true" reflectance=".2"/>
+    <material name="body" rgba=".8 .6 .4 1"/>
+    <material name="limb" rgba=".9 .6 .6 1"/>
+  </asset>
+  <worldbody>
+    <light name="light" directional="true" diffuse=".9 .9 .9" pos="0 0 1.3" dir="0 0 -1.3" specular=".1 .1 .1"/>
+    <geom name="floor" type="plane" size="40 40 40" conaffinity="1" condim="3" material="grid"/>
+    <body name="torso" pos="0 0 .7">
+      <camera name="side" mode="trackcom" pos="0 -3 0.3" xyaxes="1 0 0 0 0 1"/>
+      <camera name="back" mode="trackcom" pos="-2.5 -2.5 1" xyaxes=".707 -.707 0 .2 .2 .96"/>
+      <joint name="rootx" type="slide" axis="1 0 0" limited="false" armature="0" damping="0" stiffness="0"/>
+      <joint name="rootz" type="slide" axis="0 0 1" limited="false" armature="0" damping="0" stiffness="0"/>
+      <joint name="rooty" type="hinge" axis="0 1 0" limited="false" armature="0" damping="0" stiffness="0"/>
+      <geom name="torso" type="capsule" fromto="-.5 0 0 .5 0 0" size="0.046"/>
+      <geom name="head" type="capsule" pos=".6 0 .1" axisangle="0 1 0 .87" size="0.046 .15"/>
+      <body name="bthigh" pos="-.5 0 0">
+        <joint name="bthigh" type="hinge" axis="0 1 0" range="-.52 1.05" stiffness="240" damping="6"/>
+        <geom name="bthigh" type="capsule" pos=".1 0 -.13" axisangle="0 1 0 -3.8" size="0.046 .145"/>
+        <body name="bshin" pos=".16 0 -.25">
+          <joint name="bshin" type="hinge" axis="0 1 0" range="-.785 .785" stiffness="180" damping="4.5"/>
+          <geom name="bshin" type="capsule" pos="-.14 0 -.07" axisangle="0 1 0 -2.03" size="0.046 .15" material="limb"/>
+          <body name="bfoot" pos="-.28 0 -.14">
+            <joint name="bfoot" type="hinge" axis="0 1 0" range="-.4 .785" stiffness="120" damping="3"/>
+            <geom name="bfoot" type="capsule" pos=".03 0 -.097" axisangle="0 1 0 -.27" size="0.046 .094" material="limb"/>
+          </body>
+        </body>
+      </body>
+      <body name="fthigh" pos=".5 0 0">
+        <joint name="fthigh" type="hinge" axis="0 1 0" range="-1 .7" stiffness="180" damping="4.5"/>
+        <geom name="fthigh" type="capsule" pos="-.07 0 -.12" axisangle="0 1 0 .52" size="0.046 .133"/>
+        <body name="fshin" pos="-.14 0 -.24">
+          <joint name="fshin" type="hinge" axis="0 1 0" range="-1.2 .87" stiffness="120" damping="3"/>
+          <geom name="fshin" type="capsule" pos=".065 0 -.09" axisangle="0 1 0 -.6" size="0.046 .106" material="limb"/>
+          <body name="ffoot" pos=".13 0 -.18">
+            <joint name="ffoot" type="hinge" axis="0 1 0" range="-.5 .5" stiffness="60" damping="1.5"/>
+            <geom name="ffoot" type="capsule" pos=".045 0 -.07" axisangle="0 1 0 -.6" size="0.046 .07" material="limb"/>
+          </body>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+  <actuator>
+    <motor name="bthigh" joint="bthigh" gear="120"/>
+    <motor name="bshin" joint="bshin" gear="90"/>
+    <motor name="bfoot" joint="bfoot" gear="60"/>
+    <motor name="fthigh" joint="fthigh" gear="120"/>
+    <motor name="fshin" joint="fshin" gear="60"/>
+    <motor name="ffoot" joint="ffoot" gear="30"/>
+  </actuator>
+  <sensor>
+    <subtreecom name="torso_subtreecom" body="torso"/>
+    <subtreelinvel name="torso_subtreelinvel" body="torso"/>
+  </sensor>
+</mujoco>
