@@ -104,12 +104,16 @@ class HalfCheetah(base.Task):
         super().__init__(random=random)
         self.novice_noise = float(novice_noise)
         self._last_action = np.zeros(6)
+        self._noise_random = np.random.RandomState(0)
 
     def initialize_episode(self, physics: Physics) -> None:
         physics.data.qpos[:] = physics.model.qpos0 + self.random.normal(
             0.0, QPOS_NOISE, physics.model.nq
         )
         physics.data.qvel[:] = self.random.normal(0.0, QVEL_NOISE, physics.model.nv)
+        # The novice's noise has its own stream, so `run` and `run_noisy` with one seed have
+        # the same physics; only what the novice sees differs.
+        self._noise_random = np.random.RandomState(self.random.randint(2**31 - 1))
         self._last_action = np.zeros(physics.model.nu)
         super().initialize_episode(physics)
 
@@ -121,7 +125,7 @@ class HalfCheetah(base.Task):
         state = physics.state_vector()
         novice = state.copy()
         if self.novice_noise > 0:
-            novice += self.random.normal(0.0, self.novice_noise, state.shape)
+            novice += self._noise_random.normal(0.0, self.novice_noise, state.shape)
         return collections.OrderedDict(state=state, novice_state=novice)
 
     def get_reward(self, physics: Physics) -> float:

@@ -1,0 +1,328 @@
+"""Decision rules: at each step, for a batch of states, who acts - the expert or the novice.
+
+A rule sees a `Query` (the expert's and the novice's proposals, and MC-dropout samples if
+it asked for them) and answers with a boolean per state: does the novice act? Writing a
+new rule takes a few lines::
+
+    @dataclasses.dataclass
+    class CloseEnough(DecisionRule):
+        id: ClassVar[str] = "close_enough"
+        tau: float = 0.5
+
+        def novice_acts(self, q: Query) -> np.ndarray:
+            return distance(q.novice_action, q.expert_action) <= self.tau
+
+    register(CloseEnough)
+
+Rules that need the novice's action distribution set `n_samples`; rules that act with
+something other than the novice's deterministic action override `novice_action`; rules that
+learn (SafeDAgger's classifier) override `fit`, called after each novice training.
+"""
+
+from __future__ import annotations
+
+import abc
+import dataclasses
+from typing import ClassVar
+
+import numpy as np
+import torch
+
+from dropdagger.novice import Novice
+
+
+@dataclasses.dataclass
+class Query:
+    """What a rule sees for a batch of B states (actions have shape (B, A))."""
+
+    epoch: int
+    novice_observation: np.ndarray
+    novice_action: np.ndarray
+    """The novice's deterministic action (dropout off)."""
+    expert_action: np.ndarray
+    samples: np.ndarray | None
+    """MC-dropout samples (N, B, A) when the rule's `n_samples` > 0."""
+    rng: np.random.Generator
+
+
+@dataclasses.dataclass
+class Decision:
+    """The outcome for a batch: the action taken and who took it."""
+
+    action: np.ndarray
+    novice_acted: np.ndarray
+    expert_queried: np.ndarray
+    """States where the expert's action was needed (it acted, or its label is kept)."""
+
+
+def distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """L2 distance between actions along the last axis."""
+    return np.linalg.norm(np.asarray(a) - np.asarray(b), axis=-1)
+
+
+def _check(name: str, value: float, ok: bool, expected: str) -> None:
+    if not ok:
+        raise ValueError(f"{name} must be {expected}, got {value!r}")
+
+
+@dataclasses.dataclass
+class DecisionRule(abc.ABC):
+    """Base class. Subclasses are dataclasses whose fields are their hyperparameters."""
+
+    id: ClassVar[str] = ""
+    n_samples: ClassVar[int] = 0
+
+    @abc.abstractmethod
+    def novice_acts(self, q: Query) -> np.ndarray:
+        """Boolean (B,): True where the novice acts."""
+
+    def novice_action(self, q: Query) -> np.ndarray:
+        """The action the novice takes where it acts."""
+        return q.novice_action
+
+    def expert_queried(self, q: Query, novice_acts: np.ndarray) -> np.ndarray:
+        """Where the expert is asked; every rule of the paper asks it everywhere."""
+        return np.ones(len(novice_acts), dtype=bool)
+
+    def fit(self, novice: Novice, observations: np.ndarray, expert_actions: np.ndarray, seed: int) -> None:
+        """Learns from the aggregated data after the novice is trained (most rules: nothing)."""
+
+    def decide(self, q: Query) -> Decision:
+        acts = np.asarray(self.novice_acts(q), dtype=bool)
+        action = np.where(acts[:, None], self.novice_action(q), q.expert_action)
+        return Decision(action=action, novice_acted=acts, expert_queried=self.expert_queried(q, acts))
+
+    def params(self) -> dict:
+        """Hyperparameters, for configs and result tables."""
+        return dataclasses.asdict(self)
+
+    def state_dict(self) -> dict:
+        """Learned state to checkpoint (most rules have none)."""
+        return {}
+
+    def load_state_dict(self, state: dict) -> None:
+        pass
+
+
+@dataclasses.dataclass
+class BehaviorCloning(DecisionRule):
+    """The expert always acts; the novice learns from expert trajectories only."""
+
+    id: ClassVar[str] = "behavior_cloning"
+
+    def novice_acts(self, q: Query) -> np.ndarray:
+        return np.zeros(len(q.expert_action), dtype=bool)
+
+
+@dataclasses.dataclass
+class ExpertLabelsOnly(DecisionRule):
+    """The novice always acts; the expert only labels."""
+
+    id: ClassVar[str] = "expert_labels_only"
+
+    def novice_acts(self, q: Query) -> np.ndarray:
+        return np.ones(len(q.expert_action), dtype=bool)
+
+
+@dataclasses.dataclass
+class VanillaDAgger(DecisionRule):
+    """The expert acts with probability beta_i = beta_0 * lambda^i (Ross et al.)."""
+
+    id: ClassVar[str] = "vanilla_dagger"
+    beta_0: float = 1.0
+    decay: float = 0.63
+    """lambda in the paper."""
+
+    def __post_init__(self) -> None:
+        _check("beta_0", self.beta_0, 0.0 <= self.beta_0 <= 1.0, "in [0, 1]")
+        _check("lambda (decay)", self.decay, 0.0 < self.decay <= 1.0, "in (0, 1]")
+
+    def beta(self, epoch: int) -> float:
+        return self.beta_0 * self.decay**epoch
+
+    def novice_acts(self, q: Query) -> np.ndarray:
+        return q.rng.uniform(size=len(q.expert_action)) > self.beta(q.epoch)
+
+
+@dataclasses.dataclass
+class SafeDAggerStar(DecisionRule):
+    """The novice acts iff its action is within tau (L2) of the expert's."""
+
+    id: ClassVar[str] = "safe_dagger_star"
+    tau: float = 0.6
+
+    def __post_init__(self) -> None:
+        _check("tau", self.tau, np.isfinite(self.tau) and self.tau >= 0, "a finite number >= 0")
+
+    def novice_acts(self, q: Query) -> np.ndarray:
+        return distance(q.novice_action, q.expert_action) <= self.tau
+
+
+@dataclasses.dataclass
+class DropoutDAgger(DecisionRule):
+    """The novice's mean action acts iff a fraction >= p of its N MC-dropout samples lies
+    within tau of the expert's action (the paper's rule)."""
+
+    id: ClassVar[str] = "dropout_dagger"
+    tau: float = 0.3
+    p: float = 0.6
+    n: int = 50
+    """N, the number of MC-dropout samples."""
+
+    def __post_init__(self) -> None:
+        _check("tau", self.tau, np.isfinite(self.tau) and self.tau >= 0, "a finite number >= 0")
+        _check("p", self.p, 0.0 <= self.p <= 1.0, "in [0, 1]")
+        _check("n (N)", self.n, isinstance(self.n, (int, np.integer)) and self.n >= 1, "an integer >= 1")
+
+    @property
+    def n_samples(self) -> int:  # type: ignore[override]
+        return self.n
+
+    @staticmethod
+    def p_hat(samples: np.ndarray, expert_action: np.ndarray, tau: float) -> np.ndarray:
+        """Fraction of samples (N, B, A) inside the tau-ball around the expert action (B, A)."""
+        return (distance(samples, expert_action[None]) <= tau).mean(0)
+
+    def novice_acts(self, q: Query) -> np.ndarray:
+        return self.p_hat(q.samples, q.expert_action, self.tau) >= self.p
+
+    def novice_action(self, q: Query) -> np.ndarray:
+        return q.samples.mean(0)
+
+
+@dataclasses.dataclass
+class EnsembleDAgger(DecisionRule):
+    """The novice's mean action acts iff it is within tau of the expert's and the novice's
+    predictive spread (L2 norm of the per-dimension std of its samples) is <= chi
+    (Menda, Driggs-Campbell and Kochenderfer, 2019)."""
+
+    id: ClassVar[str] = "ensemble_dagger"
+    tau: float = 0.3
+    chi: float = 0.1
+    n: int = 50
+
+    def __post_init__(self) -> None:
+        _check("tau", self.tau, np.isfinite(self.tau) and self.tau >= 0, "a finite number >= 0")
+        _check("chi", self.chi, np.isfinite(self.chi) and self.chi >= 0, "a finite number >= 0")
+        _check("n (N)", self.n, isinstance(self.n, (int, np.integer)) and self.n >= 2, "an integer >= 2")
+
+    @property
+    def n_samples(self) -> int:  # type: ignore[override]
+        return self.n
+
+    def novice_acts(self, q: Query) -> np.ndarray:
+        mean = q.samples.mean(0)
+        spread = np.linalg.norm(q.samples.std(0), axis=-1)
+        return (distance(mean, q.expert_action) <= self.tau) & (spread <= self.chi)
+
+    def novice_action(self, q: Query) -> np.ndarray:
+        return q.samples.mean(0)
+
+
+@dataclasses.dataclass
+class SafeDAgger(DecisionRule):
+    """Zhang and Cho (2016): a learned classifier predicts from the novice's observation
+    whether the novice would deviate from the expert by more than tau; where it predicts
+    "safe" the novice acts and the expert is not queried (no label is kept), elsewhere the
+    expert acts and labels. Before the first fit every state is deemed unsafe.
+
+    The classifier (an MLP, hidden (64, 64), cross-entropy) is fit after each novice
+    training on a held-out share of the data (`holdout`), as in the original, with targets
+    1{|novice(o) - expert(o)| > tau}; the novice trains on the rest.
+    """
+
+    id: ClassVar[str] = "safe_dagger"
+    tau: float = 0.6
+    threshold: float = 0.5
+    """Deemed safe where the predicted probability of deviating is below this."""
+    holdout: float = 0.3
+    epochs: int = 50
+
+    def __post_init__(self) -> None:
+        _check("tau", self.tau, np.isfinite(self.tau) and self.tau >= 0, "a finite number >= 0")
+        _check("threshold", self.threshold, 0.0 <= self.threshold <= 1.0, "in [0, 1]")
+        _check("holdout", self.holdout, 0.0 < self.holdout < 1.0, "in (0, 1)")
+        self._classifier: torch.nn.Module | None = None
+        self._mean = self._std = None
+
+    def safe_probability(self, observations: np.ndarray) -> np.ndarray:
+        """Predicted probability that the novice stays within tau, (B,)."""
+        if self._classifier is None:
+            return np.zeros(len(observations))
+        x = (torch.as_tensor(np.asarray(observations, dtype=np.float32)) - self._mean) / self._std
+        with torch.no_grad():
+            return torch.sigmoid(-self._classifier(x)[:, 0]).double().numpy()
+
+    def novice_acts(self, q: Query) -> np.ndarray:
+        return self.safe_probability(q.novice_observation) > 1.0 - self.threshold
+
+    def expert_queried(self, q: Query, novice_acts: np.ndarray) -> np.ndarray:
+        return ~novice_acts
+
+    def fit(self, novice: Novice, observations: np.ndarray, expert_actions: np.ndarray, seed: int) -> None:
+        generator = torch.Generator().manual_seed(int(seed))
+        x = torch.as_tensor(np.asarray(observations, dtype=np.float32))
+        deviates = distance(novice.act(observations), expert_actions) > self.tau
+        y = torch.as_tensor(deviates, dtype=torch.float32)
+        self._mean = x.mean(0)
+        self._std = x.std(0, unbiased=False).clamp(min=1e-6)
+        x = (x - self._mean) / self._std
+        torch.manual_seed(int(seed))
+        net = torch.nn.Sequential(
+            torch.nn.Linear(x.shape[1], 64), torch.nn.ReLU(), torch.nn.Linear(64, 64), torch.nn.ReLU(), torch.nn.Linear(64, 1)
+        )
+        optimiser = torch.optim.Adam(net.parameters(), lr=1e-3, weight_decay=1e-5)
+        for _ in range(self.epochs):
+            order = torch.randperm(len(x), generator=generator)
+            for start in range(0, len(x), 256):
+                idx = order[start : start + 256]
+                loss = torch.nn.functional.binary_cross_entropy_with_logits(net(x[idx])[:, 0], y[idx])
+                optimiser.zero_grad()
+                loss.backward()
+                optimiser.step()
+        self._classifier = net.eval()
+
+    def state_dict(self) -> dict:
+        if self._classifier is None:
+            return {}
+        return {"net": self._classifier.state_dict(), "mean": self._mean, "std": self._std,
+                "in": int(self._mean.shape[0])}
+
+    def load_state_dict(self, state: dict) -> None:
+        if not state:
+            self._classifier = None
+            return
+        net = torch.nn.Sequential(
+            torch.nn.Linear(state["in"], 64), torch.nn.ReLU(), torch.nn.Linear(64, 64), torch.nn.ReLU(), torch.nn.Linear(64, 1)
+        )
+        net.load_state_dict(state["net"])
+        self._classifier, self._mean, self._std = net.eval(), state["mean"], state["std"]
+
+
+RULES: dict[str, type[DecisionRule]] = {}
+
+
+def register(cls: type[DecisionRule]) -> type[DecisionRule]:
+    """Adds a rule class to `RULES` under its `id` (usable in configs and on the command line)."""
+    if not cls.id:
+        raise ValueError(f"{cls.__name__} needs a non-empty class attribute `id`")
+    RULES[cls.id] = cls
+    return cls
+
+
+for _cls in (BehaviorCloning, ExpertLabelsOnly, VanillaDAgger, SafeDAggerStar, DropoutDAgger, EnsembleDAgger, SafeDAgger):
+    register(_cls)
+
+PAPER_RULES = ("dropout_dagger", "vanilla_dagger", "safe_dagger_star", "behavior_cloning", "expert_labels_only")
+
+
+def make_rule(rule_id: str, **params: object) -> DecisionRule:
+    """Builds a registered rule from its id and hyperparameters (unknown names are refused)."""
+    if rule_id not in RULES:
+        raise ValueError(f"unknown rule {rule_id!r}; valid rules: {sorted(RULES)}")
+    cls = RULES[rule_id]
+    fields = {f.name for f in dataclasses.fields(cls) if not f.name.startswith("_")}
+    unknown = sorted(set(params) - fields)
+    if unknown:
+        raise ValueError(f"rule {rule_id!r} has no hyperparameters {unknown}; valid: {sorted(fields)}")
+    return cls(**params)

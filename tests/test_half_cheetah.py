@@ -1,0 +1,108 @@
+"""HalfCheetah: the model equals rllab's/gymnasium's, and observation and reward are rllab's."""
+
+from __future__ import annotations
+
+import os
+
+import mujoco
+import numpy as np
+import pytest
+
+import tasks
+from tasks import half_cheetah
+
+
+def test_model_matches_gymnasiums_half_cheetah() -> None:
+    gymnasium = pytest.importorskip("gymnasium")
+    path = os.path.join(os.path.dirname(gymnasium.__file__), "envs/mujoco/assets/half_cheetah.xml")
+    reference = mujoco.MjModel.from_xml_path(path)
+    ours = mujoco.MjModel.from_xml_path(half_cheetah._MODEL_PATH)
+    np.testing.assert_allclose(ours.body_mass, reference.body_mass, rtol=1e-12)
+    np.testing.assert_allclose(ours.body_inertia, reference.body_inertia, rtol=1e-12)
+    np.testing.assert_array_equal(ours.actuator_gear[:, 0], [120, 90, 60, 120, 60, 30])
+    assert ours.opt.timestep == reference.opt.timestep == 0.01
+    a, b = mujoco.MjData(reference), mujoco.MjData(ours)
+    rng = np.random.default_rng(0)
+    a.qpos[:] = b.qpos[:] = rng.normal(0, 0.01, ours.nq)
+    a.qvel[:] = b.qvel[:] = rng.normal(0, 0.1, ours.nv)
+    for _ in range(100):  # one episode of rllab's HalfCheetah
+        a.ctrl[:] = b.ctrl[:] = rng.uniform(-1, 1, ours.nu)
+        mujoco.mj_step(reference, a)
+        mujoco.mj_step(ours, b)
+    np.testing.assert_allclose(b.qpos, a.qpos, atol=1e-10)
+    np.testing.assert_allclose(b.qvel, a.qvel, atol=1e-9)
+
+
+def test_observation_and_reward_from_mujoco_data() -> None:
+    env = tasks.load("half_cheetah", "run", task_kwargs={"random": 1})
+    timestep = env.reset()
+    rng = np.random.default_rng(1)
+    model, data = env.physics.model.ptr, env.physics.data.ptr
+    torso = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "torso")
+    for _ in range(30):
+        action = rng.uniform(-1.5, 1.5, 6)
+        timestep = env.step(action)
+        mujoco.mj_subtreeVel(model, data)
+        expected_obs = np.concatenate([data.qpos[1:], data.qvel, data.subtree_com[torso]])
+        np.testing.assert_allclose(timestep.observation["state"], expected_obs, atol=1e-12)
+        np.testing.assert_array_equal(timestep.observation["novice_state"], timestep.observation["state"])
+        clipped = np.clip(action, -1, 1)
+        expected_reward = data.subtree_linvel[torso][0] - 0.05 * np.sum(clipped**2)
+        assert timestep.reward == pytest.approx(expected_reward, abs=1e-10)
+
+
+def test_episode_is_100_steps_and_truncated() -> None:
+    env = tasks.load("half_cheetah", "run", task_kwargs={"random": 0})
+    timestep, steps = env.reset(), 0
+    while not timestep.last():
+        timestep = env.step(np.zeros(6))
+        steps += 1
+    assert steps == 100 and timestep.discount == 1.0
+
+
+def test_reset_noise_is_rllabs() -> None:
+    env = tasks.load("half_cheetah", "run", task_kwargs={"random": 0})
+    qpos, qvel = [], []
+    for _ in range(300):
+        env.reset()
+        qpos.append(env.physics.data.qpos.copy())
+        qvel.append(env.physics.data.qvel.copy())
+    assert np.std(qpos) == pytest.approx(0.01, rel=0.1)
+    assert np.std(qvel) == pytest.approx(0.1, rel=0.1)
+    assert abs(np.mean(qpos)) < 0.002 and abs(np.mean(qvel)) < 0.02
+
+
+def test_noisy_task_adds_novice_noise_only() -> None:
+    env = tasks.load("half_cheetah", "run_noisy", task_kwargs={"random": 0})
+    diffs = []
+    timestep = env.reset()
+    while not timestep.last():
+        diffs.append(timestep.observation["novice_state"] - timestep.observation["state"])
+        timestep = env.step(np.zeros(6))
+    diffs = np.array(diffs)
+    assert diffs.std() == pytest.approx(0.1, rel=0.05)
+    assert abs(diffs.mean()) < 0.01
+
+
+def test_noise_changes_only_the_novices_view() -> None:
+    noisy = tasks.load("half_cheetah", "run_noisy", task_kwargs={"random": 4})
+    clean = tasks.load("half_cheetah", "run", task_kwargs={"random": 4})
+    rng = np.random.default_rng(0)
+    for _ in range(2):  # two episodes: the streams stay aligned across resets
+        a, b = noisy.reset(), clean.reset()
+        while not a.last():
+            np.testing.assert_array_equal(a.observation["state"], b.observation["state"])
+            assert not np.array_equal(a.observation["novice_state"], a.observation["state"])
+            action = rng.uniform(-1, 1, 6)
+            a, b = noisy.step(action), clean.step(action)
+            assert a.reward == b.reward
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"novice_noise": -0.1}, "novice_noise"),
+    ({"novice_noise": float("nan")}, "novice_noise"),
+    ({"time_limit": 0}, "time_limit"),
+])
+def test_bad_parameters(kwargs: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        tasks.load("half_cheetah", "run_noisy", task_kwargs=kwargs)

@@ -1,0 +1,165 @@
+"""Checks every registered task, as dm_control's suite_test.py does for the suite."""
+
+from __future__ import annotations
+
+import unittest
+
+import dm_env
+import numpy as np
+import pytest
+from dm_env import test_utils
+
+import tasks
+
+TASKS = [f"{d}/{t}" for d, t in tasks.ALL_TASKS]
+
+
+def _load(name: str, seed: int | None = 0) -> dm_env.Environment:
+    domain, task = tasks.parse_task(name)
+    return tasks.load(domain, task, task_kwargs={"random": seed})
+
+
+def _random_actions(env: dm_env.Environment, n: int, seed: int = 0):
+    spec = env.action_spec()
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        yield rng.uniform(spec.minimum, spec.maximum, spec.shape).astype(spec.dtype)
+
+
+def _conformance_case(name: str) -> type:
+    """A dm_env conformance TestCase for one task, with actions enough to end an episode."""
+
+    def make_object_under_test(self):
+        return _load(name)
+
+    def make_action_sequence(self):
+        # Several episodes' worth: every task ends (time limit, crash or exit) well before.
+        yield from _random_actions(self.environment, 1200)
+
+    cls_name = "TestConformance_" + name.replace("/", "_")
+    return type(cls_name, (test_utils.EnvironmentTestMixin, unittest.TestCase),
+                {"make_object_under_test": make_object_under_test, "make_action_sequence": make_action_sequence})
+
+
+for _name in TASKS:
+    globals()["TestConformance_" + _name.replace("/", "_")] = _conformance_case(_name)
+
+
+def test_registry_lists_every_task() -> None:
+    assert ("half_cheetah", "run") in tasks.ALL_TASKS
+    assert ("half_cheetah", "run_noisy") in tasks.ALL_TASKS
+    assert ("dubins_room", "exit") in tasks.ALL_TASKS
+    assert set(tasks.TASKS_BY_DOMAIN) == {d for d, _ in tasks.ALL_TASKS}
+
+
+@pytest.mark.parametrize("name", TASKS)
+def test_observations_match_specs_and_are_finite(name: str) -> None:
+    env = _load(name)
+    spec = env.observation_spec()
+    timestep = env.reset()
+    for action in _random_actions(env, 150):
+        for key, value in timestep.observation.items():
+            spec[key].validate(value)
+            assert np.all(np.isfinite(value)), key
+        if timestep.last():
+            timestep = env.reset()
+        else:
+            timestep = env.step(action)
+
+
+@pytest.mark.parametrize("name", TASKS)
+def test_same_seed_same_episode(name: str) -> None:
+    def trajectory(seed: int) -> list:
+        env = _load(name, seed)
+        steps = [env.reset()]
+        for action in _random_actions(env, 120, seed=seed):
+            if steps[-1].last():
+                break
+            steps.append(env.step(action))
+        return steps
+
+    a, b = trajectory(3), trajectory(3)
+    assert len(a) == len(b)
+    for x, y in zip(a, b):
+        assert x.reward == y.reward and x.discount == y.discount
+        for key in x.observation:
+            np.testing.assert_array_equal(x.observation[key], y.observation[key])
+
+
+@pytest.mark.parametrize("name", TASKS)
+def test_initial_states_are_randomised(name: str) -> None:
+    env = _load(name, 0)
+    first = [env.reset().observation for _ in range(3)]
+    for key in first[0]:
+        assert not np.array_equal(first[0][key], first[1][key]), key
+        assert not np.array_equal(first[1][key], first[2][key]), key
+
+
+@pytest.mark.parametrize("name", TASKS)
+def test_observations_share_no_memory(name: str) -> None:
+    env = _load(name)
+    a = env.reset().observation
+    b = env.step(np.zeros(env.action_spec().shape)).observation
+    for key in a:
+        assert not np.may_share_memory(a[key], b[key]), key
+    for k1 in a:
+        for k2 in a:
+            if k1 != k2:
+                assert not np.may_share_memory(a[k1], a[k2]), (k1, k2)
+
+
+@pytest.mark.parametrize("name", TASKS)
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        (lambda shape: np.zeros(shape + (2,)), "shape"),
+        (lambda shape: np.full(shape, np.nan), "finite"),
+        (lambda shape: np.full(shape, np.inf), "finite"),
+        (lambda shape: np.array(["a"] * int(np.prod(shape))).reshape(shape), "dtype"),
+        (lambda shape: np.zeros(shape, dtype=complex), "dtype"),
+    ],
+)
+def test_bad_actions_are_refused(name: str, bad, match: str) -> None:
+    env = _load(name)
+    env.reset()
+    with pytest.raises(ValueError, match=match):
+        env.step(bad(env.action_spec().shape))
+
+
+@pytest.mark.parametrize("name", TASKS)
+def test_out_of_range_actions_are_clipped(name: str) -> None:
+    a, b = _load(name, 5), _load(name, 5)
+    a.reset(), b.reset()
+    spec = a.action_spec()
+    big = a.step(np.full(spec.shape, 7.0))
+    edge = b.step(np.asarray(spec.maximum, dtype=float))
+    assert big.reward == edge.reward
+    for key in big.observation:
+        np.testing.assert_array_equal(big.observation[key], edge.observation[key])
+
+
+@pytest.mark.parametrize("name", TASKS)
+def test_render_gives_an_rgb_image(name: str) -> None:
+    env = _load(name)
+    env.reset()
+    frame = env.physics.render(height=48, width=64, camera_id=0)
+    assert frame.shape == (48, 64, 3) and frame.dtype == np.uint8
+    assert frame.std() > 0  # not blank
+
+
+@pytest.mark.parametrize("name", TASKS)
+def test_tasks_name_their_views(name: str) -> None:
+    env = _load(name)
+    keys = set(env.observation_spec())
+    assert set(env.task.expert_keys) <= keys and set(env.task.novice_keys) <= keys
+
+
+def test_unknown_names_list_the_valid_ones() -> None:
+    with pytest.raises(ValueError, match="valid domains.*half_cheetah"):
+        tasks.load("cheetah_room", "run")
+    with pytest.raises(ValueError, match="valid tasks.*run_noisy"):
+        tasks.load("half_cheetah", "walk")
+    with pytest.raises(ValueError, match="valid: "):
+        tasks.load("half_cheetah", "run", task_kwargs={"noise": 1})
+    with pytest.raises(ValueError, match="valid tasks"):
+        tasks.parse_task("half_cheetah")
