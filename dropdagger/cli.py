@@ -1,4 +1,4 @@
-"""The `dropdagger` command line."""
+"""The `dropdagger` command line: run one configuration, reproduce the paper, plot, train, demo."""
 
 from __future__ import annotations
 
@@ -6,13 +6,100 @@ import argparse
 import sys
 from pathlib import Path
 
+RULE_OPTIONS = {  # command-line option -> rule hyperparameter
+    "tau": "tau",
+    "p": "p",
+    "n_samples": "n",
+    "beta0": "beta_0",
+    "decay": "decay",
+    "chi": "chi",
+}
+QUICK = {"epochs": 3, "episodes": 5, "eval_episodes": 5, "train_epochs": 5}
+
+
+def _run(args: argparse.Namespace) -> None:
+    import dataclasses
+
+    from dropdagger.dagger import DaggerConfig, env_factory
+    from dropdagger.experiments import RunEntry, execute, result_rows, write_table
+    from dropdagger.novice import NoviceConfig
+    from dropdagger.rules import RULES, make_rule
+
+    if args.rule not in RULES:
+        raise ValueError(f"unknown rule {args.rule!r}; valid rules: {sorted(RULES)}")
+    fields = {f.name for f in dataclasses.fields(RULES[args.rule])}
+    params = {}
+    for option, name in RULE_OPTIONS.items():
+        value = getattr(args, option)
+        if value is None:
+            continue
+        if name not in fields:
+            raise ValueError(f"--{option.replace('_', '-')} does not apply to rule {args.rule!r} "
+                             f"(its hyperparameters: {sorted(fields) or 'none'})")
+        params[name] = value
+    make_rule(args.rule, **params)
+    task_kwargs = dict(_parse_kv(args.task_kwarg))
+    env_factory(args.task, task_kwargs)
+    epochs = args.epochs or (QUICK["epochs"] if args.quick else 10)
+    episodes = args.episodes or (QUICK["episodes"] if args.quick else 50)
+    eval_episodes = args.eval_episodes or (QUICK["eval_episodes"] if args.quick else episodes)
+    novice = NoviceConfig(
+        dropout=0.05 if args.dropout is None else args.dropout,
+        ensemble_size=args.ensemble_size,
+        train_epochs=args.train_epochs or (QUICK["train_epochs"] if args.quick else 100),
+        warm_start=args.warm_start,
+    )
+    config = DaggerConfig(epochs=epochs, episodes=episodes, eval_episodes=eval_episodes, novice=novice,
+                          task_kwargs=task_kwargs)
+    entry = RunEntry("run", args.task, task_kwargs, args.rule, params, config.to_dict(), args.seed)
+    out = Path(args.out)
+    results = execute([entry], out, progress=not args.quiet)
+    rows = result_rows([entry], results)
+    write_table(rows, entry.directory(out))
+    last = rows[-1]
+    print(f"{entry.directory(out)}/results.csv: epoch {int(last['epoch'])}: safety {last['safety_return']:.3f}, "
+          f"learning {last['learning_return']:.3f}, novice share {last['novice_fraction']:.2f}")
+
+
+def _parse_kv(items: list[str] | None) -> list[tuple[str, object]]:
+    from dropdagger.experiments import tomllib
+
+    pairs = []
+    for item in items or []:
+        key, sep, raw = item.partition("=")
+        if not sep:
+            raise ValueError(f"--task-kwarg expects key=value, got {item!r}")
+        try:
+            pairs.append((key, tomllib.loads(f"v = {raw}")["v"]))
+        except tomllib.TOMLDecodeError:
+            pairs.append((key, raw))
+    return pairs
+
+
+def _reproduce(args: argparse.Namespace) -> None:
+    from dropdagger.experiments import reproduce
+
+    table = reproduce(args.figures, args.seeds, args.out, quick=args.quick, workers=args.workers,
+                      scheduler=args.scheduler, overrides=args.set or [], progress=not args.quiet)
+    print(f"results: {table}\nfigures: {Path(args.out) / 'figures'}")
+
+
+def _plot(args: argparse.Namespace) -> None:
+    from dropdagger.plotting import plot_results
+
+    table = Path(args.dir) / "results.csv"
+    if not table.exists():
+        raise ValueError(f"{table} does not exist; run `dropdagger reproduce ... --out {args.dir}` first")
+    for path in plot_results(table, Path(args.out or Path(args.dir) / "figures")):
+        print(path)
+
 
 def _train_expert(args: argparse.Namespace) -> None:
     from dropdagger.train_expert import TrainConfig, train
 
     if args.domain != "half_cheetah":
-        raise SystemExit(
-            f"train-expert: domain {args.domain!r} has no trained expert; valid: ['half_cheetah'] "
+        raise ValueError(
+            f"domain {args.domain!r} has no trained expert; valid: ['half_cheetah'] "
             "(the dubins_room expert is a Dubins-path planner and needs no training)"
         )
     config = TrainConfig(seed=args.seed, total_steps=args.steps)
@@ -21,27 +108,85 @@ def _train_expert(args: argparse.Namespace) -> None:
     print(record["eval_50"])
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from dropdagger.experts.half_cheetah import WEIGHTS
+def _demo(args: argparse.Namespace) -> None:
+    from dropdagger.demo import demo
 
-    parser = argparse.ArgumentParser(prog="dropdagger", description=__doc__)
+    for path in demo(Path(args.out), seed=args.seed):
+        print(path)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="dropdagger", description="Safe interactive imitation learning.")
     sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("run", help="one DAgger run (one task, one rule, one seed)")
+    p.add_argument("--task", required=True, help="DOMAIN/TASK, e.g. dubins_room/exit or half_cheetah/run")
+    p.add_argument("--rule", required=True, help="rule id, e.g. dropout_dagger")
+    p.add_argument("--tau", type=float, help="ball radius (dropout_dagger, safe_dagger_star, ensemble_dagger, safe_dagger)")
+    p.add_argument("--p", type=float, help="probability threshold (dropout_dagger)")
+    p.add_argument("--n-samples", type=int, help="MC-dropout samples N (dropout_dagger, ensemble_dagger)")
+    p.add_argument("--beta0", type=float, help="beta_0 (vanilla_dagger)")
+    p.add_argument("--decay", type=float, help="lambda (vanilla_dagger)")
+    p.add_argument("--chi", type=float, help="spread threshold (ensemble_dagger)")
+    p.add_argument("--dropout", type=float, help="novice dropout probability d (default 0.05)")
+    p.add_argument("--ensemble-size", type=int, default=1, help="novice ensemble members K (default 1)")
+    p.add_argument("--warm-start", action="store_true", help="continue training instead of retraining from scratch")
+    p.add_argument("--epochs", type=int, help="DAgger epochs (default 10)")
+    p.add_argument("--episodes", type=int, help="combined-system episodes per epoch (default 50)")
+    p.add_argument("--eval-episodes", type=int, help="novice-alone episodes per epoch (default: --episodes)")
+    p.add_argument("--train-epochs", type=int, help="novice training epochs (default 100)")
+    p.add_argument("--task-kwarg", action="append", metavar="KEY=VALUE", help="task parameter, e.g. sigma_2=10")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default="results/run")
+    p.add_argument("--quick", action="store_true", help="3 epochs of 5 episodes, 5 training epochs")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_run)
+
+    p = sub.add_parser("reproduce", help="reproduce the paper's figures")
+    p.add_argument("figures", nargs="+", help="fig3 fig4 fig5 fig6, all, or preset .toml files")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("--out", default="results/reproduce")
+    p.add_argument("--quick", action="store_true", help="smoke-sized runs (about a minute per figure)")
+    p.add_argument("--workers", type=int, default=1, help="local worker processes")
+    p.add_argument("--scheduler", help="Dask scheduler address, e.g. tcp://host:8786")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a preset value, e.g. task_kwargs.sigma_2=10 or dagger.epochs=5")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_reproduce)
+
+    p = sub.add_parser("plot", help="redraw the figures from DIR/results.csv")
+    p.add_argument("dir")
+    p.add_argument("--out", help="figure directory (default DIR/figures)")
+    p.set_defaults(func=_plot)
 
     p = sub.add_parser("train-expert", help="train the HalfCheetah expert with SAC (resumable)")
     p.add_argument("domain", help="half_cheetah")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--steps", type=int, default=600_000, help="environment steps")
     p.add_argument("--out", default="runs/expert_half_cheetah", help="run directory (checkpoints)")
-    p.add_argument("--export", default=str(WEIGHTS), help="where to write the trained weights")
+    p.add_argument("--export", default=None, help="where to write the weights (default: the package's)")
     p.add_argument("--no-export", action="store_true", help="do not overwrite the shipped weights")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_train_expert)
+
+    p = sub.add_parser("demo", help="roll out both tasks with their experts and draw them")
+    p.add_argument("--out", default="results/demo")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_demo)
     return parser
 
 
 def main(argv: list[str] | None = None) -> None:
-    args = build_parser().parse_args(argv)
-    args.func(args)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "export", "unset") is None:
+        from dropdagger.experts.half_cheetah import WEIGHTS
+
+        args.export = str(WEIGHTS)
+    try:
+        args.func(args)
+    except ValueError as err:
+        parser.exit(2, f"dropdagger {args.command}: error: {err}\n")
 
 
 if __name__ == "__main__":

@@ -79,13 +79,23 @@ def run_noisy(
 class Physics(mujoco.Physics):
     """MuJoCo physics with named accessors for the quantities rllab's HalfCheetah reads."""
 
+    def _sensor(self, name: str) -> np.ndarray:
+        # Plain slices of sensordata: dm_control's `named` indexing costs more than a step.
+        if not hasattr(self, "_sensor_slices"):
+            self._sensor_slices = {}
+        if name not in self._sensor_slices:
+            index = self.model.name2id(name, "sensor")
+            start = self.model.sensor_adr[index]
+            self._sensor_slices[name] = slice(start, start + self.model.sensor_dim[index])
+        return self.data.sensordata[self._sensor_slices[name]]
+
     def forward_velocity(self) -> float:
         """Forward velocity of the torso subtree's centre of mass."""
-        return float(self.named.data.sensordata["torso_subtreelinvel"][0])
+        return float(self._sensor("torso_subtreelinvel")[0])
 
     def torso_com(self) -> np.ndarray:
         """Centre of mass of the torso subtree (3,)."""
-        return self.named.data.sensordata["torso_subtreecom"].copy()
+        return self._sensor("torso_subtreecom").copy()
 
     def state_vector(self) -> np.ndarray:
         """rllab's 20-d observation: qpos[1:], qvel, torso subtree centre of mass."""
@@ -116,6 +126,11 @@ class HalfCheetah(base.Task):
         self._noise_random = np.random.RandomState(self.random.randint(2**31 - 1))
         self._last_action = np.zeros(physics.model.nu)
         super().initialize_episode(physics)
+
+    def action_spec(self, physics: Physics):
+        if getattr(self, "_action_spec", None) is None:
+            self._action_spec = super().action_spec(physics)
+        return self._action_spec
 
     def before_step(self, action: object, physics: Physics) -> None:
         self._last_action = validate_action(action, self.action_spec(physics))

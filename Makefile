@@ -1,0 +1,44 @@
+# Two commands do all set-up on a fresh machine (see README.md):
+#   make reproduce   - create .venv, install, run the main job (a quick reproduction)
+#   make test        - create .venv, install, run the whole test suite (notebooks and docs too)
+PYTHON ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+OUT ?= results/quick
+
+export MUJOCO_GL ?= egl
+
+.PHONY: install reproduce demo test test-all docs bench clean
+
+$(BIN)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	# The CPU build of torch lies on disk; installing it first, pinned, keeps pip from
+	# downloading a CUDA build for the range in pyproject.toml.
+	$(BIN)/python -m pip install --quiet torch==2.13.0
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	touch $@
+
+install: $(BIN)/.installed
+
+reproduce: install
+	$(BIN)/dropdagger reproduce fig5 --quick --out $(OUT)
+
+demo: install
+	$(BIN)/dropdagger demo --out results/demo
+
+test: install
+	$(BIN)/python -m pytest -n 2 --dist loadfile
+	$(BIN)/mkdocs build --strict --quiet
+
+test-all: install
+	$(BIN)/python -m pytest -n 2 --dist loadfile -m "slow or not slow"
+
+docs: install
+	$(BIN)/mkdocs build --strict
+
+bench: install
+	for f in benchmarks/bench_*.py; do $(BIN)/python $$f || exit 1; done
+
+clean:
+	rm -rf $(VENV) site .pytest_cache

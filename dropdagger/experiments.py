@@ -1,0 +1,310 @@
+"""Experiment presets (the paper's figures), sweeps over seeds, and the tidy results table.
+
+A preset is a TOML file (`dropdagger/presets/fig3.toml` ... `fig6.toml`): the task, its
+parameters, the DAgger and novice settings, and the list of rule settings to compare.
+`reproduce` resolves presets into runs, runs them (in this process, in local worker
+processes, or on a Dask cluster) in groups that share a task so their novices train in one
+batched step, and writes ``DIR/results.csv`` with one row per (figure, rule setting, seed,
+epoch). Runs live in ``DIR/runs/<task>/<setting>-<hash>/seed<k>`` keyed by their full
+configuration, so figures that share a setting (fig5 and fig6 share DropoutDAgger at
+tau=0.3, p=0.6, d=0.05) share the run, a finished run is not recomputed, and results of
+different configurations are never mixed.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import copy
+import csv
+import dataclasses
+import hashlib
+import json
+import sys
+import time
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+from dropdagger.dagger import DaggerConfig, RunSpec, run_group
+from dropdagger.novice import NoviceConfig
+from dropdagger.rules import make_rule
+
+PRESET_DIR = Path(__file__).resolve().parent / "presets"
+FIGURES = ("fig3", "fig4", "fig5", "fig6")
+COLUMNS = ("figure", "rule", "tau", "p", "dropout", "seed", "epoch", "safety_return", "learning_return",
+           "novice_fraction", "crashes", "dataset_size")
+
+
+def load_preset(name_or_path: str) -> dict:
+    """A preset by figure name (fig3..fig6) or path to a TOML file."""
+    path = Path(name_or_path)
+    if name_or_path in FIGURES:
+        path = PRESET_DIR / f"{name_or_path}.toml"
+    elif path.suffix != ".toml" or not path.exists():
+        raise ValueError(f"unknown figure {name_or_path!r}; valid: {list(FIGURES)} or 'all', or a preset .toml file")
+    with path.open("rb") as f:
+        return tomllib.load(f)
+
+
+def apply_overrides(preset: dict, overrides: Sequence[str]) -> dict:
+    """Applies ``section.key=value`` settings (values parsed as TOML) to a copy of `preset`."""
+    preset = copy.deepcopy(preset)
+    for item in overrides:
+        key, sep, raw = item.partition("=")
+        if not sep:
+            raise ValueError(f"--set expects key=value, got {item!r}")
+        try:
+            value = tomllib.loads(f"v = {raw}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = raw
+        node = preset
+        parts = key.split(".")
+        for part in parts[:-1]:
+            if not isinstance(node.get(part), dict):
+                raise ValueError(f"--set {key}: no section {part!r}; sections: {sorted(k for k, v in preset.items() if isinstance(v, dict))}")
+            node = node[part]
+        node[parts[-1]] = value
+    return preset
+
+
+@dataclasses.dataclass(frozen=True)
+class RunEntry:
+    """One rule setting of a figure, fully resolved (plain data, sent to workers)."""
+
+    figure: str
+    task: str
+    task_kwargs: dict
+    rule: str
+    rule_params: dict
+    config: dict
+    seed: int
+
+    def config_hash(self) -> str:
+        ident = {"task": self.task, "task_kwargs": self.task_kwargs, "rule": self.rule,
+                 "rule_params": self.rule_params, "config": self.config}
+        return hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()[:10]
+
+    def setting(self) -> str:
+        params = "_".join(f"{k}{v}" for k, v in sorted(self.rule_params.items()))
+        d = self.config["novice"]["dropout"]
+        return f"{self.rule}{'_' + params if params else ''}_d{d}"
+
+    def directory(self, out: Path) -> Path:
+        return Path(out) / "runs" / self.task.replace("/", "-") / f"{self.setting()}-{self.config_hash()}" / f"seed{self.seed}"
+
+
+def resolve(preset: dict, seeds: Iterable[int], quick: bool = False) -> list[RunEntry]:
+    """Expands a preset into validated runs (bad names or values raise before any work)."""
+    from dropdagger.dagger import env_factory
+
+    figure = preset.get("figure", "custom")
+    task = preset["task"]
+    task_kwargs = dict(preset.get("task_kwargs", {}))
+    env_factory(task, task_kwargs)  # refuses unknown tasks or bad task parameters now
+    dagger = dict(preset.get("dagger", {}))
+    novice = dict(preset.get("novice", {}))
+    if quick:
+        q = dict(preset.get("quick", {}))
+        if "train_epochs" in q:
+            novice["train_epochs"] = q.pop("train_epochs")
+        dagger.update(q)
+    entries = []
+    for run in preset.get("runs", []):
+        run = dict(run)
+        rule = run.pop("rule")
+        dropout = run.pop("dropout", novice.get("dropout", NoviceConfig.dropout))
+        make_rule(rule, **run)  # validates the rule id and its hyperparameters
+        nov = {**novice, "dropout": dropout}
+        if "hidden" in nov:
+            nov["hidden"] = tuple(nov["hidden"])
+        config = DaggerConfig(novice=NoviceConfig(**nov), task_kwargs=task_kwargs, **dagger)
+        for seed in seeds:
+            if not isinstance(seed, int) or seed < 0:
+                raise ValueError(f"seeds must be integers >= 0, got {seed!r}")
+            entries.append(RunEntry(figure, task, task_kwargs, rule, run, config.to_dict(), seed))
+    if not entries:
+        raise ValueError(f"preset {figure!r} lists no [[runs]]")
+    return entries
+
+
+def _expert_for(task: str, task_kwargs: Mapping):
+    from dropdagger import experts
+    from dropdagger.dagger import env_factory
+
+    env = env_factory(task, task_kwargs)(0)
+    return experts.load(task.split("/")[0], env=env)
+
+
+def run_unit(entries: Sequence[RunEntry], out: str, threads: int = 1) -> list[tuple[RunEntry, list[dict]]]:
+    """Runs entries that share a task as one group (a worker's unit of work)."""
+    import torch
+
+    torch.set_num_threads(threads)
+    expert = _expert_for(entries[0].task, entries[0].task_kwargs)
+    specs = [
+        RunSpec(e.task, expert, make_rule(e.rule, **e.rule_params), DaggerConfig.from_dict(e.config), e.seed,
+                e.directory(Path(out)), label=e.setting())
+        for e in entries
+    ]
+    tic = time.perf_counter()
+    records = run_group(specs)
+    seconds = time.perf_counter() - tic
+    return [(e, [{**r, "unit_seconds": seconds} for r in rec]) for e, rec in zip(entries, records)]
+
+
+def plan_units(entries: Sequence[RunEntry], workers: int) -> list[list[RunEntry]]:
+    """Groups distinct runs by (task, task parameters, seed); splits groups until each worker has one."""
+    unique: dict[Path, RunEntry] = {}
+    for e in entries:
+        unique.setdefault(e.directory(Path(".")), e)
+    groups: dict[tuple, list[RunEntry]] = {}
+    for e in unique.values():
+        groups.setdefault((e.task, json.dumps(e.task_kwargs, sort_keys=True), e.seed), []).append(e)
+    units = sorted(groups.values(), key=len, reverse=True)
+    while len(units) < workers and len(units[0]) > 1:
+        big = units.pop(0)
+        half = (len(big) + 1) // 2
+        units += [big[:half], big[half:]]
+        units.sort(key=len, reverse=True)
+    return units
+
+
+def executor_for(workers: int, scheduler: str | None) -> concurrent.futures.Executor | None:
+    """Local processes (`workers` > 1), a Dask cluster (`scheduler` address), or None (serial)."""
+    if scheduler:
+        try:
+            from distributed import Client
+        except ImportError as err:  # pragma: no cover
+            raise ValueError("--scheduler needs dask.distributed: pip install 'dropdagger[sweep]'") from err
+        return Client(scheduler).get_executor()
+    if workers > 1:
+        import multiprocessing
+
+        return concurrent.futures.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+    return None
+
+
+def execute(
+    entries: Sequence[RunEntry],
+    out: Path,
+    workers: int = 1,
+    scheduler: str | None = None,
+    executor: concurrent.futures.Executor | None = None,
+    progress: bool = True,
+) -> dict[Path, list[dict]]:
+    """Runs every distinct entry; returns records by run directory."""
+    if not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    units = plan_units(entries, workers if executor is None else max(workers, 2))
+    own = executor is None
+    executor = executor or executor_for(workers, scheduler)
+    results: dict[Path, list[dict]] = {}
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=len(units), disable=not progress, desc="run groups")
+    try:
+        if executor is None:
+            outputs = []
+            for unit in units:
+                outputs.append(run_unit(unit, str(out)))
+                bar.update(1)
+        else:
+            futures = [executor.submit(run_unit, unit, str(out)) for unit in units]
+            outputs = []
+            for future in concurrent.futures.as_completed(futures):
+                outputs.append(future.result())
+                bar.update(1)
+    finally:
+        bar.close()
+        if own and executor is not None:
+            executor.shutdown()
+    for output in outputs:
+        for entry, records in output:
+            results[entry.directory(Path("."))] = records
+    return results
+
+
+def result_rows(entries: Sequence[RunEntry], results: Mapping[Path, list[dict]]) -> list[dict]:
+    """The tidy table: one row per (figure, rule setting, seed, epoch)."""
+    rows = []
+    for e in entries:
+        for record in results[e.directory(Path("."))]:
+            rows.append({
+                "figure": e.figure,
+                "rule": e.rule,
+                "tau": e.rule_params.get("tau", ""),
+                "p": e.rule_params.get("p", ""),
+                "dropout": e.config["novice"]["dropout"],
+                "seed": e.seed,
+                **{k: v for k, v in record.items() if k not in ("unit_seconds",)},
+                "setting": e.setting(),
+                "task": e.task,
+            })
+    return rows
+
+
+def write_table(rows: Sequence[dict], out: Path) -> Path:
+    """Writes DIR/results.csv (and results.parquet when pandas and pyarrow are installed)."""
+    out.mkdir(parents=True, exist_ok=True)
+    fields = list(COLUMNS) + [k for k in rows[0] if k not in COLUMNS]
+    path = out / "results.csv"
+    with path.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(rows)
+    try:
+        import pandas as pd
+
+        pd.DataFrame(rows, columns=fields).astype({"tau": str, "p": str}).to_parquet(out / "results.parquet")
+    except ImportError:
+        pass
+    return path
+
+
+def read_table(path: Path) -> list[dict]:
+    """Reads results.csv back, with numbers as floats."""
+    with Path(path).open() as f:
+        rows = list(csv.DictReader(f))
+    for row in rows:
+        for key, value in row.items():
+            try:
+                row[key] = float(value) if value != "" else ""
+            except ValueError:
+                pass
+    return rows
+
+
+def reproduce(
+    figures: Sequence[str],
+    seeds: Sequence[int],
+    out: str | Path,
+    quick: bool = False,
+    workers: int = 1,
+    scheduler: str | None = None,
+    overrides: Sequence[str] = (),
+    progress: bool = True,
+    plot: bool = True,
+    executor: concurrent.futures.Executor | None = None,
+) -> Path:
+    """Runs the named figures' presets; writes DIR/results.csv and the figures; returns the table."""
+    out = Path(out)
+    names = list(FIGURES) if list(figures) == ["all"] else list(figures)
+    presets = [apply_overrides(load_preset(name), overrides) for name in names]
+    entries = [e for preset in presets for e in resolve(preset, list(seeds), quick)]
+    tic = time.perf_counter()
+    results = execute(entries, out, workers, scheduler, executor=executor, progress=progress)
+    rows = result_rows(entries, results)
+    table = write_table(rows, out)
+    (out / "reproduce.json").write_text(json.dumps({
+        "figures": names, "seeds": list(seeds), "quick": quick, "overrides": list(overrides),
+        "workers": workers, "wall_seconds": round(time.perf_counter() - tic, 1),
+    }, indent=2) + "\n")
+    if plot:
+        from dropdagger.plotting import plot_results
+
+        plot_results(table, out / "figures", presets={p.get("figure", "custom"): p for p in presets})
+    return table

@@ -1,0 +1,27 @@
+"""Experts by domain: `load("dubins_room")`, `load("half_cheetah")`.
+
+An expert is a deterministic callable on a task's observation dict that reads only the
+expert's view; `expert.batch(observations)` labels a stack of observations at once.
+"""
+
+from __future__ import annotations
+
+from dropdagger.experts.base import Expert
+
+DOMAINS = ("dubins_room", "half_cheetah")
+
+
+def load(domain_name: str, env: object | None = None) -> Expert:
+    """The expert for `domain_name`; pass `env` to match a task built with non-default parameters."""
+    if domain_name == "dubins_room":
+        from dropdagger.experts.dubins import DubinsExpert
+
+        return DubinsExpert.for_task(env) if env is not None else DubinsExpert()
+    if domain_name == "half_cheetah":
+        from dropdagger.experts.half_cheetah import HalfCheetahExpert
+
+        return HalfCheetahExpert.load()
+    raise ValueError(f"unknown domain {domain_name!r}; valid domains: {list(DOMAINS)}")
+
+
+__all__ = ["DOMAINS", "Expert", "load"]

@@ -1,0 +1,152 @@
+"""The DAgger loop: determinism, batching across runs, resume after a kill, bad input."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+import tasks
+from dropdagger import dagger, experts, rules
+from dropdagger.dagger import DaggerConfig, RunSpec
+from dropdagger.novice import NoviceConfig
+
+TINY = DaggerConfig(epochs=3, episodes=4, eval_episodes=3, novice=NoviceConfig(train_epochs=3))
+TASK = "dubins_room/exit"
+
+
+def _strip(records: list[dict]) -> list[dict]:
+    return [{k: v for k, v in r.items() if not k.startswith("time_")} for r in records]
+
+
+@pytest.fixture(scope="module")
+def expert():
+    return experts.load("dubins_room")
+
+
+def test_records_have_what_the_paper_plots(expert) -> None:
+    records = dagger.run(TASK, expert, rules.DropoutDAgger(), TINY, seed=0)
+    assert [r["epoch"] for r in records] == [0, 1, 2]
+    for key in ("safety_return", "learning_return", "safety_return_std", "learning_return_std", "novice_fraction",
+                "crashes", "dataset_size", "expert_queries", "time_rollout", "time_label", "time_train", "time_eval"):
+        assert key in records[0], key
+    sizes = [r["dataset_size"] for r in records]
+    assert sizes == sorted(sizes) and sizes[0] > 0
+    assert all(r["expert_queries"] == r["combined_steps"] for r in records)  # the expert labels every state
+
+
+def test_same_seed_same_results_and_seeds_differ(expert) -> None:
+    a = dagger.run(TASK, expert, rules.VanillaDAgger(), TINY, seed=1)
+    b = dagger.run(TASK, expert, rules.VanillaDAgger(), TINY, seed=1)
+    c = dagger.run(TASK, expert, rules.VanillaDAgger(), TINY, seed=2)
+    assert _strip(a) == _strip(b)
+    assert _strip(a) != _strip(c)
+
+
+def test_behavior_cloning_is_as_safe_as_the_expert(expert) -> None:
+    records = dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0)
+    assert all(r["novice_fraction"] == 0 and r["crashes"] == 0 and r["safety_return"] == 1.0 for r in records)
+    elo = dagger.run(TASK, expert, rules.ExpertLabelsOnly(), TINY, seed=0)
+    assert all(r["novice_fraction"] == 1 for r in elo)
+
+
+def test_batched_group_equals_separate_runs(expert) -> None:
+    specs = [RunSpec(TASK, expert, rules.DropoutDAgger(tau=0.5), TINY, seed=0),
+             RunSpec(TASK, expert, rules.SafeDAggerStar(), TINY, seed=3)]
+    together = dagger.run_group(specs)
+    alone = [dagger.run(s.task, expert, type(s.rule)(**s.rule.params()), TINY, s.seed) for s in specs]
+    assert [_strip(r) for r in together] == [_strip(r) for r in alone]
+
+
+def test_safe_dagger_labels_only_where_it_queries(expert) -> None:
+    config = DaggerConfig(epochs=3, episodes=6, eval_episodes=2, novice=NoviceConfig(train_epochs=5))
+    records = dagger.run(TASK, expert, rules.SafeDAgger(tau=0.3, epochs=5), config, seed=0)
+    first = records[0]
+    assert first["expert_queries"] == first["combined_steps"] and first["novice_fraction"] == 0
+    for r in records:
+        assert r["expert_queries"] == round(r["combined_steps"] * (1 - r["novice_fraction"]))
+
+
+def test_user_factory_task(expert) -> None:
+    def make(seed: int):
+        return tasks.load("dubins_room", "exit", task_kwargs={"random": seed, "sigma_1": 0.0, "sigma_2": 0.0})
+
+    records = dagger.run(make, expert, rules.BehaviorCloning(), DaggerConfig(epochs=1, episodes=2, eval_episodes=2,
+                                                                              novice=NoviceConfig(train_epochs=1)))
+    assert len(records) == 1
+
+
+def test_resume_after_kill_gives_the_same_results(tmp_path: Path, expert) -> None:
+    config = DaggerConfig(epochs=5, episodes=4, eval_episodes=2, novice=NoviceConfig(train_epochs=30))
+    reference = dagger.run(TASK, expert, rules.DropoutDAgger(), config, seed=5, out=tmp_path / "reference")
+    out = tmp_path / "killed"
+    script = textwrap.dedent(f"""
+        from dropdagger import dagger, experts, rules
+        from dropdagger.dagger import DaggerConfig
+        from dropdagger.novice import NoviceConfig
+        config = DaggerConfig(epochs=5, episodes=4, eval_episodes=2, novice=NoviceConfig(train_epochs=30))
+        dagger.run({TASK!r}, experts.load("dubins_room"), rules.DropoutDAgger(), config, seed=5, out={str(out)!r})
+    """)
+    process = subprocess.Popen([sys.executable, "-c", script], env={**os.environ, "OMP_NUM_THREADS": "1"})
+    checkpoint = out / "checkpoint.pt"
+    killed_at = None
+    deadline = time.time() + 120
+    while time.time() < deadline and process.poll() is None:
+        if checkpoint.exists():
+            epoch = torch.load(checkpoint, weights_only=True)["epoch"]
+            if epoch >= 2:
+                process.send_signal(signal.SIGKILL)
+                killed_at = epoch
+                break
+        time.sleep(0.02)
+    process.wait()
+    assert killed_at is not None and killed_at < 5, "the run was not killed between epochs"
+    resumed = dagger.run(TASK, expert, rules.DropoutDAgger(), config, seed=5, out=out)
+    assert _strip(resumed) == _strip(reference)
+    assert (out / "results.csv").read_text().count("\n") == 6
+
+
+def test_output_directory_of_another_configuration_is_refused(tmp_path: Path, expert) -> None:
+    dagger.run(TASK, expert, rules.BehaviorCloning(), DaggerConfig(epochs=1, episodes=1, eval_episodes=1,
+               novice=NoviceConfig(train_epochs=1)), seed=0, out=tmp_path)
+    with pytest.raises(ValueError, match="another configuration"):
+        dagger.run(TASK, expert, rules.VanillaDAgger(), TINY, seed=0, out=tmp_path)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"epochs": 0}, "epochs"), ({"episodes": -1}, "episodes"), ({"eval_episodes": 1.5}, "eval_episodes"),
+])
+def test_bad_config(kwargs: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        DaggerConfig(**kwargs)
+
+
+def test_unknown_task_is_refused(expert) -> None:
+    with pytest.raises(ValueError, match="valid tasks"):
+        dagger.run("dubins/exit", expert, rules.BehaviorCloning(), TINY)
+    with pytest.raises(ValueError, match="sigma_1"):
+        dagger.run(TASK, expert, rules.BehaviorCloning(), DaggerConfig(task_kwargs={"sigma_1": -1.0}))
+
+
+def test_rollouts_are_lockstep_batches(expert) -> None:
+    calls = []
+    batch = dagger.EnvBatch(dagger.env_factory(TASK), 3)
+
+    def controller(novice_obs, expert_obs):
+        calls.append(len(novice_obs))
+        actions = expert.batch(expert_obs)
+        n = len(actions)
+        return actions, np.zeros(n, bool), np.ones(n, bool), actions
+
+    rollouts = dagger.run_episodes(batch, [1, 2, 3, 4, 5], controller)
+    assert max(calls) == 3 and sum(calls) == rollouts.steps
+    assert (rollouts.returns == 1.0).all()
+    assert len(rollouts.observations) == rollouts.steps
