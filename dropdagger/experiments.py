@@ -21,7 +21,7 @@ import hashlib
 import json
 import sys
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 
 if sys.version_info >= (3, 11):
@@ -173,19 +173,22 @@ def plan_units(entries: Sequence[RunEntry], workers: int) -> list[list[RunEntry]
     return units
 
 
-def executor_for(workers: int, scheduler: str | None) -> concurrent.futures.Executor | None:
-    """Local processes (`workers` > 1), a Dask cluster (`scheduler` address), or None (serial)."""
+def executor_for(workers: int, scheduler: str | None) -> tuple[concurrent.futures.Executor | None, Callable[[], None]]:
+    """Local processes (`workers` > 1), a Dask cluster (`scheduler` address), or None (serial),
+    with the function that releases it."""
     if scheduler:
         try:
             from distributed import Client
         except ImportError as err:  # pragma: no cover
             raise ValueError("--scheduler needs dask.distributed: pip install 'dropdagger[sweep]'") from err
-        return Client(scheduler).get_executor()
+        client = Client(scheduler)
+        return client.get_executor(), client.close
     if workers > 1:
         import multiprocessing
 
-        return concurrent.futures.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
-    return None
+        pool = concurrent.futures.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+        return pool, pool.shutdown
+    return None, lambda: None
 
 
 def execute(
@@ -200,8 +203,9 @@ def execute(
     if not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
     units = plan_units(entries, workers if executor is None else max(workers, 2))
-    own = executor is None
-    executor = executor or executor_for(workers, scheduler)
+    release: Callable[[], None] = lambda: None  # noqa: E731
+    if executor is None:
+        executor, release = executor_for(workers, scheduler)
     results: dict[Path, list[dict]] = {}
     from tqdm.auto import tqdm
 
@@ -220,8 +224,7 @@ def execute(
                 bar.update(1)
     finally:
         bar.close()
-        if own and executor is not None:
-            executor.shutdown()
+        release()
     for output in outputs:
         for entry, records in output:
             results[entry.directory(Path("."))] = records

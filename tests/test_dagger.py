@@ -24,7 +24,7 @@ TASK = "dubins_room/exit"
 
 
 def _strip(records: list[dict]) -> list[dict]:
-    return [{k: v for k, v in r.items() if not k.startswith("time_")} for r in records]
+    return [{k: v for k, v in r.items() if not k.startswith("time_") and k != "train_group_size"} for r in records]
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,310 @@
+"""The Dubins room expert: re-plan a Dubins path out of the exit at every step, follow it.
+
+From the exact pose it plans the six Dubins words to each of a few goal poses beyond the exit
+line, spread across the gap, pointing out of the room (heading +pi/2), and keeps the best
+candidate whose samples keep the car's disc `clearance` metres clear of every wall until one
+step after its centre crosses the exit line (where none does, the best candidate). A
+candidate's score is its length up to the exit line, where the episode ends, plus a small
+`post_exit_weight` times its length beyond.
+
+Where no path to the exit is clear (near a wall, where a novice leads), it detours: whole
+Dubins paths to waypoints in the room's middle, scored by their length plus the waypoint's
+own score. Where nothing keeps the margin, a path that keeps 1 cm counts as clear; where
+nothing does (the car must crash whatever it does), it takes the best-scored path anyway.
+
+Its action is the chosen path's mean turn rate over the next control step: +max for an L
+segment, 0 for S, -max for R (the paper's finite-state controller), and the blend that ends
+the step on the next segment's heading where a segment ends inside the step, so the car
+does not overshoot a turn.
+
+Why this scoring, and goals two turning radii beyond the line: at a straight-to-turn switch
+the one-step blend leaves the car a centimetre inside the coming arc, and if that arc ends on
+the goal, the goal is then only reachable by an extra loop (~60 m): scored by total length to
+one goal on the exit line, the expert circled from about 1 start in 100, and its labels
+chattered left-right near the exit. With the goals far out, the last turn onto the goal
+heading happens after the car has left; counting the part beyond the line at a tenth of its
+length breaks the near-ties between paths that all leave within a step of each other. Over
+300 starts this removed every loop and every extra left-right switch; over 10 000 starts
+every episode is as long as its first plan, within a step (`tests/test_dubins_expert.py`,
+`benchmarks/evaluate_dubins_expert.py`).
+Deterministic; labels a whole batch at once.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dropdagger import dubins_paths
+from dropdagger.experts.base import Expert
+from tasks.dubins_room import RoomConfig
+
+_SIGNS = np.stack([dubins_paths.word_signs(w) for w in dubins_paths.WORDS])  # (6, 3)
+_CHUNK = 256  # poses per block of path samples, to bound memory
+_TOUCH_MARGIN = 0.01  # metres: the last-resort margin, where no path keeps `clearance`
+
+
+class DubinsExpert(Expert):
+    """Dubins-path expert for ``dubins_room``; reads only ``pose``.
+
+    Args:
+      config: the task's room, car and control parameters (`for_task` reads them from an env).
+      clearance: metres the planned path keeps between the car's disc and the walls. Where the
+        car is already closer, paths that never get closer than it is now still count as clear;
+        where no path keeps it, one that keeps 1 cm is taken.
+      sample_step: spacing in metres of the path samples checked against the walls.
+      goal_offset: how far beyond the exit line the goals lie (> 0; default two turning radii).
+      n_goals: number of goal poses, evenly spread over the middle 60% of the gap (1: centre).
+      post_exit_weight: weight of a path's length beyond the exit line in its score, against 1
+        for the length up to the line; small, so it only breaks near-ties (see the module).
+      waypoints: poses (K, 3) to detour through where no path to the exit is clear (default:
+        a 3 x 3 grid over the room's middle half, 8 headings each); an empty array disables
+        detours. Those without a clear way out themselves are dropped.
+    """
+
+    domain = "dubins_room"
+    action_shape = (1,)
+    observation_shapes = {"pose": (3,)}
+
+    def __init__(
+        self,
+        config: RoomConfig | None = None,
+        clearance: float = 0.25,
+        sample_step: float = 0.25,
+        goal_offset: float | None = None,
+        n_goals: int = 3,
+        post_exit_weight: float = 0.1,
+        waypoints: np.ndarray | None = None,
+    ) -> None:
+        self.config = cfg = config or RoomConfig()
+        self.radius = cfg.turning_radius
+        goal_offset = 2 * self.radius if goal_offset is None else goal_offset
+        for name, value, strict in (
+            ("clearance", clearance, False),
+            ("sample_step", sample_step, True),
+            ("goal_offset", goal_offset, True),
+            ("post_exit_weight", post_exit_weight, False),
+        ):
+            if not (np.isfinite(value) and (value > 0 if strict else value >= 0)):
+                bound = ">" if strict else ">="
+                raise ValueError(f"{name} must be a finite number {bound} 0, got {value!r}")
+        if isinstance(n_goals, bool) or not isinstance(n_goals, (int, np.integer)) or n_goals < 1:
+            raise ValueError(f"n_goals must be an integer >= 1, got {n_goals!r}")
+        self.clearance = float(clearance)
+        self.post_exit_weight = float(post_exit_weight)
+        self.sample_step = float(sample_step)
+        spread = 0.3 * cfg.exit_width if n_goals > 1 else 0.0
+        xs = cfg.room_size / 2 + np.linspace(-spread, spread, n_goals)
+        self.goals = np.stack(
+            [xs, np.full(n_goals, cfg.room_size + goal_offset), np.full(n_goals, np.pi / 2)],
+            axis=-1,
+        )
+        self.waypoints = np.zeros((0, 3))
+        if waypoints is None:
+            ticks = cfg.room_size * np.array([0.25, 0.5, 0.75])
+            headings = np.pi / 4 * np.arange(-4, 4)
+            waypoints = np.array([(x, y, h) for x in ticks for y in ticks for h in headings])
+        waypoints = np.asarray(waypoints, dtype=np.float64).reshape(-1, 3)
+        # Keep the waypoints that have a clear way out; their score is that way's score.
+        way_out = self.plan(waypoints)
+        self.waypoints = waypoints[way_out["clear"]]
+        self._waypoint_scores = way_out["score"][way_out["clear"]]
+
+    @classmethod
+    def for_task(cls, env: object, **kwargs: object) -> DubinsExpert:
+        """The expert for a ``dubins_room`` environment, with its parameters."""
+        config = getattr(getattr(env, "physics", None), "config", None)
+        if not isinstance(config, RoomConfig):
+            raise ValueError(
+                f"{cls.__name__}.for_task needs a dubins_room environment, got {env!r}"
+            )
+        return cls(config, **kwargs)
+
+    def plan(self, poses: np.ndarray) -> dict[str, np.ndarray]:
+        """The chosen path for each of poses (B, 3).
+
+        Returns arrays: ``word`` (B,) index into `dubins_paths.WORDS`, ``segments`` (B, 3)
+        normalised, ``exit_length`` (B,) metres to the exit line (inf for a detour), ``score``
+        (B,), ``detour`` (B,) whether it heads for a waypoint, ``clear`` (B,) whether it
+        keeps clear of the walls.
+        """
+        poses = np.asarray(poses, dtype=np.float64)
+        cfg = self.config
+        current = self._clearance_of(poses[:, :2])
+        out = None
+        # Keep the margin if any path allows it, else only avoid touching (last: the best).
+        for margin in sorted({self.clearance, min(self.clearance, _TOUCH_MARGIN)}, reverse=True):
+            required = np.clip(current, cfg.car_radius, cfg.car_radius + margin)
+            stuck = np.arange(len(poses)) if out is None else np.flatnonzero(~out["clear"])
+            for detour, candidates in ((False, self._to_exit), (True, self._via_waypoints)):
+                if not len(stuck) or (detour and not len(self.waypoints)):
+                    continue
+                found = self._choose(poses[stuck], required[stuck], *candidates(poses[stuck]))
+                found["detour"] = np.full(len(stuck), detour)
+                if out is None:
+                    out = found
+                else:
+                    better = found["clear"]
+                    for key, value in found.items():
+                        out[key][stuck[better]] = value[better]
+                stuck = stuck[~found["clear"]]
+        return out
+
+    def _paths_to(self, poses: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Every word to every target: segments (B, C, 3), words (C,), lengths (B, C) (inf
+        where the word does not exist), for C = targets * words, target-major."""
+        n_words = len(dubins_paths.WORDS)
+        segments = np.zeros((len(poses), len(targets), n_words, 3))
+        exists = np.zeros((len(poses), len(targets), n_words), dtype=bool)
+        for w, word in enumerate(dubins_paths.WORDS):
+            segments[:, :, w], exists[:, :, w] = dubins_paths.word_segments(
+                word, poses[:, None, :], targets[None], self.radius
+            )
+        segments = segments.reshape(len(poses), -1, 3)
+        lengths = segments.sum(axis=-1) * self.radius
+        lengths = np.where(exists.reshape(len(poses), -1), lengths, np.inf)
+        return segments, np.arange(segments.shape[1]) % n_words, lengths
+
+    def _to_exit(self, poses: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Direct candidates: segments, words, score, length to check, length to the exit."""
+        segments, words, total = self._paths_to(poses, self.goals)
+        to_exit = dubins_paths.length_to_level(
+            _SIGNS[words], segments, poses[:, None, :], self.radius, self.config.room_size
+        )
+        to_exit = np.where(np.isfinite(total), to_exit, np.inf)
+        with np.errstate(invalid="ignore"):  # inf - inf where a path never reaches the line
+            score = np.where(
+                np.isfinite(to_exit), to_exit + self.post_exit_weight * (total - to_exit), np.inf
+            )
+        # The episode ends at the first step that ends beyond the line: check that step too.
+        step_length = self.config.speed * self.config.control_timestep
+        return segments, words, score, np.minimum(to_exit + step_length, total), to_exit
+
+    def _via_waypoints(self, poses: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Detour candidates: whole paths to a waypoint, scored with its own score."""
+        segments, words, total = self._paths_to(poses, self.waypoints)
+        score = total + np.repeat(self._waypoint_scores, len(dubins_paths.WORDS))
+        return segments, words, score, total, np.full(total.shape, np.inf)
+
+    def _choose(
+        self,
+        poses: np.ndarray,
+        required: np.ndarray,
+        segments: np.ndarray,
+        words: np.ndarray,
+        score: np.ndarray,
+        checked: np.ndarray,
+        to_exit: np.ndarray,
+    ) -> dict[str, np.ndarray]:
+        """The best-scored candidate whose first `checked` metres are clear (else the best).
+
+        Candidates are checked in rounds of growing size (1, 4, 16, ...), best first, so the
+        usual case checks one path and a hard one does not take a round per candidate.
+        """
+        batch, n_candidates = score.shape
+        order = np.argsort(score, axis=1, kind="stable")
+        chosen, clear = order[:, 0].copy(), np.zeros(batch, dtype=bool)
+        pending, lo, size = np.arange(batch), 0, 1
+        while len(pending) and lo < n_candidates:
+            cand = order[pending, lo : lo + size]  # (P, k)
+            rows = np.repeat(pending, cand.shape[1])
+            flat = cand.reshape(-1)
+            finite = np.isfinite(score[rows, flat])
+            ok = finite.copy()
+            ok[finite] = self._path_clear(
+                poses[rows[finite]], segments[rows[finite], flat[finite]],
+                _SIGNS[words[flat[finite]]], checked[rows[finite], flat[finite]],
+                required[rows[finite]],
+            )
+            ok = ok.reshape(cand.shape)
+            found = ok.any(axis=1)
+            chosen[pending[found]] = cand[found, np.argmax(ok[found], axis=1)]
+            clear[pending[found]] = True
+            # Sorted scores: a row whose last candidate here is inf has nothing left to try.
+            pending = pending[~found & finite.reshape(cand.shape)[:, -1]]
+            lo, size = lo + size, size * 4
+        rows = np.arange(batch)
+        return {
+            "word": words[chosen],
+            "segments": segments[rows, chosen],
+            "exit_length": to_exit[rows, chosen],
+            "score": score[rows, chosen],
+            "clear": clear,
+        }
+
+    def _act(self, observations: dict[str, np.ndarray]) -> np.ndarray:
+        cfg = self.config
+        chosen = self.plan(observations["pose"])
+        turn = dubins_paths.turn_over(
+            _SIGNS[chosen["word"]], chosen["segments"], self.radius,
+            cfg.speed * cfg.control_timestep,
+        )
+        limit = cfg.max_angular_velocity
+        return np.clip(turn / cfg.control_timestep, -limit, limit)[:, None]
+
+    def _clearance_of(self, points: np.ndarray) -> np.ndarray:
+        """Distance (...,) from points (..., 2) to the nearest wall (all axis-aligned)."""
+        x, y = points[..., 0], points[..., 1]
+        nearest = np.full(x.shape, np.inf)
+        for (x0, y0), (x1, y1) in self.config.walls:
+            # Distance to an axis-aligned segment: the overshoot past its span, and the offset.
+            dx = np.maximum(np.maximum(min(x0, x1) - x, x - max(x0, x1)), 0.0)
+            dy = np.maximum(np.maximum(min(y0, y1) - y, y - max(y0, y1)), 0.0)
+            nearest = np.minimum(nearest, dx * dx + dy * dy)
+        return np.sqrt(nearest)
+
+    def _path_clear(
+        self,
+        starts: np.ndarray,
+        segments: np.ndarray,
+        signs: np.ndarray,
+        lengths: np.ndarray,
+        required: np.ndarray,
+    ) -> np.ndarray:
+        """Whether each path keeps `required` metres from the walls over its first `lengths`.
+
+        Paths are sampled in windows of growing length and dropped at their first failing
+        window, since a path into a wall usually fails within metres.
+        """
+        ok = np.ones(len(starts), dtype=bool)
+        lo, width = 0.0, 16 * self.sample_step
+        live = np.flatnonzero(lengths >= lo)
+        while len(live):
+            for first in range(0, len(live), _CHUNK):
+                rows = live[first : first + _CHUNK]
+                grid = np.arange(lo, lo + width, self.sample_step)
+                s = np.minimum(grid[None, :], lengths[rows, None])
+                poses = dubins_paths.poses_along(
+                    signs[rows], segments[rows], starts[rows], self.radius, s
+                )
+                clearance = self._clearance_of(poses[..., :2])
+                ok[rows] = np.all(clearance >= required[rows, None], axis=1)
+            lo, width = lo + width, width * 4
+            live = live[ok[live] & (lengths[live] >= lo)]
+        return ok
+
+
+def drive(
+    expert: Expert, envs: list, start_poses: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Runs one episode per env with `expert` driving, all in lockstep (one batch per step).
+
+    Each env is reset (its own seed picks the start); `start_poses` (N, 3), if given, then
+    places the cars. Returns each episode's total reward (N,) and number of steps (N,).
+    """
+    first = [env.reset() for env in envs]
+    if start_poses is not None:
+        for env, pose in zip(envs, np.asarray(start_poses, dtype=np.float64)):
+            env.physics.set_pose(*pose)
+    poses = np.stack([env.physics.pose() for env in envs])
+    returns, steps = np.zeros(len(envs)), np.zeros(len(envs), dtype=int)
+    running = np.array([not ts.last() for ts in first])
+    while running.any():
+        live = np.flatnonzero(running)
+        actions = expert.batch({"pose": poses[live]})
+        for i, action in zip(live, actions):
+            ts = envs[i].step(action)
+            returns[i] += ts.reward
+            steps[i] += 1
+            poses[i] = ts.observation["pose"]
+            running[i] = not ts.last()
+    return returns, steps

@@ -1,0 +1,56 @@
+site_name: dropdagger
+site_description: Safe interactive imitation learning - DropoutDAgger and its baselines on dm_control tasks
+repo_url: https://github.com/dropdagger/dropdagger
+docs_dir: docs
+strict: true
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - content.code.copy
+nav:
+  - Home: index.md
+  - Installation: installation.md
+  - Concepts: concepts.md
+  - Tasks: tasks.md
+  - Experts: experts.md
+  - Reproduction: reproduction.md
+  - Benchmarks: benchmarks.md
+  - Tutorials:
+      - The tasks: notebooks/01_tasks.ipynb
+      - Uncertainty from dropout: notebooks/02_dropout_uncertainty.ipynb
+      - DAgger on the Dubins room: notebooks/03_dubins_dagger.ipynb
+      - HalfCheetah: notebooks/04_half_cheetah.ipynb
+      - Sensitivity to tau, p and d: notebooks/05_sensitivity.ipynb
+      - "For a course: your own rule and task": notebooks/06_course_exercises.ipynb
+  - API reference:
+      - tasks: api/tasks.md
+      - dropdagger.rules: api/rules.md
+      - dropdagger.novice: api/novice.md
+      - dropdagger.dagger: api/dagger.md
+      - dropdagger.experts: api/experts.md
+      - dropdagger.experiments: api/experiments.md
+plugins:
+  - search
+  - mkdocs-jupyter:
+      execute: false
+      include_source: true
+  - mkdocstrings:
+      handlers:
+        python:
+          paths: [.]
+          options:
+            show_source: false
+            docstring_style: google
+            merge_init_into_class: true
+            show_root_heading: true
+markdown_extensions:
+  - admonition
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.arithmatex:
+      generic: true
+  - pymdownx.superfences
+extra_javascript:
+  - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js

@@ -1,0 +1,53 @@
+"""The command line: a quick run, and bad input refused with a non-zero exit before any work."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+
+def _cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "dropdagger.cli", *args], capture_output=True, text=True, cwd=cwd,
+                          timeout=300)
+
+
+def test_run_quick_writes_results(tmp_path: Path) -> None:
+    result = _cli("run", "--task", "dubins_room/exit", "--rule", "dropout_dagger", "--tau", "0.3", "--p", "0.6",
+                  "--epochs", "2", "--episodes", "2", "--train-epochs", "2", "--out", str(tmp_path), "--quiet")
+    assert result.returncode == 0, result.stderr
+    tables = list(tmp_path.rglob("results.csv"))
+    assert tables
+    header = tables[0].read_text().splitlines()[0].split(",")
+    for column in ("rule", "tau", "p", "dropout", "seed", "epoch", "safety_return", "learning_return",
+                   "novice_fraction", "crashes", "dataset_size", "safety_return_std", "learning_return_std"):
+        assert column in header
+
+
+@pytest.mark.parametrize("args, message", [
+    (["run", "--task", "dubins/exit", "--rule", "dropout_dagger"], "valid tasks"),
+    (["run", "--task", "dubins_room/exit", "--rule", "dropout"], "valid rules"),
+    (["run", "--task", "dubins_room/exit", "--rule", "dropout_dagger", "--tau", "-1"], "tau"),
+    (["run", "--task", "dubins_room/exit", "--rule", "dropout_dagger", "--p", "2"], "p must"),
+    (["run", "--task", "dubins_room/exit", "--rule", "dropout_dagger", "--dropout", "1"], "dropout"),
+    (["run", "--task", "dubins_room/exit", "--rule", "dropout_dagger", "--n-samples", "0"], "n"),
+    (["run", "--task", "dubins_room/exit", "--rule", "vanilla_dagger", "--decay", "0"], "lambda"),
+    (["run", "--task", "dubins_room/exit", "--rule", "behavior_cloning", "--tau", "0.3"], "does not apply"),
+    (["run", "--task", "dubins_room/exit", "--rule", "behavior_cloning", "--task-kwarg", "sigma_2=-1"], "sigma_2"),
+    (["reproduce", "fig7"], "valid"),
+    (["reproduce", "fig5", "--workers", "0"], "workers"),
+    (["reproduce", "fig5", "--set", "dagger.epochs=-3"], "epochs"),
+    (["train-expert", "dubins_room"], "valid"),
+])
+def test_bad_input_is_refused(tmp_path: Path, args: list[str], message: str) -> None:
+    result = _cli(*args, "--out", str(tmp_path / "out")) if args[0] != "train-expert" else _cli(*args, "--no-export")
+    assert result.returncode != 0
+    assert message in result.stderr
+    assert not (tmp_path / "out" / "runs").exists()
+
+
+def test_plot_without_results_is_refused(tmp_path: Path) -> None:
+    result = _cli("plot", str(tmp_path))
+    assert result.returncode != 0 and "does not exist" in result.stderr

@@ -1,0 +1,302 @@
+"""The Dubins room: exact lidar geometry, the noise model, kinematics, crash and exit."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import tasks
+from tasks import dubins_room
+
+
+def _env(**kwargs):
+    kwargs.setdefault("random", 0)
+    return tasks.load("dubins_room", "exit", task_kwargs=kwargs)
+
+
+def _clean_env(**kwargs):
+    return _env(sigma_1=0.0, sigma_2=0.0, **kwargs)
+
+
+def _placed(pose, **kwargs):
+    env = _clean_env(**kwargs)
+    env.reset()
+    env.physics.set_pose(*pose)
+    return env
+
+
+def _drive(env, omega: float = 0.0, limit: int = 1000):
+    """Steps with a constant action until the episode ends; returns the steps taken."""
+    steps = []
+    for _ in range(limit):
+        steps.append(env.step(np.array([omega])))
+        if steps[-1].last():
+            return steps
+    raise AssertionError("episode did not end")
+
+
+# --- lidar ---------------------------------------------------------------------------------
+def test_rays_perpendicular_to_walls_give_exact_distances() -> None:
+    env = _placed((30.0, 20.0, 0.0))  # 100 rays: ray 25 points up, 50 back, 75 down
+    lidar = env.physics.lidar()
+    np.testing.assert_allclose(lidar[[0, 25, 50, 75]], [70.0, 80.0, 30.0, 20.0], atol=1e-9)
+    # The clean scan is what the novice sees with the noise off.
+    observation = env.task.get_observation(env.physics)
+    np.testing.assert_array_equal(observation["lidar"], lidar)
+
+
+def test_rays_are_relative_to_the_heading_and_counter_clockwise() -> None:
+    lidar = _placed((30.0, 20.0, math.pi / 2)).physics.lidar()
+    np.testing.assert_allclose(lidar[[0, 25, 50, 75]], [80.0, 30.0, 20.0, 70.0], atol=1e-9)
+
+
+def test_oblique_ray_distance() -> None:
+    lidar = _placed((50.0, 20.0, 0.0), n_rays=8).physics.lidar()  # ray 7 at -45 degrees
+    assert lidar[7] == pytest.approx(20.0 * math.sqrt(2), abs=1e-9)
+
+
+def test_ray_through_the_exit_sees_nothing() -> None:
+    env = _placed((50.0, 50.0, math.pi / 2))
+    assert env.physics.lidar()[0] == 100.0
+    short = _placed((50.0, 50.0, 0.0), lidar_range=20.0).physics.lidar()
+    np.testing.assert_array_equal(short, np.full(100, 20.0))  # every wall out of range
+
+
+def test_the_car_does_not_see_itself() -> None:
+    lidar = _placed((50.0, 50.0, 0.3)).physics.lidar()
+    assert lidar.min() >= 50.0 - 1e-9
+
+
+def _normal_cdf(z: float) -> float:
+    return 0.5 * (1 + math.erf(z / math.sqrt(2)))
+
+
+def test_noise_moments_before_clipping() -> None:
+    random = np.random.RandomState(0)
+    clean = np.full(200_000, 50.0)
+    noisy = dubins_room.noisy_lidar(clean, 10.0, 0.1, np.inf, random)
+    assert noisy.mean() == pytest.approx(50.0, abs=0.1)
+    assert noisy.std() == pytest.approx(math.hypot(10.0, 0.1 * 50.0), rel=0.01)
+    only_scale = dubins_room.noisy_lidar(clean, 0.0, 0.1, np.inf, random)
+    assert only_scale.std() == pytest.approx(5.0, rel=0.01)
+    only_offset = dubins_room.noisy_lidar(clean, 10.0, 0.0, np.inf, random)
+    assert only_offset.std() == pytest.approx(10.0, rel=0.01)
+
+
+def test_noise_is_clipped_to_the_range() -> None:
+    random = np.random.RandomState(1)
+    clean = np.full(200_000, 50.0)
+    noisy = dubins_room.noisy_lidar(clean, 10.0, 10.0, 100.0, random)  # Table II's sigma_2
+    assert noisy.min() == 0.0 and noisy.max() == 100.0
+    std = math.hypot(10.0, 10.0 * 50.0)
+    assert np.mean(noisy == 0.0) == pytest.approx(_normal_cdf(-50.0 / std), abs=0.005)
+    assert np.mean(noisy == 100.0) == pytest.approx(_normal_cdf(-50.0 / std), abs=0.005)
+
+
+def test_noise_is_fresh_per_ray_and_step_and_in_spec() -> None:
+    env = _env(random=3)
+    spec = env.observation_spec()["lidar"]
+    first = env.reset().observation["lidar"]
+    second = env.step(np.zeros(1)).observation["lidar"]
+    for scan in (first, second):
+        spec.validate(scan)
+        assert len(np.unique(scan)) > 90
+    assert not np.allclose(first, second, atol=1.0)
+
+
+# --- kinematics and time -------------------------------------------------------------------
+@pytest.mark.parametrize("omega", [0.7, -1.0, 1e-9, 0.0])
+def test_a_step_ends_on_the_exact_arc(omega: float) -> None:
+    x, y, heading = 40.0, 30.0, 0.4
+    physics = _placed((x, y, heading)).physics
+    physics.set_control(np.array([omega]))
+    for k in range(1, 6):
+        physics.step()
+        turn = omega * 0.1 * k
+        if omega == 0.0:
+            expected = (x + k * math.cos(heading), y + k * math.sin(heading))
+        else:
+            r = 10.0 / omega
+            expected = (
+                x + r * (math.sin(heading + turn) - math.sin(heading)),
+                y - r * (math.cos(heading + turn) - math.cos(heading)),
+            )
+        np.testing.assert_allclose(physics.pose()[:2], expected, atol=1e-9)
+        assert physics.pose()[2] == pytest.approx(dubins_room._wrap(heading + turn), abs=1e-12)
+        body = physics._body
+        np.testing.assert_allclose([*body.position, body.angle], physics.pose(), atol=1e-12)
+
+
+def test_time_is_a_step_count_and_the_limit_exact() -> None:
+    # 1.1 / 0.1 = 11.000000000000002: dm_control's own test would run a 12th step.
+    env = _placed((50.0, 50.0, 0.0), time_limit=1.1)
+    steps = _drive(env, omega=1.0)  # circling in the middle: neither crash nor exit
+    assert len(steps) == 11 and steps[-1].discount == 1.0 and steps[-1].reward == 0.0
+    assert env.physics.time() == 11 * 0.1
+
+
+def test_time_limit_must_be_whole_steps() -> None:
+    with pytest.raises(ValueError, match="time_limit.*1.05"):
+        _env(time_limit=1.05)
+
+
+def test_state_round_trip() -> None:
+    env = _env(random=2)
+    env.reset()
+    env.step(np.array([0.3]))
+    state = env.physics.get_state()
+    after = [env.step(np.array([0.5])).observation["pose"] for _ in range(3)]
+    env.physics.set_state(state)
+    again = [env.step(np.array([0.5])).observation["pose"] for _ in range(3)]
+    np.testing.assert_array_equal(after, again)
+
+
+# --- crash and exit ------------------------------------------------------------------------
+def test_driving_into_a_wall_crashes() -> None:
+    env = _placed((50.5, 50.0, 0.0))
+    steps = _drive(env)
+    assert len(steps) == 49  # centre at 99.5: the disc overlaps the wall at x = 100
+    assert steps[-1].reward == -1.0 and steps[-1].discount == 0.0
+    assert all(s.reward == 0.0 for s in steps[:-1])
+    assert env.physics.crashed() and not env.physics.exited()
+
+
+def test_touching_is_not_overlapping() -> None:
+    env = _placed((50.0, 50.0, 0.0))  # centre ends exactly 1 m (one radius) from the wall
+    assert len(_drive(env)) == 50
+
+
+def test_driving_out_of_the_exit_wins() -> None:
+    env = _placed((50.0, 99.5, math.pi / 2))
+    step = env.step(np.zeros(1))
+    assert step.last() and step.reward == 1.0 and step.discount == 0.0
+    assert env.physics.exited() and not env.physics.crashed()
+    assert step.observation["pose"][1] == pytest.approx(100.5)
+
+
+def test_grazing_the_gap_edge_is_a_crash() -> None:
+    env = _placed((40.5, 99.5, math.pi / 2))  # through the gap, but 0.5 m from its edge
+    step = env.step(np.zeros(1))
+    assert step.reward == -1.0 and step.discount == 0.0 and not env.physics.exited()
+
+
+def test_a_touch_in_mid_step_counts() -> None:
+    # A straight step passing the gap's corner (40, 100) at 0.95 m, both ends 1.07 m away:
+    # only the swept test sees it, an overlap test of the end pose does not.
+    direction = np.array([-1.0, 1.0]) / math.sqrt(2)
+    middle = np.array([40.0, 100.0]) + 0.95 * np.array([1.0, 1.0]) / math.sqrt(2)
+    start = middle - 0.5 * direction
+    env = _placed((*start, 3 * math.pi / 4))
+    env.step(np.zeros(1))
+    assert env.physics.crashed()
+    assert env.physics._space.shape_query(env.physics._car) == []
+
+
+def test_a_touch_in_mid_arc_counts() -> None:
+    # Turning right from heading just left of north, 1.01 m from the left wall: both ends of
+    # the step are 1.01 m away, the middle of the arc 10 (1 - cos 0.05) = 1.25 cm closer.
+    env = _placed((1.01, 50.0, math.pi / 2 + 0.05))
+    step = env.step(np.array([-1.0]))
+    assert step.observation["pose"][0] == pytest.approx(1.01, abs=1e-9)
+    assert step.reward == -1.0 and step.last()
+    assert env.physics._space.shape_query(env.physics._car) == []
+
+
+# --- episodes, seeding, validation ----------------------------------------------------------
+def test_start_poses_fill_the_inner_square() -> None:
+    env = _env(random=0)
+    poses = np.array([env.reset().observation["pose"] for _ in range(300)])
+    assert poses[:, :2].min() >= 20.0 and poses[:, :2].max() <= 80.0
+    assert poses[:, :2].min() < 22.0 and poses[:, :2].max() > 78.0
+    assert poses[:, 2].min() >= -math.pi and poses[:, 2].max() < math.pi
+    assert poses[:, 2].min() < -3.0 and poses[:, 2].max() > 3.0
+
+
+def test_same_seed_same_episode_bit_for_bit() -> None:
+    def run(seed: int) -> list:
+        env = _env(random=seed)
+        out = [env.reset().observation]
+        rng = np.random.default_rng(0)
+        for _ in range(30):
+            out.append(env.step(rng.uniform(-1, 1, 1)).observation)
+        return out
+
+    a, b, c = run(7), run(7), run(8)
+    for x, y in zip(a, b):
+        for key in x:
+            np.testing.assert_array_equal(x[key], y[key])
+    assert not np.array_equal(a[0]["pose"], c[0]["pose"])
+
+
+def test_specs_and_views() -> None:
+    env = _env()
+    observation_spec, action_spec = env.observation_spec(), env.action_spec()
+    assert list(observation_spec) == ["lidar", "pose"]
+    lidar_spec = observation_spec["lidar"]
+    assert lidar_spec.shape == (100,) and lidar_spec.dtype == np.float64
+    np.testing.assert_array_equal(lidar_spec.minimum, np.zeros(100))
+    np.testing.assert_array_equal(lidar_spec.maximum, np.full(100, 100.0))
+    assert action_spec.shape == (1,) and action_spec.dtype == np.float64
+    np.testing.assert_array_equal([action_spec.minimum, action_spec.maximum], [[-1.0], [1.0]])
+    assert env.task.expert_keys == ("pose",) and env.task.novice_keys == ("lidar",)
+    observation = env.reset().observation
+    for key, spec in observation_spec.items():
+        spec.validate(observation[key])
+
+
+@pytest.mark.parametrize(
+    "action, match",
+    [
+        (np.zeros(2), "shape"),
+        (np.array(1.0), "shape"),
+        (np.array([np.nan]), "finite"),
+        (np.array(["left"]), "dtype"),
+    ],
+)
+def test_malformed_actions_raise(action, match: str) -> None:
+    env = _env()
+    env.reset()
+    with pytest.raises(ValueError, match=match):
+        env.step(action)
+
+
+def test_out_of_range_actions_are_clipped() -> None:
+    a, b = _placed((50.0, 50.0, 0.0)), _placed((50.0, 50.0, 0.0))
+    np.testing.assert_array_equal(
+        a.step(np.array([5.0])).observation["pose"], b.step(np.array([1.0])).observation["pose"]
+    )
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"sigma_1": -1.0}, "sigma_1.*-1.0"),
+        ({"sigma_2": float("nan")}, "sigma_2"),
+        ({"exit_width": 150.0}, "exit_width.*150.0"),
+        ({"exit_width": 1.5}, "exit_width.*1.5"),
+        ({"exit_width": 0.0}, "exit_width"),
+        ({"n_rays": 0}, "n_rays.*0"),
+        ({"n_rays": 2.5}, "n_rays.*2.5"),
+        ({"lidar_range": 0.0}, "lidar_range"),
+        ({"speed": -10.0}, "speed.*-10.0"),
+        ({"car_radius": 25.0}, "car_radius.*25.0"),
+        ({"time_limit": 0.0}, "time_limit"),
+    ],
+)
+def test_invalid_parameters_name_the_value(kwargs: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        _env(**kwargs)
+
+
+# --- rendering -------------------------------------------------------------------------------
+def test_render_draws_the_room() -> None:
+    env = _env()
+    env.reset()
+    frame = env.physics.render()
+    assert frame.shape == (240, 320, 3) and frame.dtype == np.uint8
+    assert len(np.unique(frame.reshape(-1, 3), axis=0)) >= 4  # background, walls, rays, car
+    assert env.physics.render(height=100, width=100, camera_id=0).shape == (100, 100, 3)
+    with pytest.raises(ValueError, match="camera_id"):
+        env.physics.render(camera_id=1)

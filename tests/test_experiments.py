@@ -1,0 +1,118 @@
+"""Presets, sweeps (serial, processes, Dask), the results table and the figures."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import pytest
+
+from dropdagger import experiments
+from dropdagger.experiments import apply_overrides, load_preset, plan_units, reproduce, resolve
+
+SMALL = ["dagger.epochs=2", "dagger.episodes=2", "dagger.eval_episodes=2", "novice.train_epochs=2"]
+
+
+def test_presets_resolve_to_the_papers_settings() -> None:
+    fig3 = resolve(load_preset("fig3"), [0, 1, 2])
+    assert len(fig3) == 15 and {e.rule for e in fig3} == {
+        "dropout_dagger", "vanilla_dagger", "safe_dagger_star", "behavior_cloning", "expert_labels_only"}
+    dropout = next(e for e in fig3 if e.rule == "dropout_dagger")
+    assert dropout.rule_params == {"tau": 0.3, "p": 0.6, "n": 50}
+    assert dropout.config["novice"]["dropout"] == 0.05 and dropout.config["novice"]["train_epochs"] == 100
+    assert dropout.config["epochs"] == 10 and dropout.config["episodes"] == 50
+    fig6 = resolve(load_preset("fig6"), [0])
+    settings = {(e.rule_params["tau"], e.rule_params["p"], e.config["novice"]["dropout"]) for e in fig6}
+    assert len(settings) == 10 and (0.6, 0.6, 0.1) in settings
+    assert load_preset("fig4")["task_kwargs"] == {"novice_noise": 0.1}
+
+
+def test_fig5_and_fig6_share_their_common_run() -> None:
+    entries = resolve(load_preset("fig5"), [0]) + resolve(load_preset("fig6"), [0])
+    units = plan_units(entries, workers=1)
+    assert sum(len(u) for u in units) == 14  # 5 + 10 settings, one in common
+
+
+def test_units_split_for_workers() -> None:
+    entries = resolve(load_preset("fig5"), [0])
+    units = plan_units(entries, workers=2)
+    assert len(units) == 2 and sorted(len(u) for u in units) == [2, 3]
+
+
+def test_quick_shrinks_and_overrides_apply() -> None:
+    quick = resolve(load_preset("fig5"), [0], quick=True)[0]
+    assert quick.config["epochs"] == 3 and quick.config["novice"]["train_epochs"] == 5
+    preset = apply_overrides(load_preset("fig5"), ["task_kwargs.sigma_2=10.0", "dagger.epochs=4"])
+    entry = resolve(preset, [0])[0]
+    assert entry.task_kwargs["sigma_2"] == 10.0 and entry.config["epochs"] == 4
+    assert entry.config_hash() != resolve(load_preset("fig5"), [0])[0].config_hash()
+
+
+@pytest.mark.parametrize("override, match", [
+    ("dagger.epochs=0", "epochs"),
+    ("task_kwargs.sigma_1=-1.0", "sigma_1"),
+    ("novice.dropout=1.2", "dropout"),
+    ("nosection.x=1", "no section"),
+    ("epochs", "key=value"),
+])
+def test_bad_settings_are_refused_before_any_work(override: str, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        resolve(apply_overrides(load_preset("fig5"), [override]), [0])
+
+
+def test_unknown_figure_lists_the_valid_ones() -> None:
+    with pytest.raises(ValueError, match="fig3"):
+        load_preset("fig7")
+
+
+def test_bad_rule_in_a_preset(tmp_path: Path) -> None:
+    preset = load_preset("fig5")
+    preset["runs"] = [{"rule": "dropout_dagger", "tau": -1.0}]
+    with pytest.raises(ValueError, match="tau"):
+        resolve(preset, [0])
+    preset["runs"] = [{"rule": "magic"}]
+    with pytest.raises(ValueError, match="valid rules"):
+        resolve(preset, [0])
+
+
+def _table(path: Path) -> list[dict]:
+    with path.open() as f:
+        return [{k: v for k, v in row.items() if not k.startswith("time_") and k not in ("unit_seconds", "train_group_size")}
+                for row in csv.DictReader(f)]
+
+
+def test_reproduce_writes_the_tidy_table_and_figures(tmp_path: Path) -> None:
+    table = reproduce(["fig5"], [0, 1], tmp_path, overrides=SMALL, progress=False)
+    rows = _table(table)
+    assert len(rows) == 5 * 2 * 2
+    assert set(experiments.COLUMNS) <= set(rows[0])
+    assert {r["figure"] for r in rows} == {"fig5"}
+    assert (tmp_path / "figures" / "fig5.png").stat().st_size > 10_000
+    assert (tmp_path / "figures" / "fig5.pdf").exists()
+    config = next((tmp_path / "runs").rglob("config.json")).read_text()
+    assert '"version"' in config and '"seed"' in config
+    # A finished run is not recomputed: the second call only reads checkpoints.
+    before = {p: p.stat().st_mtime_ns for p in (tmp_path / "runs").rglob("checkpoint.pt")}
+    reproduce(["fig5"], [0, 1], tmp_path, overrides=SMALL, progress=False)
+    assert before == {p: p.stat().st_mtime_ns for p in (tmp_path / "runs").rglob("checkpoint.pt")}
+
+
+def test_dask_cluster_gives_the_serial_results(tmp_path: Path) -> None:
+    distributed = pytest.importorskip("distributed")
+    serial = _table(reproduce(["fig5"], [0], tmp_path / "serial", overrides=SMALL, progress=False, plot=False))
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        with distributed.Client(cluster) as client:
+            dask = _table(reproduce(["fig5"], [0], tmp_path / "dask", overrides=SMALL, progress=False, plot=False,
+                                    scheduler=cluster.scheduler_address))
+            assert client.scheduler_info()["workers"]
+    key = lambda r: (r["setting"], r["seed"], r["epoch"])  # noqa: E731
+    assert sorted(serial, key=key) == sorted(dask, key=key)
+
+
+def test_local_processes_give_the_serial_results(tmp_path: Path) -> None:
+    overrides = SMALL + ["dagger.epochs=1"]
+    serial = _table(reproduce(["fig5"], [0], tmp_path / "serial", overrides=overrides, progress=False, plot=False))
+    parallel = _table(reproduce(["fig5"], [0], tmp_path / "procs", overrides=overrides, progress=False, plot=False,
+                                workers=2))
+    key = lambda r: (r["setting"], r["seed"], r["epoch"])  # noqa: E731
+    assert sorted(serial, key=key) == sorted(parallel, key=key)
