@@ -264,14 +264,14 @@ def fit_many(
     keep = torch.cat([torch.full((nov.members,), 1.0 - nov.config.dropout) for nov in novices])
     keep_b = keep.view(1, -1, 1, 1)
     use_dropout = bool((keep < 1).any())
-    width = sum(fan_in for fan_in, _ in first.sizes)
 
     params = torch.cat([nov.params for nov in novices])
     adam_m, adam_v = torch.zeros_like(params), torch.zeros_like(params)
     t = torch.zeros(m)
     (b1, b2), lr, wd, eps = cfg.betas, cfg.learning_rate, cfg.weight_decay, 1e-8
-    rows = run_of[:, None]
     positions = torch.arange(n_pad)
+    # One buffer per layer, so each layer's mask is contiguous.
+    noise_buffers = [torch.empty(min(chunk, steps), m, b, fan_in) for fan_in, _ in first.sizes] if use_dropout else []
     # Bias corrections by lookup (index 0 unused): exact, so a model's updates do not depend
     # on how many other models share the tensors.
     horizon = cfg.train_epochs * steps + 1
@@ -290,21 +290,22 @@ def fit_many(
         for chunk_start in range(0, steps, chunk):
             chunk_steps = min(chunk, steps - chunk_start)
             lo, hi = chunk_start * b, (chunk_start + chunk_steps) * b
-            idx = order[:, lo:hi]
-            xc = x_all[rows, idx].view(m, chunk_steps, b, -1).transpose(0, 1)
-            yc = y_all[rows, idx].view(m, chunk_steps, b, -1).transpose(0, 1)
+            idx = order[:, lo:hi].view(m, chunk_steps, b).transpose(0, 1)  # (chunk, M, b)
+            xc, yc = x_all[run_of[None, :, None], idx], y_all[run_of[None, :, None], idx]  # contiguous
             valid = (positions[lo:hi][None, :] < n_model[:, None]).view(m, chunk_steps, b).transpose(0, 1)
             scale = valid / (valid.sum(-1, keepdim=True).clamp(min=1) * first.act_size)
             masks = None
             if use_dropout:  # each novice's uniforms for the steps it takes in this chunk
-                noise = torch.zeros(chunk_steps, m, b, width)  # 0 < keep: kept
+                masks = [buf[:chunk_steps].zero_() for buf in noise_buffers]  # 0 < keep: kept
                 row = 0
                 for nov, n_steps, g in zip(novices, steps_of, gens):
                     take = min(chunk_steps, n_steps - chunk_start)
                     if take > 0 and nov.config.dropout > 0:
-                        noise[:take, row : row + nov.members] = torch.rand(take, nov.members, b, width, generator=g)
+                        for layer_mask in masks:
+                            layer_mask[:take, row : row + nov.members].uniform_(generator=g)
                     row += nov.members
-                masks = (noise < keep_b) / keep_b
+                for layer_mask in masks:  # in place: scaled inverted-dropout masks
+                    layer_mask.lt_(keep_b).mul_(1 / keep_b)
             # Adam's per-model step counts and bias corrections for the whole chunk at once.
             active = (torch.arange(chunk_start, chunk_start + chunk_steps)[:, None] < steps_model[None, :]).float()
             tc = (t + active.cumsum(0)).long()  # (chunk, M)
@@ -313,7 +314,8 @@ def fit_many(
             inv_bc2 = corr2[tc].unsqueeze(-1)
             w1, w2 = ((1 - b1) * active).unsqueeze(-1), ((1 - b2) * active).unsqueeze(-1)
             for j in range(chunk_steps):
-                grad = loss_gradient(params, first.sizes, xc[j], yc[j], scale[j], None if masks is None else masks[j])
+                grad = loss_gradient(params, first.sizes, xc[j], yc[j], scale[j],
+                                     None if masks is None else [mask[j] for mask in masks])
                 grad.add_(params, alpha=wd)
                 adam_m.lerp_(grad, w1[j])
                 adam_v.lerp_(grad.mul_(grad), w2[j])
@@ -333,23 +335,22 @@ def loss_gradient(
     x: torch.Tensor,
     y: torch.Tensor,
     scale: torch.Tensor,
-    masks: torch.Tensor | None,
+    masks: Sequence[torch.Tensor] | None,
 ) -> torch.Tensor:
     """Gradient of sum_m sum_i scale[m, i] * |f_m(x[m, i]) - y[m, i]|^2 with respect to `params`.
 
     Written out by hand (it is a plain MLP): autograd's per-op bookkeeping costs more than
-    the arithmetic at these sizes. `masks` (M, B, sum of fan-ins) are the scaled dropout
-    masks of every layer's input. Checked against autograd in tests/test_novice.py.
+    the arithmetic at these sizes. `masks[l]` (M, B, fan_in of layer l) is the scaled
+    dropout mask of layer l's input. Checked against autograd in tests/test_novice.py.
     """
     weights, inputs, pre = [], [], []
-    offset = col = 0
+    offset = 0
     for layer, (fan_in, fan_out) in enumerate(sizes):
         weight = params[:, offset : offset + fan_in * fan_out].view(-1, fan_in, fan_out)
         offset += fan_in * fan_out
         bias = params[:, offset : offset + fan_out].unsqueeze(1)
         offset += fan_out
-        h = x if masks is None else x * masks[:, :, col : col + fan_in]
-        col += fan_in
+        h = x if masks is None else x * masks[layer]
         z = torch.baddbmm(bias, h, weight)
         weights.append(weight)
         inputs.append(h)
@@ -357,15 +358,12 @@ def loss_gradient(
         x = torch.relu(z)
     g = (pre[-1] - y).mul_(2 * scale.unsqueeze(-1))
     grads: list[torch.Tensor] = []
-    col = sum(fan_in for fan_in, _ in sizes)
     for layer in range(len(sizes) - 1, -1, -1):
-        fan_in, fan_out = sizes[layer]
-        col -= fan_in
         grads.append(g.sum(1))
         grads.append(torch.bmm(inputs[layer].transpose(1, 2), g).flatten(1))
         if layer:
             g = torch.bmm(g, weights[layer].transpose(1, 2))
             if masks is not None:
-                g = g * masks[:, :, col : col + fan_in]
+                g = g * masks[layer]
             g = torch.ops.aten.threshold_backward(g, pre[layer - 1], 0)
     return torch.cat(grads[::-1], dim=1)

@@ -32,6 +32,10 @@ class TrainConfig:
     learning_rate: float = 3e-4
     gamma: float = 0.99
     critic_hidden: tuple[int, int] = (256, 256)
+    episode_seconds: float = 1.0
+    """Training episodes' length (the task's `time_limit`); evaluation always uses the task's
+    100 steps. Longer training episodes let SAC see the speeds a good gait reaches after the
+    first second, which 100-step episodes never visit."""
     eval_every: int = 10_000
     eval_episodes: int = 10
     checkpoint_every: int = 50_000
@@ -87,7 +91,10 @@ def train(config: TrainConfig, out: Path, export: Path | None = WEIGHTS, progres
             raise ValueError(f"{out} holds a training run with other settings {changed}; use a new --out")
     config_path.write_text(json.dumps(as_dict, indent=2) + "\n")
 
-    env = GymFromDmEnv(tasks.load("half_cheetah", "run", task_kwargs={"random": config.seed}), "state")
+    env = GymFromDmEnv(
+        tasks.load("half_cheetah", "run", task_kwargs={"random": config.seed, "time_limit": config.episode_seconds}),
+        "state",
+    )
     checkpoint = out / "checkpoint.zip"
     curve_path = out / "learning_curve.csv"
     state_path = out / "state.json"

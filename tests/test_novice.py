@@ -22,17 +22,16 @@ def test_hand_written_gradient_matches_autograd() -> None:
     x, y = torch.randn(3, 4, 5), torch.randn(3, 4, 2)
     valid = torch.tensor([[1, 1, 1, 0], [1, 0, 0, 0], [1, 1, 1, 1]], dtype=torch.float32)
     scale = valid / (valid.sum(1, keepdim=True) * 2)
-    masks = (torch.rand(3, 4, 18) < 0.7) / 0.7
+    masks = [(torch.rand(3, 4, fan_in) < 0.7) / 0.7 for fan_in, _ in sizes]
 
     def reference() -> torch.Tensor:
-        h, offset, col = x, 0, 0
+        h, offset = x, 0
         for layer, (i, o) in enumerate(sizes):
             w = params[:, offset : offset + i * o].view(-1, i, o)
             offset += i * o
             b = params[:, offset : offset + o].unsqueeze(1)
             offset += o
-            h = torch.baddbmm(b, h * masks[:, :, col : col + i], w)
-            col += i
+            h = torch.baddbmm(b, h * masks[layer], w)
             if layer < len(sizes) - 1:
                 h = torch.relu(h)
         return (((h - y) ** 2).sum(-1) * scale).sum()
