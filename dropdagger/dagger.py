@@ -449,3 +449,40 @@ def run(
     """
     spec = RunSpec(task, expert, rule, config, seed, Path(out) if out is not None else None)
     return run_group([spec], progress=progress)[0]
+
+
+def load_run(out: str | Path) -> dict:
+    """A run's checkpoint: ``records``, the trained ``novice``, and the dataset (``observations``,
+    ``labels``) as of its last finished epoch."""
+    path = Path(out) / "checkpoint.pt"
+    if not path.exists():
+        raise FileNotFoundError(f"no checkpoint at {path}; pass the directory a run wrote (`out=`)")
+    state = torch.load(path, map_location="cpu", weights_only=True)
+    nov = state["novice"]
+    config = dict(nov["config"])
+    config["hidden"], config["betas"] = tuple(config["hidden"]), tuple(config["betas"])
+    novice = Novice(nov["obs_size"], nov["act_size"], NoviceConfig(**config))
+    novice.load_state_dict(nov)
+    return {"records": list(state["records"]), "novice": novice, "epoch": int(state["epoch"]),
+            "observations": state["obs"].numpy(), "labels": state["labels"].numpy()}
+
+
+def rollout(
+    task: str | EnvFactory,
+    expert: Expert,
+    novice: Novice,
+    rule: DecisionRule | None,
+    episodes: int,
+    seed: int = 0,
+    epoch: int = 0,
+    task_kwargs: Mapping | None = None,
+) -> Rollouts:
+    """Episodes of the combined system under `rule` (or of the novice alone, `rule=None`),
+    keeping each step's expert observation and who acted (``Rollouts.trajectories``)."""
+    batch = EnvBatch(env_factory(task, task_kwargs), min(episodes, 64))
+    if rule is None:
+        controller = novice_controller(novice)
+    else:
+        controller = CombinedController(expert, novice, rule, epoch, np.random.default_rng(_stream(seed, epoch, "rule")))
+    return run_episodes(batch, _seeds(seed, epoch, 0 if rule is not None else 1, episodes), controller,
+                        keep_trajectories=True)
