@@ -66,7 +66,8 @@ def main() -> None:
     physics.set_pose(30.0, 40.0, 0.3)
     physics.set_control(np.array([0.0]))
     rows = [
-        ("lidar scan, 100 x pymunk segment_query_first", per_call(physics.lidar)),
+        ("lidar scan, 100 x chipmunk cpSpaceSegmentQueryFirst", per_call(physics.lidar)),
+        ("  same rays via Space.segment_query_first", per_call(physics.lidar_reference)),
         ("pymunk space.step alone", per_call(lambda: physics._space.step(0.1))),
         ("Physics.step: arc + pymunk step + swept crash test",
          per_call(lambda: (physics.set_pose(30.0, 40.0, 0.3), physics.step()))),

@@ -103,7 +103,9 @@ def _train_expert(args: argparse.Namespace) -> None:
             "(the dubins_room expert is a Dubins-path planner and needs no training)"
         )
     config = TrainConfig(seed=args.seed, total_steps=args.steps, learning_rate=args.learning_rate,
-                         critic_hidden=tuple(args.critic_hidden), episode_seconds=args.episode_seconds)
+                         critic_hidden=tuple(args.critic_hidden), episode_seconds=args.episode_seconds,
+                         gamma=args.gamma, tau=args.tau, train_freq=args.train_freq,
+                         gradient_steps=args.train_freq, use_sde=args.sde)
     export = None if args.no_export else Path(args.export)
     record = train(config, Path(args.out), export=export, progress=not args.quiet)
     print(record["eval_50"])
@@ -167,6 +169,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--learning-rate", type=float, default=3e-4)
     p.add_argument("--critic-hidden", type=int, nargs=2, default=[256, 256])
     p.add_argument("--episode-seconds", type=float, default=1.0, help="training episode length (task time_limit)")
+    p.add_argument("--gamma", type=float, default=0.99)
+    p.add_argument("--tau", type=float, default=0.005, help="target-critic averaging rate")
+    p.add_argument("--train-freq", type=int, default=1, help="steps between updates (as many updates each time)")
+    p.add_argument("--sde", action="store_true", help="gSDE exploration")
     p.add_argument("--out", default="runs/expert_half_cheetah", help="run directory (checkpoints)")
     p.add_argument("--export", default=None, help="where to write the weights (default: the package's)")
     p.add_argument("--no-export", action="store_true", help="do not overwrite the shipped weights")

@@ -31,6 +31,14 @@ class TrainConfig:
     batch_size: int = 256
     learning_rate: float = 3e-4
     gamma: float = 0.99
+    tau: float = 0.005
+    """Polyak averaging rate of the target critics."""
+    train_freq: int = 1
+    gradient_steps: int = 1
+    use_sde: bool = False
+    """gSDE exploration (Raffin et al.): smooth, state-dependent noise instead of fresh
+    Gaussian noise at every 10 ms step, which mostly averages out at this control rate."""
+    log_std_init: float = -3.0
     critic_hidden: tuple[int, int] = (256, 256)
     episode_seconds: float = 1.0
     """Training episodes' length (the task's `time_limit`); evaluation always uses the task's
@@ -62,10 +70,13 @@ def actor_to_policy(model) -> MLPPolicy:
     """Copies the SAC actor's mean network into a plain `MLPPolicy`."""
     actor = model.policy.actor
     linears = [m for m in actor.latent_pi if isinstance(m, torch.nn.Linear)]
-    policy = MLPPolicy(linears[0].in_features, actor.mu.out_features, [m.out_features for m in linears])
+    mu, mean_clip = actor.mu, None
+    if isinstance(mu, torch.nn.Sequential):  # gSDE: Linear then Hardtanh(-clip, clip)
+        mu, mean_clip = mu[0], float(mu[1].max_val)
+    policy = MLPPolicy(linears[0].in_features, mu.out_features, [m.out_features for m in linears], mean_clip)
     body = [m for m in policy.body if isinstance(m, torch.nn.Linear)]
     with torch.no_grad():
-        for dst, src in zip(body + [policy.mu], linears + [actor.mu]):
+        for dst, src in zip(body + [policy.mu], linears + [mu]):
             dst.weight.copy_(src.weight)
             dst.bias.copy_(src.bias)
     return policy.eval()
@@ -113,7 +124,12 @@ def train(config: TrainConfig, out: Path, export: Path | None = WEIGHTS, progres
             learning_starts=config.learning_starts,
             batch_size=config.batch_size,
             gamma=config.gamma,
-            policy_kwargs=dict(net_arch=dict(pi=[64, 64], qf=list(config.critic_hidden))),
+            tau=config.tau,
+            train_freq=config.train_freq,
+            gradient_steps=config.gradient_steps,
+            use_sde=config.use_sde,
+            policy_kwargs=dict(net_arch=dict(pi=[64, 64], qf=list(config.critic_hidden)),
+                               **({"log_std_init": config.log_std_init} if config.use_sde else {})),
             seed=config.seed,
             device="cpu",
         )
@@ -124,7 +140,7 @@ def train(config: TrainConfig, out: Path, export: Path | None = WEIGHTS, progres
     class Monitor(BaseCallback):
         def _on_step(self) -> bool:
             steps = self.num_timesteps
-            if steps % config.eval_every == 0:
+            if steps % config.eval_every < self.model.n_envs and steps >= config.eval_every:
                 returns = evaluate(actor_to_policy(self.model), config.eval_episodes, 10_000 + config.seed)
                 wall = time.perf_counter() - started
                 with curve_path.open("a", newline="") as f:
@@ -134,7 +150,7 @@ def train(config: TrainConfig, out: Path, export: Path | None = WEIGHTS, progres
                 if returns.mean() > state["best"]:
                     state["best"] = float(returns.mean())
                     torch.save(actor_to_policy(self.model).state_dict(), out / "best_actor.pt")
-            if steps % config.checkpoint_every == 0:
+            if steps % config.checkpoint_every < self.model.n_envs and steps >= config.checkpoint_every:
                 self.model.save(checkpoint)
                 self.model.save_replay_buffer(out / "replay_buffer.pkl")
                 state["wall"] = time.perf_counter() - started
@@ -148,7 +164,7 @@ def train(config: TrainConfig, out: Path, export: Path | None = WEIGHTS, progres
     state_path.write_text(json.dumps(state))
 
     policy = actor_to_policy(model)
-    if (out / "best_actor.pt").exists():  # the best periodic evaluation, else the final actor
+    if (out / "best_actor.pt").exists():  # the best periodic evaluation, else the final actor (same shape)
         policy.load_state_dict(torch.load(out / "best_actor.pt", weights_only=True))
     returns = evaluate(policy, 50, 20_000)
     record = {

@@ -30,6 +30,8 @@ import math
 
 import numpy as np
 import pymunk
+from pymunk._chipmunk import ffi as _ffi
+from pymunk._chipmunk import lib as _cp
 from dm_control.rl import control
 from dm_control.suite import base
 from dm_control.utils import containers
@@ -188,6 +190,7 @@ class Physics(control.Physics):
         self._car.filter = pymunk.ShapeFilter(categories=_CAR_CATEGORY)
         self._space.add(self._body, self._car)
         self._ray_angles = 2 * np.pi * np.arange(self.config.n_rays) / self.config.n_rays
+        self._query_info = _ffi.new("cpSegmentQueryInfo *")
         self.reset()
         self.after_reset()
 
@@ -267,15 +270,34 @@ class Physics(control.Physics):
         return self._exited
 
     def lidar(self) -> np.ndarray:
-        """Clean lidar ranges (n_rays,) at the current pose, by pymunk ray queries."""
+        """Clean lidar ranges (n_rays,) at the current pose, by pymunk ray queries.
+
+        Each ray is chipmunk's `cpSpaceSegmentQueryFirst`, the call `Space.segment_query_first`
+        makes, issued directly with one reused result struct: the wrapper's per-call objects
+        cost four times the query. `lidar_reference` casts the same rays through the public
+        `Space.segment_query_first`; tests check that both agree exactly.
+        """
+        cfg = self.config
+        x, y, heading = (float(v) for v in self._pose)
+        angles = self._ray_angles + heading
+        ends_x = (x + cfg.lidar_range * np.cos(angles)).tolist()
+        ends_y = (y + cfg.lidar_range * np.sin(angles)).tolist()
+        query, space, info, origin = _cp.cpSpaceSegmentQueryFirst, self._space._space, self._query_info, (x, y)
+        ranges = np.full(cfg.n_rays, cfg.lidar_range)
+        for i in range(cfg.n_rays):
+            if query(space, origin, (ends_x[i], ends_y[i]), 0.0, _WALLS_ONLY, info):
+                ranges[i] = info.alpha * cfg.lidar_range
+        return ranges
+
+    def lidar_reference(self) -> np.ndarray:
+        """`lidar` through pymunk's public `Space.segment_query_first` (slower, same values)."""
         cfg = self.config
         x, y, heading = self._pose
         origin = (float(x), float(y))
-        query = self._space.segment_query_first
         ranges = np.full(cfg.n_rays, cfg.lidar_range)
         for i, angle in enumerate(self._ray_angles + heading):
             end = (x + cfg.lidar_range * math.cos(angle), y + cfg.lidar_range * math.sin(angle))
-            hit = query(origin, end, 0.0, _WALLS_ONLY)
+            hit = self._space.segment_query_first(origin, end, 0.0, _WALLS_ONLY)
             if hit is not None:
                 ranges[i] = hit.alpha * cfg.lidar_range
         return ranges

@@ -69,6 +69,14 @@ def test_the_car_does_not_see_itself() -> None:
     assert lidar.min() >= 50.0 - 1e-9
 
 
+def test_lidar_equals_space_segment_query_first() -> None:
+    env = _clean_env()
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        env.physics.set_pose(*rng.uniform(1.5, 98.5, 2), rng.uniform(-math.pi, math.pi))
+        np.testing.assert_array_equal(env.physics.lidar(), env.physics.lidar_reference())
+
+
 def _normal_cdf(z: float) -> float:
     return 0.5 * (1 + math.erf(z / math.sqrt(2)))
 

@@ -24,10 +24,16 @@ OBS_SIZE, ACT_SIZE = 20, 6
 
 
 class MLPPolicy(nn.Module):
-    """Deterministic policy tanh(mu(obs)); the mean action of a SAC actor."""
+    """Deterministic policy tanh(clip(mu(obs))); the mean action of a SAC actor.
 
-    def __init__(self, obs_size: int, act_size: int, hidden: Sequence[int] = (64, 64)) -> None:
+    `mean_clip` bounds the pre-tanh mean (stable-baselines3 clips it to +-2 under gSDE).
+    """
+
+    def __init__(
+        self, obs_size: int, act_size: int, hidden: Sequence[int] = (64, 64), mean_clip: float | None = None
+    ) -> None:
         super().__init__()
+        self.mean_clip = mean_clip
         layers: list[nn.Module] = []
         size = obs_size
         for width in hidden:
@@ -38,7 +44,10 @@ class MLPPolicy(nn.Module):
         self.hidden = tuple(hidden)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        return torch.tanh(self.mu(self.body(obs)))
+        mean = self.mu(self.body(obs))
+        if self.mean_clip is not None:
+            mean = mean.clamp(-self.mean_clip, self.mean_clip)
+        return torch.tanh(mean)
 
 
 def sha256(path: Path) -> str:
@@ -53,6 +62,7 @@ def save_policy(policy: MLPPolicy, path: Path, metadata: Mapping) -> None:
         "obs_size": policy.body[0].in_features,
         "act_size": policy.mu.out_features,
         "hidden": list(policy.hidden),
+        "mean_clip": policy.mean_clip,
         "state_dict": policy.state_dict(),
     }
     torch.save(payload, path)
@@ -84,7 +94,7 @@ def load_policy(path: Path = WEIGHTS) -> tuple[MLPPolicy, dict]:
             f"expert weights {path} map {payload['obs_size']} -> {payload['act_size']}, "
             f"expected {OBS_SIZE} -> {ACT_SIZE} for half_cheetah"
         )
-    policy = MLPPolicy(payload["obs_size"], payload["act_size"], payload["hidden"])
+    policy = MLPPolicy(payload["obs_size"], payload["act_size"], payload["hidden"], payload.get("mean_clip"))
     policy.load_state_dict(payload["state_dict"])
     policy.eval()
     return policy, sidecar
