@@ -57,11 +57,7 @@ class DaggerConfig:
     @classmethod
     def from_dict(cls, data: Mapping) -> "DaggerConfig":
         data = dict(data)
-        novice = dict(data.pop("novice", {}))
-        for key in ("hidden", "betas"):
-            if key in novice:
-                novice[key] = tuple(novice[key])
-        return cls(novice=NoviceConfig(**novice), **data)
+        return cls(novice=NoviceConfig.from_dict(data.pop("novice", {})), **data)
 
 
 def env_factory(task: str | EnvFactory, task_kwargs: Mapping | None = None) -> EnvFactory:
@@ -458,11 +454,7 @@ def load_run(out: str | Path) -> dict:
     if not path.exists():
         raise FileNotFoundError(f"no checkpoint at {path}; pass the directory a run wrote (`out=`)")
     state = torch.load(path, map_location="cpu", weights_only=True)
-    nov = state["novice"]
-    config = dict(nov["config"])
-    config["hidden"], config["betas"] = tuple(config["hidden"]), tuple(config["betas"])
-    novice = Novice(nov["obs_size"], nov["act_size"], NoviceConfig(**config))
-    novice.load_state_dict(nov)
+    novice = Novice.from_state_dict(state["novice"])
     return {"records": list(state["records"]), "novice": novice, "epoch": int(state["epoch"]),
             "observations": state["obs"].numpy(), "labels": state["labels"].numpy()}
 

@@ -15,13 +15,15 @@ def _data(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     return x, np.tanh(x[:, :2] * 0.8 + 0.3 * x[:, 2:4])
 
 
-def test_hand_written_gradient_matches_autograd() -> None:
+@pytest.mark.parametrize("loss", ["mse", "cross_entropy"])
+def test_hand_written_gradient_matches_autograd(loss: str) -> None:
     torch.manual_seed(0)
-    sizes = [(5, 7), (7, 6), (6, 2)]
+    sizes = [(5, 7), (7, 6), (6, 3)]
     params = torch.randn(3, sum(i * o + o for i, o in sizes), requires_grad=True)
-    x, y = torch.randn(3, 4, 5), torch.randn(3, 4, 2)
+    x = torch.randn(3, 4, 5)
+    y = torch.randn(3, 4, 3) if loss == "mse" else torch.randint(0, 3, (3, 4, 1)).float()
     valid = torch.tensor([[1, 1, 1, 0], [1, 0, 0, 0], [1, 1, 1, 1]], dtype=torch.float32)
-    scale = valid / (valid.sum(1, keepdim=True) * 2)
+    scale = valid / valid.sum(1, keepdim=True)
     masks = [(torch.rand(3, 4, fan_in) < 0.7) / 0.7 for fan_in, _ in sizes]
 
     def reference() -> torch.Tensor:
@@ -34,10 +36,15 @@ def test_hand_written_gradient_matches_autograd() -> None:
             h = torch.baddbmm(b, h * masks[layer], w)
             if layer < len(sizes) - 1:
                 h = torch.relu(h)
-        return (((h - y) ** 2).sum(-1) * scale).sum()
+        if loss == "mse":
+            per_example = ((h - y) ** 2).mean(-1)
+        else:
+            per_example = torch.nn.functional.cross_entropy(h.reshape(-1, 3), y.long().reshape(-1), reduction="none")
+            per_example = per_example.view(3, 4)
+        return (per_example * scale).sum()
 
     (expected,) = torch.autograd.grad(reference(), params)
-    got = loss_gradient(params.detach(), sizes, x, y, scale, masks)
+    got = loss_gradient(params.detach(), sizes, x, y, scale, masks, loss)
     torch.testing.assert_close(got, expected, rtol=1e-5, atol=1e-6)
 
 
@@ -136,5 +143,65 @@ def test_bad_shapes() -> None:
         novice.act(np.zeros((3, 4)))
     with pytest.raises(ValueError, match="n must be"):
         novice.sample(np.zeros((3, 5)), 0)
-    with pytest.raises(ValueError, match="dataset"):
+    with pytest.raises(ValueError, match=r"actions must have shape \(3, 2\)"):
         novice.fit(np.zeros((3, 5)), np.zeros((4, 2)))
+    with pytest.raises(ValueError, match="observations"):
+        novice.fit(np.zeros((0, 5)), np.zeros((0, 2)))
+
+
+def _concrete_fit(n: int, seed: int = 0) -> Novice:
+    rng = np.random.default_rng(seed)
+    x = rng.normal(size=(n, 5))
+    y = np.tanh(x[:, :2] * 0.8 + 0.3 * x[:, 2:4]) + 0.05 * rng.normal(size=(n, 2))
+    novice = Novice(5, 2, NoviceConfig(concrete=True, concrete_init=0.2, train_epochs=max(2, 20000 // n)))
+    novice.fit(x, y, seed=seed)
+    return novice
+
+
+def test_concrete_dropout_rate_falls_as_data_grows() -> None:
+    little, much = _concrete_fit(100), _concrete_fit(10000)
+    assert np.all(little.dropout_rates() != 0.2)  # the rates moved: gradients reached them
+    assert much.dropout_rates()[0, 1:].mean() < little.dropout_rates()[0, 1:].mean() - 0.05
+    assert little.dropout_rates()[0, 1:].mean() > 0.2  # with little data the regulariser wins
+
+
+def test_concrete_gradient_reaches_the_rates() -> None:
+    from dropdagger.novice import _ConcreteStep
+
+    novice = Novice(5, 2, NoviceConfig(concrete=True))
+    params = torch.cat([novice.params, novice.dropout_logits], 1)
+    step = _ConcreteStep(novice.sizes, novice.config, torch.tensor([100]), 2)
+    noise = [torch.rand(1, 8, fan_in).clamp(1e-7, 1 - 1e-7) for fan_in, _ in novice.sizes]
+    grad = step.gradient(params, torch.randn(1, 8, 5), torch.randn(1, 8, 2), torch.full((1, 8), 1 / 8), noise)
+    assert torch.all(grad[:, -len(novice.sizes):] != 0)
+
+
+def test_concrete_novices_batch_and_round_trip(tmp_path) -> None:
+    x, y = _data(400)
+    config = NoviceConfig(concrete=True, train_epochs=2, ensemble_size=2)
+    alone = Novice(5, 2, config)
+    alone.fit(x, y, seed=4)
+    pair = [Novice(5, 2, config), Novice(5, 2, config)]
+    fit_many(pair, [(x, y), _data(150, 9)], [4, 5])
+    assert torch.equal(pair[0].params, alone.params) and torch.equal(pair[0].dropout_logits, alone.dropout_logits)
+    alone.save(tmp_path / "c.pt")
+    loaded = Novice.load(tmp_path / "c.pt")
+    np.testing.assert_array_equal(loaded.dropout_rates(), alone.dropout_rates())
+    assert loaded.sample(x[:3], 4).shape == (4, 3, 2)
+
+
+def test_discrete_novice_classifies() -> None:
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(1500, 4))
+    labels = (x[:, 0] > 0.5).astype(int) + (x[:, 0] > -0.5).astype(int)  # three classes
+    novice = Novice(4, 3, NoviceConfig(loss="cross_entropy", train_epochs=10, dropout=0.05))
+    novice.fit(x, labels)
+    predicted = novice.act(x)
+    assert predicted.dtype.kind == "i" and predicted.shape == (1500,)
+    assert (predicted == labels).mean() > 0.95
+    samples = novice.sample(x[:6], 20)
+    assert samples.shape == (20, 6) and samples.min() >= 0 and samples.max() <= 2
+    mean, _ = novice.predict(x[:6], 20)
+    np.testing.assert_allclose(mean.sum(-1), 1.0, atol=1e-5)
+    with pytest.raises(ValueError, match="action indices"):
+        novice.fit(x[:3], np.array([0, 1, 3]))
