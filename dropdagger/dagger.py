@@ -21,13 +21,14 @@ from pathlib import Path
 
 import dm_env
 import numpy as np
+from dm_env import specs
 import torch
 from tqdm.auto import tqdm
 
 import tasks
 from dropdagger.experts.base import Expert
-from dropdagger.novice import Novice, NoviceConfig, fit_many
-from dropdagger.rules import DecisionRule, Query
+from dropdagger.novice import Novice, NoviceConfig, optimiser_key, fit_many
+from dropdagger.rules import CONTINUOUS, ActionSpace, DecisionRule, DiscreteActions, Query
 
 EnvFactory = Callable[[int], dm_env.Environment]
 
@@ -81,7 +82,16 @@ class EnvBatch:
         self.novice_keys = tuple(getattr(task, "novice_keys", spec.keys()))
         self.expert_keys = tuple(getattr(task, "expert_keys", spec.keys()))
         self.obs_size = int(sum(np.prod(spec[k].shape, dtype=int) for k in self.novice_keys))
-        self.act_size = int(np.prod(self.envs[0].action_spec().shape, dtype=int))
+        action_spec = self.envs[0].action_spec()
+        if isinstance(action_spec, specs.DiscreteArray):
+            # Discrete actions: the novice has one logit per action, labels are indices, and
+            # rules measure distances between the actions' values (the task's `action_values`).
+            values = getattr(task, "action_values", np.arange(action_spec.num_values))
+            self.space: ActionSpace = DiscreteActions(tuple(float(v) for v in values))
+            self.act_size, self.label_size = int(action_spec.num_values), 1
+        else:
+            self.space = CONTINUOUS
+            self.act_size = self.label_size = int(np.prod(action_spec.shape, dtype=int))
 
     def reset(self, slot: int, seed: int) -> dm_env.TimeStep:
         env = self.envs[slot]
@@ -151,7 +161,7 @@ def run_episodes(
         seconds_expert += getattr(controller, "last_expert_seconds", 0.0)
         if expert_actions is not None and queried.any():
             obs_out.append(novice_obs[queried])
-            label_out.append(np.asarray(expert_actions, dtype=np.float32)[queried])
+            label_out.append(np.asarray(expert_actions, dtype=np.float32).reshape(len(queried), -1)[queried])
         steps += len(order)
         novice_steps += int(novice_acted.sum())
         queries += int(queried.sum())
@@ -166,7 +176,7 @@ def run_episodes(
                 del live[slot]
             else:
                 live[slot] = (episode, timestep)
-    obs_size, act_size = batch.obs_size, batch.act_size
+    obs_size, label_size = batch.obs_size, batch.label_size
     return Rollouts(
         returns=returns,
         crashed=crashed,
@@ -174,7 +184,7 @@ def run_episodes(
         novice_steps=novice_steps,
         expert_queries=queries,
         observations=np.concatenate(obs_out) if obs_out else np.zeros((0, obs_size), np.float32),
-        labels=np.concatenate(label_out) if label_out else np.zeros((0, act_size), np.float32),
+        labels=np.concatenate(label_out) if label_out else np.zeros((0, label_size), np.float32),
         seconds_expert=seconds_expert,
         trajectories=trajectories,
     )
@@ -193,8 +203,12 @@ def _stream(seed: int, epoch: int, name: str) -> int:
 class CombinedController:
     """The combined system: expert and novice propose, the rule decides (one call per step)."""
 
-    def __init__(self, expert: Expert, novice: Novice, rule: DecisionRule, epoch: int, rng: np.random.Generator) -> None:
+    def __init__(
+        self, expert: Expert, novice: Novice, rule: DecisionRule, epoch: int, rng: np.random.Generator,
+        space: ActionSpace = CONTINUOUS,
+    ) -> None:
         self.expert, self.novice, self.rule, self.epoch, self.rng = expert, novice, rule, epoch, rng
+        self.space = space
         self.last_expert_seconds = 0.0
 
     def __call__(self, novice_obs: np.ndarray, expert_obs: dict):
@@ -209,6 +223,7 @@ class CombinedController:
             expert_action=expert_action,
             samples=self.novice.sample(novice_obs, n) if n > 0 else None,
             rng=self.rng,
+            space=self.space,
         )
         decision = self.rule.decide(query)
         return decision.action, decision.novice_acted, decision.expert_queried, expert_action
@@ -243,9 +258,12 @@ class _Run:
     def __init__(self, spec: RunSpec, batch: EnvBatch) -> None:
         self.spec = spec
         self.batch = batch
-        self.novice = Novice(batch.obs_size, batch.act_size, spec.config.novice, seed=spec.seed)
+        config = spec.config.novice
+        if isinstance(batch.space, DiscreteActions) and config.loss != "cross_entropy":
+            config = dataclasses.replace(config, loss="cross_entropy")  # a categorical novice
+        self.novice = Novice(batch.obs_size, batch.act_size, config, seed=spec.seed)
         self.obs = np.zeros((0, batch.obs_size), np.float32)
-        self.labels = np.zeros((0, batch.act_size), np.float32)
+        self.labels = np.zeros((0, batch.label_size), np.float32)
         self.hold_obs, self.hold_labels = self.obs.copy(), self.labels.copy()
         self.records: list[dict] = []
         self.epoch = 0
@@ -320,7 +338,7 @@ class _Run:
         tic = time.perf_counter()
         rng = np.random.default_rng(_stream(spec.seed, epoch, "rule"))
         self.novice.generator.manual_seed(_stream(spec.seed, epoch, "samples"))
-        controller = CombinedController(spec.expert, self.novice, spec.rule, epoch, rng)
+        controller = CombinedController(spec.expert, self.novice, spec.rule, epoch, rng, self.batch.space)
         rollouts = run_episodes(self.batch, _seeds(spec.seed, epoch, 0, spec.config.episodes), controller)
         obs, labels = rollouts.observations, rollouts.labels
         holdout = float(getattr(spec.rule, "holdout", 0.0))
@@ -348,14 +366,19 @@ class _Run:
             return self.hold_obs, self.hold_labels
         return self.obs, self.labels
 
+    def _learned_rates(self) -> dict:
+        """Concrete Dropout's learned rate per layer (mean over members), for the records."""
+        if not self.novice.config.concrete:
+            return {}
+        return {f"dropout_rate_{i}": float(r) for i, r in enumerate(self.novice.dropout_rates().mean(0))}
+
     def finish(self, train_seconds: float, group_size: int) -> None:
         """Rule fitting, novice-alone evaluation, the epoch's record and checkpoint."""
         spec, epoch = self.spec, self.epoch
         tic = time.perf_counter()
-        if len(self.hold_obs):
-            spec.rule.fit(self.novice, self.hold_obs, self.hold_labels, _stream(spec.seed, epoch, "rule_fit"))
-        elif len(self.obs):
-            spec.rule.fit(self.novice, self.obs, self.labels, _stream(spec.seed, epoch, "rule_fit"))
+        fit_data = (self.hold_obs, self.hold_labels) if len(self.hold_obs) else (self.obs, self.labels)
+        if len(fit_data[0]):
+            spec.rule.fit(self.novice, *fit_data, _stream(spec.seed, epoch, "rule_fit"), self.batch.space)
         fit_seconds = time.perf_counter() - tic
         tic = time.perf_counter()
         evaluation = run_episodes(self.batch, _seeds(spec.seed, epoch, 1, spec.config.eval_episodes), novice_controller(self.novice))
@@ -368,6 +391,7 @@ class _Run:
             "time_train": train_seconds + fit_seconds,
             "train_group_size": group_size,
             "time_eval": time.perf_counter() - tic,
+            **self._learned_rates(),
         })
         self.epoch += 1
         self.save()
@@ -412,9 +436,7 @@ def run_group(specs: Sequence[RunSpec], progress: bool = False) -> list[list[dic
         tic = time.perf_counter()
         groups: dict[tuple, list[_Run]] = {}
         for run in current:  # fit_many batches novices with identical optimiser settings
-            cfg = run.spec.config.novice
-            key = (cfg.hidden, cfg.learning_rate, cfg.betas, cfg.weight_decay, cfg.train_epochs, cfg.batch_size)
-            groups.setdefault(key, []).append(run)
+            groups.setdefault(optimiser_key(run.novice.config), []).append(run)
         for group in groups.values():
             fit_many(
                 [r.novice for r in group],
@@ -475,6 +497,7 @@ def rollout(
     if rule is None:
         controller = novice_controller(novice)
     else:
-        controller = CombinedController(expert, novice, rule, epoch, np.random.default_rng(_stream(seed, epoch, "rule")))
+        rng = np.random.default_rng(_stream(seed, epoch, "rule"))
+        controller = CombinedController(expert, novice, rule, epoch, rng, batch.space)
     return run_episodes(batch, _seeds(seed, epoch, 0 if rule is not None else 1, episodes), controller,
                         keep_trajectories=True)

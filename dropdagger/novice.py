@@ -317,7 +317,7 @@ def fit_many(
         raise ValueError("fit_many needs one dataset and one seed per novice")
     first = novices[0]
     for nov in novices[1:]:
-        if nov.sizes != first.sizes or _optimiser_key(nov.config) != _optimiser_key(first.config):
+        if nov.sizes != first.sizes or optimiser_key(nov.config) != optimiser_key(first.config):
             raise ValueError("fit_many needs novices with the same sizes and optimiser settings")
     cfg = first.config
     b = cfg.batch_size
@@ -428,7 +428,7 @@ def fit_many(
         start += nov.members
 
 
-def _optimiser_key(cfg: NoviceConfig) -> tuple:
+def optimiser_key(cfg: NoviceConfig) -> tuple:
     """The settings novices must share to train in one batched loop (`fit_many`)."""
     return (cfg.hidden, cfg.learning_rate, cfg.betas, cfg.weight_decay, cfg.train_epochs, cfg.batch_size,
             cfg.loss, cfg.concrete, cfg.concrete_temperature, cfg.concrete_length_scale, cfg.concrete_precision)

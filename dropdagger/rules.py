@@ -31,9 +31,52 @@ import torch
 from dropdagger.novice import Novice
 
 
+@dataclasses.dataclass(frozen=True)
+class ContinuousActions:
+    """Actions in R^A, shape (B, A): L2 distance, samples summarised by their mean."""
+
+    def distance(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return np.linalg.norm(np.asarray(a) - np.asarray(b), axis=-1)
+
+    def center(self, samples: np.ndarray) -> np.ndarray:
+        """The action a set of samples (N, B, A) stands for: their mean."""
+        return samples.mean(0)
+
+    def spread(self, samples: np.ndarray) -> np.ndarray:
+        """L2 norm of the per-dimension standard deviation of samples (N, B, A), (B,)."""
+        return np.linalg.norm(samples.std(0), axis=-1)
+
+
+@dataclasses.dataclass(frozen=True)
+class DiscreteActions:
+    """Action indices, shape (B,), into `values` (e.g. angular velocities): the distance is
+    |values[a] - values[b]|, so a tau below the smallest gap means "the same action"; samples
+    (N, B) are summarised by their most frequent action."""
+
+    values: tuple[float, ...]
+
+    def distance(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        values = np.asarray(self.values)
+        return np.abs(values[np.asarray(a, dtype=int)] - values[np.asarray(b, dtype=int)])
+
+    def center(self, samples: np.ndarray) -> np.ndarray:
+        """The majority action of samples (N, B); ties go to the lowest index."""
+        counts = (samples[..., None] == np.arange(len(self.values))).sum(0)
+        return counts.argmax(-1)
+
+    def spread(self, samples: np.ndarray) -> np.ndarray:
+        """The share of samples that disagree with the majority, (B,)."""
+        return 1.0 - (samples == self.center(samples)[None]).mean(0)
+
+
+CONTINUOUS = ContinuousActions()
+ActionSpace = ContinuousActions | DiscreteActions
+
+
 @dataclasses.dataclass
 class Query:
-    """What a rule sees for a batch of B states (actions have shape (B, A))."""
+    """What a rule sees for a batch of B states: actions have shape (B, A), or (B,) indices
+    for a discrete action space."""
 
     epoch: int
     novice_observation: np.ndarray
@@ -41,8 +84,10 @@ class Query:
     """The novice's deterministic action (dropout off)."""
     expert_action: np.ndarray
     samples: np.ndarray | None
-    """MC-dropout samples (N, B, A) when the rule's `n_samples` > 0."""
+    """MC-dropout samples (N, B, A) or (N, B) when the rule's `n_samples` > 0."""
     rng: np.random.Generator
+    space: ActionSpace = CONTINUOUS
+    """The action space's distance and summary of samples."""
 
 
 @dataclasses.dataclass
@@ -56,8 +101,8 @@ class Decision:
 
 
 def distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """L2 distance between actions along the last axis."""
-    return np.linalg.norm(np.asarray(a) - np.asarray(b), axis=-1)
+    """L2 distance between continuous actions along the last axis."""
+    return CONTINUOUS.distance(a, b)
 
 
 def _check(name: str, value: float, ok: bool, expected: str) -> None:
@@ -84,12 +129,16 @@ class DecisionRule(abc.ABC):
         """Where the expert is asked; every rule of the paper asks it everywhere."""
         return np.ones(len(novice_acts), dtype=bool)
 
-    def fit(self, novice: Novice, observations: np.ndarray, expert_actions: np.ndarray, seed: int) -> None:
+    def fit(
+        self, novice: Novice, observations: np.ndarray, expert_actions: np.ndarray, seed: int,
+        space: ActionSpace = CONTINUOUS,
+    ) -> None:
         """Learns from the aggregated data after the novice is trained (most rules: nothing)."""
 
     def decide(self, q: Query) -> Decision:
         acts = np.asarray(self.novice_acts(q), dtype=bool)
-        action = np.where(acts[:, None], self.novice_action(q), q.expert_action)
+        expert = np.asarray(q.expert_action)
+        action = np.where(acts.reshape(acts.shape + (1,) * (expert.ndim - 1)), self.novice_action(q), expert)
         return Decision(action=action, novice_acted=acts, expert_queried=self.expert_queried(q, acts))
 
     def params(self) -> dict:
@@ -155,7 +204,7 @@ class SafeDAggerStar(DecisionRule):
         _check("tau", self.tau, np.isfinite(self.tau) and self.tau >= 0, "a finite number >= 0")
 
     def novice_acts(self, q: Query) -> np.ndarray:
-        return distance(q.novice_action, q.expert_action) <= self.tau
+        return q.space.distance(q.novice_action, q.expert_action) <= self.tau
 
 
 @dataclasses.dataclass
@@ -179,15 +228,15 @@ class DropoutDAgger(DecisionRule):
         return self.n
 
     @staticmethod
-    def p_hat(samples: np.ndarray, expert_action: np.ndarray, tau: float) -> np.ndarray:
-        """Fraction of samples (N, B, A) inside the tau-ball around the expert action (B, A)."""
-        return (distance(samples, expert_action[None]) <= tau).mean(0)
+    def p_hat(samples: np.ndarray, expert_action: np.ndarray, tau: float, space: ActionSpace = CONTINUOUS) -> np.ndarray:
+        """Fraction of samples (N, B, ...) inside the tau-ball around the expert action (B, ...)."""
+        return (space.distance(samples, np.asarray(expert_action)[None]) <= tau).mean(0)
 
     def novice_acts(self, q: Query) -> np.ndarray:
-        return self.p_hat(q.samples, q.expert_action, self.tau) >= self.p
+        return self.p_hat(q.samples, q.expert_action, self.tau, q.space) >= self.p
 
     def novice_action(self, q: Query) -> np.ndarray:
-        return q.samples.mean(0)
+        return q.space.center(q.samples)
 
 
 @dataclasses.dataclass
@@ -211,12 +260,11 @@ class EnsembleDAgger(DecisionRule):
         return self.n
 
     def novice_acts(self, q: Query) -> np.ndarray:
-        mean = q.samples.mean(0)
-        spread = np.linalg.norm(q.samples.std(0), axis=-1)
-        return (distance(mean, q.expert_action) <= self.tau) & (spread <= self.chi)
+        center = q.space.center(q.samples)
+        return (q.space.distance(center, q.expert_action) <= self.tau) & (q.space.spread(q.samples) <= self.chi)
 
     def novice_action(self, q: Query) -> np.ndarray:
-        return q.samples.mean(0)
+        return q.space.center(q.samples)
 
 
 @dataclasses.dataclass
@@ -259,10 +307,14 @@ class SafeDAgger(DecisionRule):
     def expert_queried(self, q: Query, novice_acts: np.ndarray) -> np.ndarray:
         return ~novice_acts
 
-    def fit(self, novice: Novice, observations: np.ndarray, expert_actions: np.ndarray, seed: int) -> None:
+    def fit(
+        self, novice: Novice, observations: np.ndarray, expert_actions: np.ndarray, seed: int,
+        space: ActionSpace = CONTINUOUS,
+    ) -> None:
         generator = torch.Generator().manual_seed(int(seed))
         x = torch.as_tensor(np.asarray(observations, dtype=np.float32))
-        deviates = distance(novice.act(observations), expert_actions) > self.tau
+        labels = np.asarray(expert_actions).reshape(len(x), -1)
+        deviates = space.distance(novice.act(observations), labels[:, 0] if novice.discrete else labels) > self.tau
         y = torch.as_tensor(deviates, dtype=torch.float32)
         self._mean = x.mean(0)
         self._std = x.std(0, unbiased=False).clamp(min=1e-6)

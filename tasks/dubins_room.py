@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import inspect
 import math
 
 import numpy as np
@@ -434,6 +435,25 @@ class DubinsExit(base.Task):
         return 0.0 if physics.crashed() or physics.exited() else None
 
 
+def _build(task_class: type, task_args: dict, params: dict) -> control.Environment:
+    """The environment for `exit`'s parameters `params`, with a task of `task_class`."""
+    params = dict(params)
+    sigmas = {"sigma_1": params.pop("sigma_1"), "sigma_2": params.pop("sigma_2"), "random": params.pop("random")}
+    time_limit, environment_kwargs = params.pop("time_limit"), params.pop("environment_kwargs")
+    config = RoomConfig(**params)
+    task = task_class(**task_args, **sigmas)
+    steps = _positive("time_limit", time_limit) / config.control_timestep
+    if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+        raise ValueError(
+            f"time_limit must be a whole number of control steps of {config.control_timestep} s, "
+            f"got {time_limit!r}"
+        )
+    # Half a step short of the limit, so dm_control's step_count >= time_limit / dt test
+    # ends after exactly round(steps) steps whatever the float rounding of the division.
+    limit = (round(steps) - 0.5) * config.control_timestep
+    return control.Environment(Physics(config), task, time_limit=limit, **(environment_kwargs or {}))
+
+
 @SUITE.add("paper")
 def exit(  # noqa: A001 - the task's name in the registry
     room_size: float = RoomConfig.room_size,
@@ -452,25 +472,68 @@ def exit(  # noqa: A001 - the task's name in the registry
 ) -> control.Environment:
     """Leave the room through the exit, steering from a noisy lidar (paper Figures 5, 6).
 
-    The defaults are Table II's except sigma_2 (0.1, provisional: see `SIGMA_2`). The
-    episode lasts at most round(time_limit / control_timestep) steps; `time_limit` must be a
-    whole number of control steps.
+    The defaults are Table II's except sigma_2 (see `SIGMA_2`). The episode lasts at most
+    round(time_limit / control_timestep) steps; `time_limit` must be a whole number of
+    control steps.
     """
-    config = RoomConfig(
-        room_size=room_size, exit_width=exit_width, n_rays=n_rays, lidar_range=lidar_range,
-        speed=speed, control_timestep=control_timestep,
-        max_angular_velocity=max_angular_velocity, car_radius=car_radius,
-    )
-    steps = _positive("time_limit", time_limit) / config.control_timestep
-    if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
-        raise ValueError(
-            f"time_limit must be a whole number of control steps of {config.control_timestep} s, "
-            f"got {time_limit!r}"
+    return _build(DubinsExit, {}, locals())
+
+
+class DubinsExitDiscrete(DubinsExit):
+    """The same room with `levels` angular velocities, evenly spaced over
+    [-max_angular_velocity, max_angular_velocity]; the action is the level's index.
+
+    An index that is not an integer in [0, levels) raises `ValueError` (indices are not
+    clipped: a nearest category is not a meaningful correction).
+    """
+
+    def __init__(self, levels: int = 3, **kwargs: object) -> None:
+        if isinstance(levels, bool) or not isinstance(levels, (int, np.integer)) or levels < 2:
+            raise ValueError(f"levels must be an integer >= 2, got {levels!r}")
+        super().__init__(**kwargs)
+        self.levels = int(levels)
+        self.action_values = np.linspace(-1.0, 1.0, self.levels)
+
+    def initialize_episode(self, physics: Physics) -> None:
+        self.action_values = np.linspace(-1.0, 1.0, self.levels) * physics.config.max_angular_velocity
+        super().initialize_episode(physics)
+
+    def action_spec(self, physics: Physics) -> specs.DiscreteArray:
+        return specs.DiscreteArray(self.levels, dtype=np.int64, name="angular_velocity_level")
+
+    def before_step(self, action: object, physics: Physics) -> None:
+        array = np.asarray(action)
+        if array.dtype.kind == "f" and not np.all(np.isfinite(array)):
+            raise ValueError(f"action must be finite, got {array.tolist()}")
+        integral = array.dtype.kind in "iu" or (
+            array.dtype.kind == "f" and array.shape == () and np.isfinite(array) and float(array).is_integer()
         )
-    task = DubinsExit(sigma_1=sigma_1, sigma_2=sigma_2, random=random)
-    # Half a step short of the limit, so dm_control's step_count >= time_limit / dt test
-    # ends after exactly round(steps) steps whatever the float rounding of the division.
-    limit = (round(steps) - 0.5) * config.control_timestep
-    return control.Environment(
-        Physics(config), task, time_limit=limit, **(environment_kwargs or {})
-    )
+        if array.shape != () or not integral:
+            raise ValueError(
+                f"action must be one integer index in [0, {self.levels}), got {action!r} "
+                f"(shape {array.shape}, dtype {array.dtype})"
+            )
+        index = int(array)
+        if not 0 <= index < self.levels:
+            raise ValueError(f"action must be an index in [0, {self.levels}), got {index}")
+        physics.set_control(np.array([self.action_values[index]]))
+
+
+_EXIT_PARAMETERS = inspect.signature(exit).parameters
+
+
+@SUITE.add("beyond")
+def exit_discrete(levels: int = 3, **kwargs: object) -> control.Environment:
+    """`exit` with `levels` discrete angular velocities (default 3: -1, 0, +1 rad/s); takes
+    `exit`'s parameters too."""
+    unknown = sorted(set(kwargs) - set(_EXIT_PARAMETERS))
+    if unknown:
+        raise TypeError(f"exit_discrete() got unexpected parameters {unknown}")
+    params = {name: p.default for name, p in _EXIT_PARAMETERS.items()}
+    return _build(DubinsExitDiscrete, {"levels": levels}, {**params, **kwargs})
+
+
+exit_discrete.__signature__ = inspect.signature(exit).replace(  # type: ignore[attr-defined]
+    parameters=[inspect.Parameter("levels", inspect.Parameter.POSITIONAL_OR_KEYWORD, default=3, annotation=int),
+                *_EXIT_PARAMETERS.values()]
+)

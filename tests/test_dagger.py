@@ -150,3 +150,25 @@ def test_rollouts_are_lockstep_batches(expert) -> None:
     assert max(calls) == 3 and sum(calls) == rollouts.steps
     assert (rollouts.returns == 1.0).all()
     assert len(rollouts.observations) == rollouts.steps
+
+
+def test_discrete_task_runs_every_rule() -> None:
+    task = "dubins_room/exit_discrete"
+    expert = experts.load("dubins_room", env=dagger.env_factory(task)(0))
+    config = DaggerConfig(epochs=2, episodes=3, eval_episodes=2, novice=NoviceConfig(train_epochs=2))
+    for rule in (rules.DropoutDAgger(tau=0.5), rules.SafeDAggerStar(tau=0.5), rules.VanillaDAgger(),
+                 rules.BehaviorCloning(), rules.ExpertLabelsOnly(), rules.EnsembleDAgger(tau=0.5, chi=0.3),
+                 rules.SafeDAgger(tau=0.5, epochs=2)):
+        records = dagger.run(task, expert, rule, config, seed=0)
+        assert len(records) == 2, rule.id
+    bc = dagger.run(task, expert, rules.BehaviorCloning(), config, seed=0)
+    assert all(r["safety_return"] == 1.0 for r in bc)
+
+
+def test_concrete_novice_records_its_learned_rates(expert, tmp_path: Path) -> None:
+    config = DaggerConfig(epochs=2, episodes=3, eval_episodes=2,
+                          novice=NoviceConfig(train_epochs=2, concrete=True, concrete_init=0.2))
+    records = dagger.run(TASK, expert, rules.DropoutDAgger(), config, seed=0, out=tmp_path)
+    rates = [[r[f"dropout_rate_{i}"] for i in range(4)] for r in records]
+    assert all(0 < x < 1 for row in rates for x in row) and rates[0] != [0.2] * 4
+    assert dagger.load_run(tmp_path)["novice"].config.concrete

@@ -160,3 +160,17 @@ def test_gets_out_from_1000_starts(expert: DubinsExpert) -> None:
     returns, steps = drive(expert, envs)
     assert np.all(returns == 1.0)
     assert steps.max() < 0.5 * 300  # less than half the 30 s time limit
+
+
+
+def test_discrete_expert_leaves_through_the_exit() -> None:
+    from dropdagger import experts
+    from dropdagger.experts.dubins import DiscreteDubinsExpert, drive
+
+    envs = [tasks.load("dubins_room", "exit_discrete", task_kwargs={"random": seed}) for seed in range(40)]
+    expert = experts.load("dubins_room", env=envs[0])
+    assert isinstance(expert, DiscreteDubinsExpert)
+    returns, steps = drive(expert, envs)
+    assert (returns == 1.0).all() and steps.max() < 150
+    labels = expert.batch({"pose": np.array([[50.0, 50.0, np.pi / 2], [50.0, 50.0, 0.0]])})
+    assert labels.dtype.kind == "i" and set(labels.tolist()) <= {0, 1, 2}

@@ -308,3 +308,28 @@ def test_render_draws_the_room() -> None:
     assert env.physics.render(height=100, width=100, camera_id=0).shape == (100, 100, 3)
     with pytest.raises(ValueError, match="camera_id"):
         env.physics.render(camera_id=1)
+
+
+# --- the discrete variant --------------------------------------------------------------------
+def test_discrete_levels_drive_the_same_physics() -> None:
+    discrete = tasks.load("dubins_room", "exit_discrete", task_kwargs={"random": 3, "levels": 5, "sigma_1": 0.0})
+    continuous = tasks.load("dubins_room", "exit", task_kwargs={"random": 3, "sigma_1": 0.0})
+    a, b = discrete.reset(), continuous.reset()
+    np.testing.assert_array_equal(discrete.task.action_values, [-1.0, -0.5, 0.0, 0.5, 1.0])
+    for index in [4, 4, 0, 2, 3, 1]:
+        a, b = discrete.step(index), continuous.step(np.array([discrete.task.action_values[index]]))
+        np.testing.assert_array_equal(a.observation["pose"], b.observation["pose"])
+
+
+@pytest.mark.parametrize("action, match", [(3, r"\[0, 3\)"), (-1, r"\[0, 3\)"), (1.5, "integer"),
+                                           (np.array([1]), "shape"), (float("nan"), "finite")])
+def test_discrete_bad_actions_are_refused(action, match: str) -> None:
+    env = tasks.load("dubins_room", "exit_discrete", task_kwargs={"random": 0})
+    env.reset()
+    with pytest.raises(ValueError, match=match):
+        env.step(action)
+
+
+def test_discrete_levels_must_be_two_or_more() -> None:
+    with pytest.raises(ValueError, match="levels"):
+        tasks.load("dubins_room", "exit_discrete", task_kwargs={"levels": 1})

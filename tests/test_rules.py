@@ -153,3 +153,41 @@ def test_safe_dagger_learns_where_to_trust_the_novice() -> None:
 def test_bad_hyperparameters(rule_id: str, params: dict, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         make_rule(rule_id, **params)
+
+
+LEVELS = rules.DiscreteActions((-1.0, 0.0, 1.0))
+
+
+def _discrete_query(novice_action, expert_action, samples=None) -> Query:
+    return Query(0, np.zeros((len(expert_action), 3)), np.asarray(novice_action), np.asarray(expert_action),
+                 None if samples is None else np.asarray(samples), np.random.default_rng(0), LEVELS)
+
+
+def test_discrete_dropout_dagger_exact_decisions() -> None:
+    samples = np.array([[0, 2, 1], [0, 2, 1], [0, 1, 1], [1, 1, 2], [0, 1, 1]])  # (N=5, B=3)
+    expert = np.array([0, 2, 1])
+    q = _discrete_query(np.array([0, 0, 0]), expert, samples)
+    # state 0: 4/5 samples pick the expert's action 0; state 1: 2/5 pick 2; state 2: 4/5 pick 1.
+    np.testing.assert_allclose(rules.DropoutDAgger.p_hat(samples, expert, 0.5, LEVELS), [0.8, 0.4, 0.8])
+    decision = rules.DropoutDAgger(tau=0.5, p=0.6, n=5).decide(q)
+    np.testing.assert_array_equal(decision.novice_acted, [True, False, True])
+    np.testing.assert_array_equal(decision.action, [0, 2, 1])  # the majority acts; the expert elsewhere
+    # tau over the metric on the action set: level 1 (0 rad/s) is within 1.0 of level 2 (+1 rad/s).
+    wide = rules.DropoutDAgger(tau=1.0, p=0.6, n=5).decide(q)
+    np.testing.assert_array_equal(wide.novice_acted, [True, True, True])
+    np.testing.assert_array_equal(wide.action, [0, 1, 1])
+
+
+def test_discrete_majority_and_spread() -> None:
+    samples = np.array([[2, 0], [2, 1], [1, 1], [2, 0]])
+    np.testing.assert_array_equal(LEVELS.center(samples), [2, 0])  # ties go to the lowest index
+    np.testing.assert_allclose(LEVELS.spread(samples), [0.25, 0.5])
+    np.testing.assert_allclose(LEVELS.distance(np.array([0, 2]), np.array([2, 2])), [2.0, 0.0])
+
+
+def test_discrete_safe_dagger_star_vanilla_bc_elo() -> None:
+    q = _discrete_query(np.array([1, 2, 0]), np.array([2, 2, 2]))
+    np.testing.assert_array_equal(rules.SafeDAggerStar(tau=1.0).decide(q).novice_acted, [True, True, False])
+    np.testing.assert_array_equal(rules.BehaviorCloning().decide(q).action, [2, 2, 2])
+    np.testing.assert_array_equal(rules.ExpertLabelsOnly().decide(q).action, [1, 2, 0])
+    assert rules.VanillaDAgger().decide(q).action.shape == (3,)

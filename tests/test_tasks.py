@@ -7,11 +7,12 @@ import unittest
 import dm_env
 import numpy as np
 import pytest
-from dm_env import test_utils
+from dm_env import specs, test_utils
 
 import tasks
 
 TASKS = [f"{d}/{t}" for d, t in tasks.ALL_TASKS]
+CONTINUOUS = [name for name in TASKS if not name.endswith("_discrete")]
 
 
 def _load(name: str, seed: int | None = 0) -> dm_env.Environment:
@@ -23,7 +24,10 @@ def _random_actions(env: dm_env.Environment, n: int, seed: int = 0):
     spec = env.action_spec()
     rng = np.random.default_rng(seed)
     for _ in range(n):
-        yield rng.uniform(spec.minimum, spec.maximum, spec.shape).astype(spec.dtype)
+        if isinstance(spec, specs.DiscreteArray):
+            yield np.asarray(rng.integers(spec.num_values), dtype=spec.dtype)
+        else:
+            yield rng.uniform(spec.minimum, spec.maximum, spec.shape).astype(spec.dtype)
 
 
 def _conformance_case(name: str) -> type:
@@ -49,6 +53,7 @@ def test_registry_lists_every_task() -> None:
     assert ("half_cheetah", "run") in tasks.ALL_TASKS
     assert ("half_cheetah", "run_noisy") in tasks.ALL_TASKS
     assert ("dubins_room", "exit") in tasks.ALL_TASKS
+    assert ("dubins_room", "exit_discrete") in tasks.ALL_TASKS
     assert set(tasks.TASKS_BY_DOMAIN) == {d for d, _ in tasks.ALL_TASKS}
 
 
@@ -126,7 +131,7 @@ def test_bad_actions_are_refused(name: str, bad, match: str) -> None:
         env.step(bad(env.action_spec().shape))
 
 
-@pytest.mark.parametrize("name", TASKS)
+@pytest.mark.parametrize("name", CONTINUOUS)
 def test_out_of_range_actions_are_clipped(name: str) -> None:
     a, b = _load(name, 5), _load(name, 5)
     a.reset(), b.reset()

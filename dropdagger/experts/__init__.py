@@ -14,9 +14,13 @@ DOMAINS = ("dubins_room", "half_cheetah")
 def load(domain_name: str, env: object | None = None) -> Expert:
     """The expert for `domain_name`; pass `env` to match a task built with non-default parameters."""
     if domain_name == "dubins_room":
-        from dropdagger.experts.dubins import DubinsExpert
+        from dropdagger.experts.dubins import DiscreteDubinsExpert, DubinsExpert
 
-        return DubinsExpert.for_task(env) if env is not None else DubinsExpert()
+        if env is None:
+            return DubinsExpert()
+        if hasattr(getattr(env, "task", None), "action_values"):  # exit_discrete
+            return DiscreteDubinsExpert.for_task(env)
+        return DubinsExpert.for_task(env)
     if domain_name == "half_cheetah":
         from dropdagger.experts.half_cheetah import HalfCheetahExpert
 
