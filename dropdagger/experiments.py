@@ -39,13 +39,21 @@ COLUMNS = ("figure", "rule", "tau", "p", "dropout", "seed", "epoch", "safety_ret
            "novice_fraction", "crashes", "dataset_size")
 
 
+def preset_names() -> list[str]:
+    """The presets shipped with the package: the paper's figures, then the experiments beyond."""
+    return list(FIGURES) + sorted(p.stem for p in PRESET_DIR.glob("*.toml") if p.stem not in FIGURES)
+
+
 def load_preset(name_or_path: str) -> dict:
-    """A preset by figure name (fig3..fig6) or path to a TOML file."""
+    """A preset by name (fig3..fig6, or an experiment beyond the paper) or path to a TOML file."""
     path = Path(name_or_path)
-    if name_or_path in FIGURES:
+    if name_or_path in preset_names():
         path = PRESET_DIR / f"{name_or_path}.toml"
     elif path.suffix != ".toml" or not path.exists():
-        raise ValueError(f"unknown figure {name_or_path!r}; valid: {list(FIGURES)} or 'all', or a preset .toml file")
+        raise ValueError(
+            f"unknown figure {name_or_path!r}; valid: {preset_names()}, 'all' (the paper's figures), "
+            "'beyond' (the rest), or a preset .toml file"
+        )
     with path.open("rb") as f:
         return tomllib.load(f)
 
@@ -88,10 +96,15 @@ class RunEntry:
                  "rule_params": self.rule_params, "config": self.config}
         return hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()[:10]
 
+    def dropout_label(self) -> float | str:
+        """The novice's dropout rate, or "concrete" where it is learned."""
+        novice = self.config["novice"]
+        return "concrete" if novice.get("concrete") else novice["dropout"]
+
     def setting(self) -> str:
         params = "_".join(f"{k}{v}" for k, v in sorted(self.rule_params.items()))
-        d = self.config["novice"]["dropout"]
-        return f"{self.rule}{'_' + params if params else ''}_d{d}"
+        d = self.dropout_label()
+        return f"{self.rule}{'_' + params if params else ''}_{'concrete' if d == 'concrete' else f'd{d}'}"
 
     def directory(self, out: Path) -> Path:
         return Path(out) / "runs" / self.task.replace("/", "-") / f"{self.setting()}-{self.config_hash()}" / f"seed{self.seed}"
@@ -113,15 +126,16 @@ def resolve(preset: dict, seeds: Iterable[int], quick: bool = False) -> list[Run
             novice["train_epochs"] = q.pop("train_epochs")
         dagger.update(q)
     entries = []
+    novice_fields = {f.name for f in dataclasses.fields(NoviceConfig)}
     for run in preset.get("runs", []):
         run = dict(run)
+        if "rule" not in run:
+            raise ValueError(f"every [[runs]] entry needs a rule; got {run}")
         rule = run.pop("rule")
-        dropout = run.pop("dropout", novice.get("dropout", NoviceConfig.dropout))
+        # Novice settings may differ per run (fig6's dropout rate, Concrete Dropout).
+        nov = {**novice, **{k: run.pop(k) for k in list(run) if k in novice_fields}}
         make_rule(rule, **run)  # validates the rule id and its hyperparameters
-        nov = {**novice, "dropout": dropout}
-        if "hidden" in nov:
-            nov["hidden"] = tuple(nov["hidden"])
-        config = DaggerConfig(novice=NoviceConfig(**nov), task_kwargs=task_kwargs, **dagger)
+        config = DaggerConfig(novice=NoviceConfig.from_dict(nov), task_kwargs=task_kwargs, **dagger)
         for seed in seeds:
             if not isinstance(seed, int) or seed < 0:
                 raise ValueError(f"seeds must be integers >= 0, got {seed!r}")
@@ -241,7 +255,7 @@ def result_rows(entries: Sequence[RunEntry], results: Mapping[Path, list[dict]])
                 "rule": e.rule,
                 "tau": e.rule_params.get("tau", ""),
                 "p": e.rule_params.get("p", ""),
-                "dropout": e.config["novice"]["dropout"],
+                "dropout": e.dropout_label(),
                 "seed": e.seed,
                 **{k: v for k, v in record.items() if k not in ("unit_seconds",)},
                 "setting": e.setting(),
@@ -253,16 +267,18 @@ def result_rows(entries: Sequence[RunEntry], results: Mapping[Path, list[dict]])
 def write_table(rows: Sequence[dict], out: Path) -> Path:
     """Writes DIR/results.csv (and results.parquet when pandas and pyarrow are installed)."""
     out.mkdir(parents=True, exist_ok=True)
-    fields = list(COLUMNS) + [k for k in rows[0] if k not in COLUMNS]
+    fields = list(COLUMNS)
+    for row in rows:  # columns only some runs have (learned dropout rates) come last
+        fields += [k for k in row if k not in fields]
     path = out / "results.csv"
     with path.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=fields)
+        writer = csv.DictWriter(f, fieldnames=fields, restval="")
         writer.writeheader()
         writer.writerows(rows)
     try:
         import pandas as pd
 
-        pd.DataFrame(rows, columns=fields).astype({"tau": str, "p": str}).to_parquet(out / "results.parquet")
+        pd.DataFrame(rows, columns=fields).astype({"tau": str, "p": str, "dropout": str}).to_parquet(out / "results.parquet")
     except ImportError:
         pass
     return path
@@ -295,7 +311,8 @@ def reproduce(
 ) -> Path:
     """Runs the named figures' presets; writes DIR/results.csv and the figures; returns the table."""
     out = Path(out)
-    names = list(FIGURES) if list(figures) == ["all"] else list(figures)
+    groups = {"all": list(FIGURES), "beyond": [n for n in preset_names() if n not in FIGURES]}
+    names = [name for figure in figures for name in groups.get(figure, [figure])]
     presets = [apply_overrides(load_preset(name), overrides) for name in names]
     entries = [e for preset in presets for e in resolve(preset, list(seeds), quick)]
     tic = time.perf_counter()

@@ -35,6 +35,7 @@ PANEL_TITLES = {
     "safety": ("Safety performance", "avg. total return (combined system)"),
     "learning": ("Learning performance", "avg. total return (novice alone)"),
     "novice_fraction": ("Novice's share of actions", "fraction of steps"),
+    "dropout_rate": ("Learned dropout rate", "Concrete Dropout rate (mean over layers)"),
 }
 DEFAULT_PANELS = {"fig6": ("learning", "novice_fraction")}
 
@@ -48,30 +49,51 @@ def _fmt(value: object) -> str:
     return f"{float(value):g}" if value not in ("", None) else ""
 
 
-def curve_key(row: Mapping) -> tuple[str, str, str]:
-    """(rule, tau, p, dropout) identify a line; returned as (rule, label, paper key)."""
-    rule, tau, p, d = row["rule"], _fmt(row.get("tau")), _fmt(row.get("p")), _fmt(row["dropout"])
-    if row["figure"] == "fig6" or row.get("_by_setting"):
-        label = f"tau={tau}, p={p}, d={d}"
-        return rule, label, f"{rule} tau={tau} p={p} d={d}"
+def curve_key(row: Mapping, by_setting: bool = False) -> tuple[str, str, str]:
+    """A line's (rule, label, key of the paper's curve): by rule, or by (tau, p, d) setting."""
+    rule, tau, p = row["rule"], _fmt(row.get("tau")), _fmt(row.get("p"))
+    d = row["dropout"] if row["dropout"] == "concrete" else _fmt(row["dropout"])
+    if by_setting:
+        return rule, f"tau={tau}, p={p}, d={d}", f"{rule} tau={tau} p={p} d={d}"
     return rule, NAMES.get(rule, rule), rule
 
 
-def _style(figure: str, rule: str, label: str, index: int) -> dict:
-    if figure == "fig6":
-        combos = ["tau=0.1, p=0.3", "tau=0.1, p=0.6", "tau=0.3, p=0.3", "tau=0.3, p=0.6", "tau=0.6, p=0.6"]
-        head = label.rsplit(",", 1)[0]
-        color = plt.get_cmap("tab10").colors[combos.index(head) if head in combos else (5 + index) % 10]
-        return {"color": color, "linestyle": "--" if label.endswith("d=0.1") else "-"}
-    return {"color": COLORS.get(rule, plt.get_cmap("tab10").colors[index % 10]), "linestyle": "-"}
+def _by_setting(figure: str, rows: Sequence[Mapping]) -> bool:
+    """Label lines by setting where a rule appears with several (tau, p, d)."""
+    settings: dict[str, set] = defaultdict(set)
+    for row in rows:
+        settings[row["rule"]].add((row.get("tau"), row.get("p"), row["dropout"]))
+    return figure == "fig6" or any(len(v) > 1 for v in settings.values())
 
 
-def aggregate(rows: Sequence[Mapping], metric: str) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, int]]:
+def _styles(labels: Sequence[str], rules: Mapping[str, str], by_setting: bool) -> dict[str, dict]:
+    """Colour by rule, or by (tau, p) with the line style telling d (solid, dashed, dash-dot)."""
+    colors = plt.get_cmap("tab10").colors
+    if not by_setting:
+        return {lab: {"color": COLORS.get(rules[lab], colors[i % 10]), "linestyle": "-"} for i, lab in enumerate(labels)}
+    heads = sorted({lab.rsplit(",", 1)[0] for lab in labels})
+    rates = sorted({lab.rsplit("d=", 1)[1] for lab in labels}, key=lambda d: (d == "concrete", d))
+    dashes = ["-", "--", "-.", (0, (1, 1))]
+    return {lab: {"color": colors[heads.index(lab.rsplit(",", 1)[0]) % 10],
+                  "linestyle": dashes[rates.index(lab.rsplit("d=", 1)[1]) % len(dashes)]} for lab in labels}
+
+
+def _metric(row: Mapping, metric: str) -> float | None:
+    if metric == "dropout_rate":  # Concrete Dropout's learned rate, mean over layers
+        rates = [float(v) for k, v in row.items() if k.startswith("dropout_rate_") and v not in ("", None)]
+        return float(np.mean(rates)) if rates else None
+    return float(row[metric])
+
+
+def aggregate(rows: Sequence[Mapping], metric: str, by_setting: bool = False
+              ) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, int]]:
     """label -> (epochs, mean over seeds, std over seeds, number of seeds)."""
     by_line: dict[str, dict[float, list[float]]] = defaultdict(lambda: defaultdict(list))
     for row in rows:
-        _, label, _ = curve_key(row)
-        by_line[label][float(row["epoch"])].append(float(row[metric]))
+        _, label, _ = curve_key(row, by_setting)
+        value = _metric(row, metric)
+        if value is not None:
+            by_line[label][float(row["epoch"])].append(value)
     out = {}
     for label, per_epoch in by_line.items():
         epochs = np.array(sorted(per_epoch))
@@ -88,18 +110,22 @@ def plot_figure(rows: Sequence[Mapping], figure: str, panels: Sequence[str] | No
     published = paper_curves().get(figure, {}) if show_paper else {}
     legend_width = 2.4
     fig, axes = plt.subplots(1, len(panels), figsize=(4.4 * len(panels) + legend_width, 3.8), squeeze=False)
+    by_setting = _by_setting(figure, rows)
     lines = {}
     for row in rows:
-        rule, label, key = curve_key(row)
+        rule, label, key = curve_key(row, by_setting)
         lines.setdefault(label, (rule, key))
     order = sorted(lines, key=lambda lab: (list(NAMES).index(lines[lab][0]) if lines[lab][0] in NAMES else 99, lab))
+    styles = _styles(order, {lab: lines[lab][0] for lab in order}, by_setting)
     seeds = 0
     for ax, panel in zip(axes[0], panels):
         metric = {"safety": "safety_return", "learning": "learning_return"}.get(panel, panel)
-        stats = aggregate(rows, metric)
-        for index, label in enumerate(order):
+        stats = aggregate(rows, metric, by_setting)
+        for label in order:
+            if label not in stats:  # e.g. no learned rate for a fixed-rate novice
+                continue
             rule, key = lines[label]
-            style = _style(figure, rule, label, index)
+            style = styles[label]
             epochs, mean, std, n = stats[label]
             seeds = max(seeds, n)
             ax.plot(epochs, mean, label=label, lw=1.8, zorder=3 if rule == "dropout_dagger" else 2, **style)
