@@ -102,10 +102,8 @@ def _train_expert(args: argparse.Namespace) -> None:
             f"domain {args.domain!r} has no trained expert; valid: ['half_cheetah'] "
             "(the dubins_room expert is a Dubins-path planner and needs no training)"
         )
-    config = TrainConfig(seed=args.seed, total_steps=args.steps, learning_rate=args.learning_rate,
-                         critic_hidden=tuple(args.critic_hidden), episode_seconds=args.episode_seconds,
-                         gamma=args.gamma, tau=args.tau, train_freq=args.train_freq,
-                         gradient_steps=args.train_freq, use_sde=args.sde)
+    options = {k: v for k, v in vars(args).items() if k in TrainConfig.__dataclass_fields__ and v is not None}
+    config = TrainConfig(**options)
     export = None if args.no_export else Path(args.export)
     record = train(config, Path(args.out), export=export, progress=not args.quiet)
     print(record["eval_50"])
@@ -162,17 +160,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="figure directory (default DIR/figures)")
     p.set_defaults(func=_plot)
 
-    p = sub.add_parser("train-expert", help="train the HalfCheetah expert with SAC (resumable)")
+    p = sub.add_parser("train-expert", help="train the HalfCheetah expert (TRPO or SAC; resumable)")
     p.add_argument("domain", help="half_cheetah")
+    p.add_argument("--algorithm", choices=["trpo", "sac"], default="trpo")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--steps", type=int, default=600_000, help="environment steps")
-    p.add_argument("--learning-rate", type=float, default=3e-4)
-    p.add_argument("--critic-hidden", type=int, nargs=2, default=[256, 256])
-    p.add_argument("--episode-seconds", type=float, default=1.0, help="training episode length (task time_limit)")
-    p.add_argument("--gamma", type=float, default=0.99)
-    p.add_argument("--tau", type=float, default=0.005, help="target-critic averaging rate")
-    p.add_argument("--train-freq", type=int, default=1, help="steps between updates (as many updates each time)")
-    p.add_argument("--sde", action="store_true", help="gSDE exploration")
+    p.add_argument("--steps", dest="total_steps", type=int, help="environment steps (default 10M)")
+    p.add_argument("--learning-rate", type=float)
+    p.add_argument("--gamma", type=float)
+    p.add_argument("--episode-seconds", type=float, help="training episode length (task time_limit)")
+    p.add_argument("--n-envs", type=int, help="TRPO: environments stepped together (default 20)")
+    p.add_argument("--batch-steps", type=int, help="TRPO: steps per iteration (default 25000)")
+    p.add_argument("--tau", type=float, help="SAC: target-critic averaging rate")
+    p.add_argument("--train-freq", type=int, help="SAC: steps between updates (as many updates each time)")
+    p.add_argument("--sde", dest="use_sde", action="store_const", const=True, help="SAC: gSDE exploration")
     p.add_argument("--out", default="runs/expert_half_cheetah", help="run directory (checkpoints)")
     p.add_argument("--export", default=None, help="where to write the weights (default: the package's)")
     p.add_argument("--no-export", action="store_true", help="do not overwrite the shipped weights")

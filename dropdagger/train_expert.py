@@ -1,13 +1,14 @@
-"""Trains the HalfCheetah expert with stable-baselines3's SAC on the task's own dm_env API.
+"""Trains the HalfCheetah expert with stable-baselines3 on the task's own dm_env API.
 
-The run checkpoints (model and replay buffer) so an interrupted training resumes, evaluates
-the deterministic policy periodically, writes the learning curve, and exports the best
-evaluated actor as the package's expert weights (`dropdagger/data/half_cheetah_expert.pt`).
+Two algorithms: sb3-contrib's TRPO (the paper's algorithm, with its Table I settings: batches
+of 25 000 steps, GAE lambda 0.97, KL step 0.01) and stable-baselines3's SAC. A run
+checkpoints so an interrupted training resumes, evaluates the deterministic policy
+periodically on the clean 100-step task, writes the learning curve, and exports the best
+evaluated policy as the package's expert weights (`dropdagger/data/half_cheetah_expert.pt`).
 """
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import json
 import time
@@ -19,36 +20,47 @@ import torch
 import tasks
 from dropdagger.experts.half_cheetah import WEIGHTS, MLPPolicy, save_policy
 
+ALGORITHMS = ("trpo", "sac")
+
 
 @dataclasses.dataclass
 class TrainConfig:
-    """SAC settings; defaults are stable-baselines3's (rl-zoo's HalfCheetah) with a (64, 64) actor."""
+    """Training settings. TRPO's defaults are the paper's Table I; SAC's are stable-baselines3's."""
 
+    algorithm: str = "trpo"
     seed: int = 0
-    total_steps: int = 600_000
-    """Environment steps (one SAC update per step after `learning_starts`)."""
-    learning_starts: int = 10_000
-    batch_size: int = 256
-    learning_rate: float = 3e-4
+    total_steps: int = 10_000_000
+    """Environment steps."""
+    learning_rate: float = 1e-3
+    """TRPO: the critic's; SAC: actor's and critics'."""
     gamma: float = 0.99
-    tau: float = 0.005
-    """Polyak averaging rate of the target critics."""
-    train_freq: int = 1
-    gradient_steps: int = 1
-    use_sde: bool = False
-    """gSDE exploration (Raffin et al.): smooth, state-dependent noise instead of fresh
-    Gaussian noise at every 10 ms step, which mostly averages out at this control rate."""
-    log_std_init: float = -3.0
-    critic_hidden: tuple[int, int] = (256, 256)
     episode_seconds: float = 1.0
-    """Training episodes' length (the task's `time_limit`); evaluation always uses the task's
-    100 steps. Longer training episodes let SAC see the speeds a good gait reaches after the
-    first second, which 100-step episodes never visit."""
-    eval_every: int = 10_000
+    """Training episodes' length (the task's `time_limit`); evaluation always uses 100 steps."""
+    eval_every: int = 100_000
     eval_episodes: int = 10
-    checkpoint_every: int = 50_000
+    checkpoint_every: int = 500_000
     threads: int = 1
     """Torch threads; one is fastest for these small networks on this machine."""
+    # TRPO
+    n_envs: int = 20
+    batch_steps: int = 25_000
+    """Steps per TRPO iteration (over all environments)."""
+    gae_lambda: float = 0.97
+    target_kl: float = 0.01
+    normalize: bool = True
+    """Normalise observations and rewards with running statistics (VecNormalize)."""
+    # SAC
+    learning_starts: int = 10_000
+    batch_size: int = 256
+    critic_hidden: tuple[int, int] = (256, 256)
+    tau: float = 0.005
+    train_freq: int = 1
+    use_sde: bool = False
+    """gSDE exploration (smooth, state-dependent noise) instead of fresh noise every 10 ms."""
+
+    def __post_init__(self) -> None:
+        if self.algorithm not in ALGORITHMS:
+            raise ValueError(f"algorithm must be one of {list(ALGORITHMS)}, got {self.algorithm!r}")
 
 
 def evaluate(policy: MLPPolicy, episodes: int, seed: int, task: str = "run") -> np.ndarray:
@@ -66,113 +78,154 @@ def evaluate(policy: MLPPolicy, episodes: int, seed: int, task: str = "run") -> 
     return np.asarray(returns)
 
 
-def actor_to_policy(model) -> MLPPolicy:
-    """Copies the SAC actor's mean network into a plain `MLPPolicy`."""
-    actor = model.policy.actor
-    linears = [m for m in actor.latent_pi if isinstance(m, torch.nn.Linear)]
-    mu, mean_clip = actor.mu, None
-    if isinstance(mu, torch.nn.Sequential):  # gSDE: Linear then Hardtanh(-clip, clip)
-        mu, mean_clip = mu[0], float(mu[1].max_val)
-    policy = MLPPolicy(linears[0].in_features, mu.out_features, [m.out_features for m in linears], mean_clip)
-    body = [m for m in policy.body if isinstance(m, torch.nn.Linear)]
+def _copy_linears(dst: list[torch.nn.Linear], src: list[torch.nn.Linear]) -> None:
     with torch.no_grad():
-        for dst, src in zip(body + [policy.mu], linears + [mu]):
-            dst.weight.copy_(src.weight)
-            dst.bias.copy_(src.bias)
+        for d, s in zip(dst, src):
+            d.weight.copy_(s.weight)
+            d.bias.copy_(s.bias)
+
+
+def export_policy(model, normalizer=None) -> MLPPolicy:
+    """The trained model's mean action as a plain `MLPPolicy` (with VecNormalize's statistics)."""
+    if hasattr(model.policy, "actor"):  # SAC: latent_pi, then mu (Linear, or Linear + Hardtanh under gSDE)
+        actor = model.policy.actor
+        linears = [m for m in actor.latent_pi if isinstance(m, torch.nn.Linear)]
+        mu, mean_clip = actor.mu, None
+        if isinstance(mu, torch.nn.Sequential):
+            mu, mean_clip = mu[0], float(mu[1].max_val)
+        policy = MLPPolicy(linears[0].in_features, mu.out_features, [m.out_features for m in linears], mean_clip)
+    else:  # TRPO/PPO: mlp_extractor.policy_net (tanh), then action_net; a Gaussian's mean
+        net = model.policy.mlp_extractor.policy_net
+        linears = [m for m in net if isinstance(m, torch.nn.Linear)]
+        mu = model.policy.action_net
+        activation = "tanh" if any(isinstance(m, torch.nn.Tanh) for m in net) else "relu"
+        policy = MLPPolicy(linears[0].in_features, mu.out_features, [m.out_features for m in linears],
+                           activation=activation, squash=False,
+                           obs_clip=float(normalizer.clip_obs) if normalizer is not None else None)
+    _copy_linears([m for m in policy.body if isinstance(m, torch.nn.Linear)] + [policy.mu], linears + [mu])
+    if normalizer is not None:
+        rms = normalizer.obs_rms
+        policy.obs_mean.copy_(torch.as_tensor(rms.mean, dtype=torch.float32))
+        policy.obs_std.copy_(torch.as_tensor(np.sqrt(rms.var + normalizer.epsilon), dtype=torch.float32))
     return policy.eval()
 
 
-def train(config: TrainConfig, out: Path, export: Path | None = WEIGHTS, progress: bool = True) -> dict:
-    """Runs (or resumes) SAC training in `out`; returns the training record."""
-    from stable_baselines3 import SAC
-    from stable_baselines3.common.callbacks import BaseCallback
-
+def _gym_env(seed: int, episode_seconds: float):
     from dropdagger.gym_adapter import GymFromDmEnv
+
+    env = tasks.load("half_cheetah", "run", task_kwargs={"random": seed, "time_limit": episode_seconds})
+    return GymFromDmEnv(env, "state")
+
+
+def _build(config: TrainConfig, out: Path):
+    """The model and its (possibly normalised) vector env, fresh or resumed from `out`."""
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    checkpoint, stats = out / "checkpoint.zip", out / "vecnormalize.pkl"
+    if config.algorithm == "sac":
+        venv = DummyVecEnv([lambda: _gym_env(config.seed, config.episode_seconds)])
+        if checkpoint.exists():
+            model = SAC.load(checkpoint, env=venv, device="cpu")
+            model.load_replay_buffer(out / "replay_buffer.pkl")
+            return model, None
+        model = SAC(
+            "MlpPolicy", venv, learning_rate=config.learning_rate, learning_starts=config.learning_starts,
+            batch_size=config.batch_size, gamma=config.gamma, tau=config.tau, train_freq=config.train_freq,
+            gradient_steps=config.train_freq, use_sde=config.use_sde, seed=config.seed, device="cpu",
+            policy_kwargs=dict(net_arch=dict(pi=[64, 64], qf=list(config.critic_hidden)),
+                               **({"log_std_init": -3.0} if config.use_sde else {})),
+        )
+        return model, None
+    from sb3_contrib import TRPO
+
+    venv = DummyVecEnv([(lambda i=i: _gym_env(config.seed * 1000 + i, config.episode_seconds))
+                        for i in range(config.n_envs)])
+    if config.normalize:
+        venv = VecNormalize.load(str(stats), venv) if stats.exists() else VecNormalize(venv, gamma=config.gamma)
+    if checkpoint.exists():
+        return TRPO.load(checkpoint, env=venv, device="cpu"), (venv if config.normalize else None)
+    model = TRPO(
+        "MlpPolicy", venv, learning_rate=config.learning_rate, n_steps=config.batch_steps // config.n_envs,
+        batch_size=250, gamma=config.gamma, gae_lambda=config.gae_lambda, target_kl=config.target_kl,
+        policy_kwargs=dict(net_arch=dict(pi=[64, 64], vf=[64, 64])), seed=config.seed, device="cpu",
+    )
+    return model, (venv if config.normalize else None)
+
+
+def train(config: TrainConfig, out: Path, export: Path | None = WEIGHTS, progress: bool = True) -> dict:
+    """Runs (or resumes) training in `out`; returns the training record."""
+    from stable_baselines3.common.callbacks import BaseCallback
 
     torch.set_num_threads(config.threads)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     config_path = out / "config.json"
-    as_dict = dataclasses.asdict(config)
+    as_dict = json.loads(json.dumps(dataclasses.asdict(config)))
     if config_path.exists():  # resuming: everything but the step budget must match
         before = json.loads(config_path.read_text())
-        now = json.loads(json.dumps(as_dict))
-        changed = sorted(k for k in now if k != "total_steps" and before.get(k) != now[k])
+        changed = sorted(k for k in as_dict if k != "total_steps" and before.get(k) != as_dict[k])
         if changed:
             raise ValueError(f"{out} holds a training run with other settings {changed}; use a new --out")
     config_path.write_text(json.dumps(as_dict, indent=2) + "\n")
 
-    env = GymFromDmEnv(
-        tasks.load("half_cheetah", "run", task_kwargs={"random": config.seed, "time_limit": config.episode_seconds}),
-        "state",
-    )
-    checkpoint = out / "checkpoint.zip"
-    curve_path = out / "learning_curve.csv"
-    state_path = out / "state.json"
+    model, normalizer = _build(config, out)
+    curve_path, state_path = out / "learning_curve.csv", out / "state.json"
     state = json.loads(state_path.read_text()) if state_path.exists() else {"best": -np.inf, "wall": 0.0}
-    if checkpoint.exists():
-        model = SAC.load(checkpoint, env=env, device="cpu")
-        model.load_replay_buffer(out / "replay_buffer.pkl")
-        rows = curve_path.read_text().splitlines()  # drop evaluations made after the checkpoint
+    if curve_path.exists():  # drop evaluations made after the checkpoint we resumed from
+        rows = curve_path.read_text().splitlines()
         kept = [r for r in rows[1:] if int(r.split(",")[0]) <= model.num_timesteps]
         curve_path.write_text("\n".join(rows[:1] + kept) + "\n")
     else:
-        model = SAC(
-            "MlpPolicy",
-            env,
-            learning_rate=config.learning_rate,
-            learning_starts=config.learning_starts,
-            batch_size=config.batch_size,
-            gamma=config.gamma,
-            tau=config.tau,
-            train_freq=config.train_freq,
-            gradient_steps=config.gradient_steps,
-            use_sde=config.use_sde,
-            policy_kwargs=dict(net_arch=dict(pi=[64, 64], qf=list(config.critic_hidden)),
-                               **({"log_std_init": config.log_std_init} if config.use_sde else {})),
-            seed=config.seed,
-            device="cpu",
-        )
         curve_path.write_text("steps,wall_s,mean_return,std_return,min_return\n")
-
     started = time.perf_counter() - state["wall"]
+    marks = {"eval": model.num_timesteps // config.eval_every, "save": model.num_timesteps // config.checkpoint_every}
+
+    def save() -> None:
+        model.save(out / "checkpoint.zip")
+        if config.algorithm == "sac":
+            model.save_replay_buffer(out / "replay_buffer.pkl")
+        if normalizer is not None:
+            normalizer.save(str(out / "vecnormalize.pkl"))
+        state["wall"] = time.perf_counter() - started
+        state_path.write_text(json.dumps(state))
 
     class Monitor(BaseCallback):
         def _on_step(self) -> bool:
             steps = self.num_timesteps
-            if steps % config.eval_every < self.model.n_envs and steps >= config.eval_every:
-                returns = evaluate(actor_to_policy(self.model), config.eval_episodes, 10_000 + config.seed)
+            if steps // config.eval_every > marks["eval"]:
+                marks["eval"] = steps // config.eval_every
+                policy = export_policy(self.model, normalizer)
+                returns = evaluate(policy, config.eval_episodes, 10_000 + config.seed)
                 wall = time.perf_counter() - started
-                with curve_path.open("a", newline="") as f:
-                    csv.writer(f).writerow([steps, f"{wall:.1f}", returns.mean(), returns.std(), returns.min()])
+                with curve_path.open("a") as f:
+                    f.write(f"{steps},{wall:.1f},{returns.mean()},{returns.std()},{returns.min()}\n")
                 if progress:
-                    print(f"steps {steps:>8d}  wall {wall/60:6.1f} min  eval return {returns.mean():7.1f} ± {returns.std():5.1f}", flush=True)
+                    print(f"steps {steps:>9d}  wall {wall / 60:6.1f} min  return {returns.mean():7.1f} "
+                          f"± {returns.std():5.1f}", flush=True)
                 if returns.mean() > state["best"]:
                     state["best"] = float(returns.mean())
-                    torch.save(actor_to_policy(self.model).state_dict(), out / "best_actor.pt")
-            if steps % config.checkpoint_every < self.model.n_envs and steps >= config.checkpoint_every:
-                self.model.save(checkpoint)
-                self.model.save_replay_buffer(out / "replay_buffer.pkl")
-                state["wall"] = time.perf_counter() - started
-                state_path.write_text(json.dumps(state))
+                    torch.save(policy.state_dict(), out / "best_policy.pt")
+            if steps // config.checkpoint_every > marks["save"]:
+                marks["save"] = steps // config.checkpoint_every
+                save()
             return True
 
     remaining = config.total_steps - model.num_timesteps
     if remaining > 0:
         model.learn(remaining, callback=Monitor(), reset_num_timesteps=False, progress_bar=progress)
-    state["wall"] = time.perf_counter() - started
-    state_path.write_text(json.dumps(state))
+        save()
 
-    policy = actor_to_policy(model)
-    if (out / "best_actor.pt").exists():  # the best periodic evaluation, else the final actor (same shape)
-        policy.load_state_dict(torch.load(out / "best_actor.pt", weights_only=True))
+    policy = export_policy(model, normalizer)
+    if (out / "best_policy.pt").exists():  # the best periodic evaluation, else the final policy
+        policy.load_state_dict(torch.load(out / "best_policy.pt", weights_only=True))
     returns = evaluate(policy, 50, 20_000)
     record = {
-        "algorithm": "SAC (stable-baselines3)",
+        "algorithm": {"trpo": "TRPO (sb3-contrib)", "sac": "SAC (stable-baselines3)"}[config.algorithm],
         "config": as_dict,
         "train_wall_s": round(state["wall"], 1),
         "eval_50": {"mean": float(returns.mean()), "std": float(returns.std()), "min": float(returns.min()),
-                     "seeds": "20000..20049"},
+                    "seeds": "20000..20049"},
     }
     (out / "record.json").write_text(json.dumps(record, indent=2) + "\n")
     if export is not None:

@@ -24,30 +24,51 @@ OBS_SIZE, ACT_SIZE = 20, 6
 
 
 class MLPPolicy(nn.Module):
-    """Deterministic policy tanh(clip(mu(obs))); the mean action of a SAC actor.
+    """A deterministic MLP policy: the mean action of a trained stochastic policy.
 
-    `mean_clip` bounds the pre-tanh mean (stable-baselines3 clips it to +-2 under gSDE).
+    Observations are optionally normalised (clip((obs - mean) / std, -clip, clip), as
+    stable-baselines3's VecNormalize does); hidden layers use ReLU or tanh; the output is
+    squashed by tanh (SAC; `mean_clip` bounds the pre-tanh mean, as under gSDE) or clipped
+    to [-1, 1] (a Gaussian policy such as TRPO's, whose actions the task clips anyway).
     """
 
     def __init__(
-        self, obs_size: int, act_size: int, hidden: Sequence[int] = (64, 64), mean_clip: float | None = None
+        self,
+        obs_size: int,
+        act_size: int,
+        hidden: Sequence[int] = (64, 64),
+        mean_clip: float | None = None,
+        activation: str = "relu",
+        squash: bool = True,
+        obs_clip: float | None = None,
     ) -> None:
         super().__init__()
-        self.mean_clip = mean_clip
+        if activation not in ("relu", "tanh"):
+            raise ValueError(f"activation must be 'relu' or 'tanh', got {activation!r}")
+        self.mean_clip, self.activation, self.squash, self.obs_clip = mean_clip, activation, squash, obs_clip
         layers: list[nn.Module] = []
         size = obs_size
         for width in hidden:
-            layers += [nn.Linear(size, width), nn.ReLU()]
+            layers += [nn.Linear(size, width), nn.ReLU() if activation == "relu" else nn.Tanh()]
             size = width
         self.body = nn.Sequential(*layers)
         self.mu = nn.Linear(size, act_size)
         self.hidden = tuple(hidden)
+        self.register_buffer("obs_mean", torch.zeros(obs_size))
+        self.register_buffer("obs_std", torch.ones(obs_size))
+
+    def options(self) -> dict:
+        return {"mean_clip": self.mean_clip, "activation": self.activation, "squash": self.squash,
+                "obs_clip": self.obs_clip}
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        mean = self.mu(self.body(obs))
+        x = (obs - self.obs_mean) / self.obs_std
+        if self.obs_clip is not None:
+            x = x.clamp(-self.obs_clip, self.obs_clip)
+        mean = self.mu(self.body(x))
         if self.mean_clip is not None:
             mean = mean.clamp(-self.mean_clip, self.mean_clip)
-        return torch.tanh(mean)
+        return torch.tanh(mean) if self.squash else mean.clamp(-1.0, 1.0)
 
 
 def sha256(path: Path) -> str:
@@ -62,7 +83,7 @@ def save_policy(policy: MLPPolicy, path: Path, metadata: Mapping) -> None:
         "obs_size": policy.body[0].in_features,
         "act_size": policy.mu.out_features,
         "hidden": list(policy.hidden),
-        "mean_clip": policy.mean_clip,
+        "options": policy.options(),
         "state_dict": policy.state_dict(),
     }
     torch.save(payload, path)
@@ -94,7 +115,7 @@ def load_policy(path: Path = WEIGHTS) -> tuple[MLPPolicy, dict]:
             f"expert weights {path} map {payload['obs_size']} -> {payload['act_size']}, "
             f"expected {OBS_SIZE} -> {ACT_SIZE} for half_cheetah"
         )
-    policy = MLPPolicy(payload["obs_size"], payload["act_size"], payload["hidden"], payload.get("mean_clip"))
+    policy = MLPPolicy(payload["obs_size"], payload["act_size"], payload["hidden"], **payload["options"])
     policy.load_state_dict(payload["state_dict"])
     policy.eval()
     return policy, sidecar
