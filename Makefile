@@ -34,8 +34,8 @@ test: install
 test-all: install
 	$(BIN)/python -m pytest -n 2 --dist loadfile -m "slow or not slow"
 
-docs: install
-	$(BIN)/mkdocs build --strict
+docs: install  # the site with the notebooks executed (quick mode) into site/
+	DOCS_EXECUTE=true DROPDAGGER_QUICK=1 $(BIN)/mkdocs build --strict
 
 bench: install
 	for f in benchmarks/bench_*.py; do $(BIN)/python $$f || exit 1; done

@@ -33,7 +33,7 @@ nav:
 plugins:
   - search
   - mkdocs-jupyter:
-      execute: false
+      execute: !ENV [DOCS_EXECUTE, false]
       include_source: true
   - mkdocstrings:
       handlers:

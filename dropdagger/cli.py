@@ -94,6 +94,15 @@ def _plot(args: argparse.Namespace) -> None:
         print(path)
 
 
+def _report(args: argparse.Namespace) -> None:
+    from dropdagger.report import markdown
+
+    table = Path(args.dir) / "results.csv"
+    if not table.exists():
+        raise ValueError(f"{table} does not exist; run `dropdagger reproduce ... --out {args.dir}` first")
+    print(markdown(table))
+
+
 def _train_expert(args: argparse.Namespace) -> None:
     from dropdagger.train_expert import TrainConfig, train
 
@@ -160,6 +169,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="figure directory (default DIR/figures)")
     p.set_defaults(func=_plot)
 
+    p = sub.add_parser("report", help="Markdown tables of DIR/results.csv beside the paper's curves")
+    p.add_argument("dir")
+    p.set_defaults(func=_report)
+
     p = sub.add_parser("train-expert", help="train the HalfCheetah expert (TRPO or SAC; resumable)")
     p.add_argument("domain", help="half_cheetah")
     p.add_argument("--algorithm", choices=["trpo", "sac"], default="trpo")
@@ -170,6 +183,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episode-seconds", type=float, help="training episode length (task time_limit)")
     p.add_argument("--n-envs", type=int, help="TRPO: environments stepped together (default 20)")
     p.add_argument("--batch-steps", type=int, help="TRPO: steps per iteration (default 25000)")
+    p.add_argument("--target-kl", type=float, help="TRPO: KL step size (default 0.01, the paper's)")
     p.add_argument("--tau", type=float, help="SAC: target-critic averaging rate")
     p.add_argument("--train-freq", type=int, help="SAC: steps between updates (as many updates each time)")
     p.add_argument("--sde", dest="use_sde", action="store_const", const=True, help="SAC: gSDE exploration")

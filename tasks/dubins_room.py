@@ -41,10 +41,12 @@ from PIL import Image, ImageDraw
 
 from tasks.actions import validate_action
 
-# Lidar noise. Table II gives sigma_2 = 10 m/m, which saturates most readings at 0 or L and
-# may be a typo for 0.1: the default 0.1 is provisional pending the reproduction (PAPER.md).
+# Lidar noise, Table II's values. sigma_2 = 10 m/m sends about half of the readings to 0 or L
+# and looks like a typo for 0.1, but it is the setting whose curves match the paper's (with
+# 0.1 the novice of behaviour cloning leaves the room from the first epoch, the paper's
+# crashes): see docs/reproduction.md, which reports both.
 SIGMA_1 = 10.0
-SIGMA_2 = 0.1
+SIGMA_2 = 10.0
 # The Dubins expert's longest episode is 11.5 s (115 steps) over 10 000 starts of the start
 # distribution and 12.8 s from 900 hard states near walls or facing away from the exit
 # (benchmarks/evaluate_dubins_expert.py): 30 s leaves more than twice that.
@@ -472,7 +474,7 @@ def exit(  # noqa: A001 - the task's name in the registry
 ) -> control.Environment:
     """Leave the room through the exit, steering from a noisy lidar (paper Figures 5, 6).
 
-    The defaults are Table II's except sigma_2 (see `SIGMA_2`). The episode lasts at most
+    The defaults are Table II's (on sigma_2 see `SIGMA_2`). The episode lasts at most
     round(time_limit / control_timestep) steps; `time_limit` must be a whole number of
     control steps.
     """

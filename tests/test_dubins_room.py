@@ -104,7 +104,7 @@ def test_noise_is_clipped_to_the_range() -> None:
 
 
 def test_noise_is_fresh_per_ray_and_step_and_in_spec() -> None:
-    env = _env(random=3)
+    env = _env(random=3, sigma_2=0.1)  # little clipping, so nearly every reading is distinct
     spec = env.observation_spec()["lidar"]
     first = env.reset().observation["lidar"]
     second = env.step(np.zeros(1)).observation["lidar"]
@@ -112,6 +112,9 @@ def test_noise_is_fresh_per_ray_and_step_and_in_spec() -> None:
         spec.validate(scan)
         assert len(np.unique(scan)) > 90
     assert not np.allclose(first, second, atol=1.0)
+    saturated = _env(random=3).reset().observation["lidar"]  # Table II's sigma_2 = 10: clipped often
+    spec.validate(saturated)
+    assert 0.2 < np.mean((saturated == 0) | (saturated == 100)) < 0.95
 
 
 # --- kinematics and time -------------------------------------------------------------------

@@ -1,0 +1,9 @@
+"""Test-suite settings shared by the tests and the notebooks nbmake runs."""
+
+import os
+
+# Notebooks (and anything else that reads it) run at smoke size under the test suite.
+os.environ["DROPDAGGER_QUICK"] = "1"
+os.environ.setdefault("MUJOCO_GL", "egl")
+# Two test workers share two cores: keep each to one thread.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
