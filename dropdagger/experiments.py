@@ -171,7 +171,12 @@ def run_unit(entries: Sequence[RunEntry], out: str, threads: int = 1) -> list[tu
 
 
 def plan_units(entries: Sequence[RunEntry], workers: int) -> list[list[RunEntry]]:
-    """Groups distinct runs by (task, task parameters, seed); splits groups until each worker has one."""
+    """Groups distinct runs by (task, task parameters, seed), largest first.
+
+    A group's novices train in one batched step, so groups stay whole unless a group holds
+    more than a worker's share of all runs: then it is halved, so that `workers` processes
+    finish together rather than one waiting on the biggest group.
+    """
     unique: dict[Path, RunEntry] = {}
     for e in entries:
         unique.setdefault(e.directory(Path(".")), e)
@@ -179,7 +184,8 @@ def plan_units(entries: Sequence[RunEntry], workers: int) -> list[list[RunEntry]
     for e in unique.values():
         groups.setdefault((e.task, json.dumps(e.task_kwargs, sort_keys=True), e.seed), []).append(e)
     units = sorted(groups.values(), key=len, reverse=True)
-    while len(units) < workers and len(units[0]) > 1:
+    share = -(-len(unique) // workers)
+    while workers > 1 and len(units[0]) > 1 and (len(units[0]) > share or len(units) < workers):
         big = units.pop(0)
         half = (len(big) + 1) // 2
         units += [big[:half], big[half:]]
