@@ -328,7 +328,7 @@ class _Run:
     def result_rows(self) -> list[dict]:
         params = self.spec.rule.params()
         base = {"rule": self.spec.rule.id, "tau": params.get("tau", ""), "p": params.get("p", ""),
-                "dropout": self.spec.config.novice.dropout, "seed": self.spec.seed}
+                "dropout": self.spec.config.novice.rate_label, "seed": self.spec.seed}
         return [{**base, **record} for record in self.records]
 
     # -- the phases of one epoch -------------------------------------------------------------
@@ -410,7 +410,8 @@ def write_records(path: Path, rows: list[dict]) -> None:
 
 
 def run_group(specs: Sequence[RunSpec], progress: bool = False) -> list[list[dict]]:
-    """Runs several DAgger runs that share a task; returns each run's per-epoch records."""
+    """Runs several DAgger runs that share a task; returns each run's per-epoch records
+    (with its rule, tau, p, dropout and seed, as rows of a results table)."""
     if not specs:
         return []
     first = specs[0]
@@ -448,7 +449,7 @@ def run_group(specs: Sequence[RunSpec], progress: bool = False) -> list[list[dic
             run.finish(train_seconds, len(current))
             bar.update(1)
     bar.close()
-    return [r.records for r in runs]
+    return [r.result_rows() for r in runs]
 
 
 def run(
@@ -460,7 +461,8 @@ def run(
     out: str | Path | None = None,
     progress: bool = False,
 ) -> list[dict]:
-    """Runs DAgger with `rule` on `task`; returns one record (dict) per DAgger epoch.
+    """Runs DAgger with `rule` on `task`; returns one record (dict) per DAgger epoch, with
+    the run's rule, tau, p, dropout and seed.
 
     `task` is a registered name such as ``"dubins_room/exit"`` or a function seed -> env.
     With `out`, the run checkpoints there after every epoch and resumes from it.

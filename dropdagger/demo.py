@@ -4,14 +4,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-import tasks  # noqa: E402
-from dropdagger import experts  # noqa: E402
+import tasks
+from dropdagger import experts
 
 
 def rollout(env, policy, frames_every: int = 0, size: tuple[int, int] = (240, 320)) -> tuple[list, list, float]:

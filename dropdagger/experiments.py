@@ -98,8 +98,7 @@ class RunEntry:
 
     def dropout_label(self) -> float | str:
         """The novice's dropout rate, or "concrete" where it is learned."""
-        novice = self.config["novice"]
-        return "concrete" if novice.get("concrete") else novice["dropout"]
+        return NoviceConfig.from_dict(self.config["novice"]).rate_label
 
     def setting(self) -> str:
         params = "_".join(f"{k}{v}" for k, v in sorted(self.rule_params.items()))

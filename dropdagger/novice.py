@@ -82,6 +82,11 @@ class NoviceConfig:
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
 
+    @property
+    def rate_label(self) -> float | str:
+        """The dropout rate for tables: d, or "concrete" where it is learned."""
+        return "concrete" if self.concrete else self.dropout
+
     @classmethod
     def from_dict(cls, data: Mapping) -> "NoviceConfig":
         """The inverse of `dataclasses.asdict` (JSON turns tuples into lists)."""

@@ -13,12 +13,9 @@ from collections import defaultdict
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import matplotlib.ticker  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import matplotlib.ticker
+import numpy as np
 
 PAPER_CURVES = Path(__file__).resolve().parent / "data" / "paper_curves.json"
 NAMES = {
@@ -49,27 +46,28 @@ def _fmt(value: object) -> str:
     return f"{float(value):g}" if value not in ("", None) else ""
 
 
-def curve_key(row: Mapping, by_setting: bool = False) -> tuple[str, str, str]:
+def curve_key(row: Mapping, per_setting: bool = False) -> tuple[str, str, str]:
     """A line's (rule, label, key of the paper's curve): by rule, or by (tau, p, d) setting."""
     rule, tau, p = row["rule"], _fmt(row.get("tau")), _fmt(row.get("p"))
     d = row["dropout"] if row["dropout"] == "concrete" else _fmt(row["dropout"])
-    if by_setting:
+    if per_setting:
         return rule, f"tau={tau}, p={p}, d={d}", f"{rule} tau={tau} p={p} d={d}"
     return rule, NAMES.get(rule, rule), rule
 
 
-def _by_setting(figure: str, rows: Sequence[Mapping]) -> bool:
-    """Label lines by setting where a rule appears with several (tau, p, d)."""
+def by_setting(rows: Sequence[Mapping]) -> bool:
+    """Whether lines are told apart by (tau, p, d) rather than by rule: where a rule appears
+    with several settings, or in the paper's Figure 6."""
     settings: dict[str, set] = defaultdict(set)
     for row in rows:
         settings[row["rule"]].add((row.get("tau"), row.get("p"), row["dropout"]))
-    return figure == "fig6" or any(len(v) > 1 for v in settings.values())
+    return any(row.get("figure") == "fig6" for row in rows) or any(len(v) > 1 for v in settings.values())
 
 
-def _styles(labels: Sequence[str], rules: Mapping[str, str], by_setting: bool) -> dict[str, dict]:
+def _styles(labels: Sequence[str], rules: Mapping[str, str], per_setting: bool) -> dict[str, dict]:
     """Colour by rule, or by (tau, p) with the line style telling d (solid, dashed, dash-dot)."""
     colors = plt.get_cmap("tab10").colors
-    if not by_setting:
+    if not per_setting:
         return {lab: {"color": COLORS.get(rules[lab], colors[i % 10]), "linestyle": "-"} for i, lab in enumerate(labels)}
     heads = sorted({lab.rsplit(",", 1)[0] for lab in labels})
     rates = sorted({lab.rsplit("d=", 1)[1] for lab in labels}, key=lambda d: (d == "concrete", d))
@@ -85,12 +83,12 @@ def _metric(row: Mapping, metric: str) -> float | None:
     return float(row[metric])
 
 
-def aggregate(rows: Sequence[Mapping], metric: str, by_setting: bool = False
+def aggregate(rows: Sequence[Mapping], metric: str, per_setting: bool = False
               ) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, int]]:
     """label -> (epochs, mean over seeds, std over seeds, number of seeds)."""
     by_line: dict[str, dict[float, list[float]]] = defaultdict(lambda: defaultdict(list))
     for row in rows:
-        _, label, _ = curve_key(row, by_setting)
+        _, label, _ = curve_key(row, per_setting)
         value = _metric(row, metric)
         if value is not None:
             by_line[label][float(row["epoch"])].append(value)
@@ -110,17 +108,17 @@ def plot_figure(rows: Sequence[Mapping], figure: str, panels: Sequence[str] | No
     published = paper_curves().get(figure, {}) if show_paper else {}
     legend_width = 2.4
     fig, axes = plt.subplots(1, len(panels), figsize=(4.4 * len(panels) + legend_width, 3.8), squeeze=False)
-    by_setting = _by_setting(figure, rows)
+    setting_lines = by_setting(rows)
     lines = {}
     for row in rows:
-        rule, label, key = curve_key(row, by_setting)
+        rule, label, key = curve_key(row, setting_lines)
         lines.setdefault(label, (rule, key))
     order = sorted(lines, key=lambda lab: (list(NAMES).index(lines[lab][0]) if lines[lab][0] in NAMES else 99, lab))
-    styles = _styles(order, {lab: lines[lab][0] for lab in order}, by_setting)
+    styles = _styles(order, {lab: lines[lab][0] for lab in order}, setting_lines)
     seeds = 0
     for ax, panel in zip(axes[0], panels):
         metric = {"safety": "safety_return", "learning": "learning_return"}.get(panel, panel)
-        stats = aggregate(rows, metric, by_setting)
+        stats = aggregate(rows, metric, setting_lines)
         for label in order:
             if label not in stats:  # e.g. no learned rate for a fixed-rate novice
                 continue

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from dropdagger.experiments import read_table
-from dropdagger.plotting import _by_setting, curve_key, paper_curves
+from dropdagger.plotting import by_setting, curve_key, paper_curves
 
 
 def summarise(rows: Sequence[Mapping]) -> dict[str, list[dict]]:
@@ -25,11 +25,11 @@ def summarise(rows: Sequence[Mapping]) -> dict[str, list[dict]]:
     published = paper_curves()
     for figure in sorted({r["figure"] for r in rows}):
         fig_rows = [r for r in rows if r["figure"] == figure]
-        by_setting = _by_setting(figure, fig_rows)
+        setting_lines = by_setting(fig_rows)
         lines: dict[str, dict[float, list[Mapping]]] = defaultdict(lambda: defaultdict(list))
         keys = {}
         for row in fig_rows:
-            _, label, key = curve_key(row, by_setting)
+            _, label, key = curve_key(row, setting_lines)
             lines[label][row["seed"]].append(row)
             keys[label] = key
         summaries = []

@@ -1,7 +1,9 @@
 """Trains the HalfCheetah expert with stable-baselines3 on the task's own dm_env API.
 
-Two algorithms: sb3-contrib's TRPO (the paper's algorithm, with its Table I settings: batches
-of 25 000 steps, GAE lambda 0.97, KL step 0.01) and stable-baselines3's SAC. A run
+Three algorithms: sb3-contrib's TRPO (the paper's algorithm, with its Table I settings:
+batches of 25 000 steps, GAE lambda 0.97, KL step 0.01), stable-baselines3's SAC, and
+sb3-contrib's ARS (augmented random search, which ranks the deterministic policy's own
+100-step returns). A run
 checkpoints so an interrupted training resumes, evaluates the deterministic policy
 periodically on the clean 100-step task, writes the learning curve, and exports the best
 evaluated policy as the package's expert weights (`dropdagger/data/half_cheetah_expert.pt`).
@@ -20,7 +22,7 @@ import torch
 import tasks
 from dropdagger.experts.half_cheetah import WEIGHTS, MLPPolicy, save_policy
 
-ALGORITHMS = ("trpo", "sac")
+ALGORITHMS = ("trpo", "sac", "ars")
 
 
 @dataclasses.dataclass
@@ -34,8 +36,11 @@ class TrainConfig:
     learning_rate: float = 1e-3
     """TRPO: the critic's; SAC: actor's and critics'."""
     gamma: float = 0.99
-    episode_seconds: float = 1.0
-    """Training episodes' length (the task's `time_limit`); evaluation always uses 100 steps."""
+    episode_seconds: float | None = None
+    """Training episodes' length (the task's `time_limit`; default 100 control steps);
+    evaluation always uses 100 steps."""
+    frame_skip: int = 1
+    """Physics steps per control step (the task's `frame_skip`; 5 is gym's HalfCheetah timing)."""
     eval_every: int = 100_000
     eval_episodes: int = 10
     checkpoint_every: int = 500_000
@@ -49,6 +54,8 @@ class TrainConfig:
     target_kl: float = 0.01
     normalize: bool = True
     """Normalise observations and rewards with running statistics (VecNormalize)."""
+    log_std_init: float = 0.0
+    """Initial log standard deviation of the Gaussian policy (TRPO) or of gSDE's noise (SAC)."""
     # SAC
     learning_starts: int = 10_000
     batch_size: int = 256
@@ -57,17 +64,22 @@ class TrainConfig:
     train_freq: int = 1
     use_sde: bool = False
     """gSDE exploration (smooth, state-dependent noise) instead of fresh noise every 10 ms."""
+    # ARS (Mania et al. 2018): random search over the deterministic policy's weights
+    n_delta: int = 32
+    n_top: int = 16
+    delta_std: float = 0.03
+    ars_learning_rate: float = 0.02
 
     def __post_init__(self) -> None:
         if self.algorithm not in ALGORITHMS:
             raise ValueError(f"algorithm must be one of {list(ALGORITHMS)}, got {self.algorithm!r}")
 
 
-def evaluate(policy: MLPPolicy, episodes: int, seed: int, task: str = "run") -> np.ndarray:
+def evaluate(policy: MLPPolicy, episodes: int, seed: int, task: str = "run", frame_skip: int = 1) -> np.ndarray:
     """Total returns of the deterministic policy over seeded 100-step episodes."""
     returns = []
     for episode in range(episodes):
-        env = tasks.load("half_cheetah", task, task_kwargs={"random": seed + episode})
+        env = tasks.load("half_cheetah", task, task_kwargs={"random": seed + episode, "frame_skip": frame_skip})
         timestep, total = env.reset(), 0.0
         while not timestep.last():
             with torch.no_grad():
@@ -87,7 +99,13 @@ def _copy_linears(dst: list[torch.nn.Linear], src: list[torch.nn.Linear]) -> Non
 
 def export_policy(model, normalizer=None) -> MLPPolicy:
     """The trained model's mean action as a plain `MLPPolicy` (with VecNormalize's statistics)."""
-    if hasattr(model.policy, "actor"):  # SAC: latent_pi, then mu (Linear, or Linear + Hardtanh under gSDE)
+    clip = float(normalizer.clip_obs) if normalizer is not None else None
+    if hasattr(model.policy, "action_net") and isinstance(model.policy.action_net, torch.nn.Sequential):
+        # ARS: one Sequential, ReLU hidden layers and a tanh output
+        linears = [m for m in model.policy.action_net if isinstance(m, torch.nn.Linear)]
+        mu, linears = linears[-1], linears[:-1]
+        policy = MLPPolicy(linears[0].in_features, mu.out_features, [m.out_features for m in linears], obs_clip=clip)
+    elif hasattr(model.policy, "actor"):  # SAC: latent_pi, then mu (Linear, or Linear + Hardtanh under gSDE)
         actor = model.policy.actor
         linears = [m for m in actor.latent_pi if isinstance(m, torch.nn.Linear)]
         mu, mean_clip = actor.mu, None
@@ -100,8 +118,7 @@ def export_policy(model, normalizer=None) -> MLPPolicy:
         mu = model.policy.action_net
         activation = "tanh" if any(isinstance(m, torch.nn.Tanh) for m in net) else "relu"
         policy = MLPPolicy(linears[0].in_features, mu.out_features, [m.out_features for m in linears],
-                           activation=activation, squash=False,
-                           obs_clip=float(normalizer.clip_obs) if normalizer is not None else None)
+                           activation=activation, squash=False, obs_clip=clip)
     _copy_linears([m for m in policy.body if isinstance(m, torch.nn.Linear)] + [policy.mu], linears + [mu])
     if normalizer is not None:
         rms = normalizer.obs_rms
@@ -110,11 +127,11 @@ def export_policy(model, normalizer=None) -> MLPPolicy:
     return policy.eval()
 
 
-def _gym_env(seed: int, episode_seconds: float):
+def _gym_env(seed: int, config: TrainConfig):
     from dropdagger.gym_adapter import GymFromDmEnv
 
-    env = tasks.load("half_cheetah", "run", task_kwargs={"random": seed, "time_limit": episode_seconds})
-    return GymFromDmEnv(env, "state")
+    kwargs = {"random": seed, "time_limit": config.episode_seconds, "frame_skip": config.frame_skip}
+    return GymFromDmEnv(tasks.load("half_cheetah", "run", task_kwargs=kwargs), "state")
 
 
 def _build(config: TrainConfig, out: Path):
@@ -124,7 +141,7 @@ def _build(config: TrainConfig, out: Path):
 
     checkpoint, stats = out / "checkpoint.zip", out / "vecnormalize.pkl"
     if config.algorithm == "sac":
-        venv = DummyVecEnv([lambda: _gym_env(config.seed, config.episode_seconds)])
+        venv = DummyVecEnv([lambda: _gym_env(config.seed, config)])
         if checkpoint.exists():
             model = SAC.load(checkpoint, env=venv, device="cpu")
             model.load_replay_buffer(out / "replay_buffer.pkl")
@@ -134,21 +151,32 @@ def _build(config: TrainConfig, out: Path):
             batch_size=config.batch_size, gamma=config.gamma, tau=config.tau, train_freq=config.train_freq,
             gradient_steps=config.train_freq, use_sde=config.use_sde, seed=config.seed, device="cpu",
             policy_kwargs=dict(net_arch=dict(pi=[64, 64], qf=list(config.critic_hidden)),
-                               **({"log_std_init": -3.0} if config.use_sde else {})),
+                               **({"log_std_init": config.log_std_init} if config.use_sde else {})),
         )
         return model, None
-    from sb3_contrib import TRPO
+    from sb3_contrib import ARS, TRPO
 
-    venv = DummyVecEnv([(lambda i=i: _gym_env(config.seed * 1000 + i, config.episode_seconds))
-                        for i in range(config.n_envs)])
+    n_envs = 1 if config.algorithm == "ars" else config.n_envs
+    venv = DummyVecEnv([(lambda i=i: _gym_env(config.seed * 1000 + i, config))
+                        for i in range(n_envs)])
     if config.normalize:
-        venv = VecNormalize.load(str(stats), venv) if stats.exists() else VecNormalize(venv, gamma=config.gamma)
+        reward = config.algorithm != "ars"  # ARS ranks raw episode returns
+        venv = (VecNormalize.load(str(stats), venv) if stats.exists()
+                else VecNormalize(venv, gamma=config.gamma, norm_reward=reward))
+    if config.algorithm == "ars":
+        if checkpoint.exists():
+            return ARS.load(checkpoint, env=venv, device="cpu"), (venv if config.normalize else None)
+        model = ARS("MlpPolicy", venv, n_delta=config.n_delta, n_top=config.n_top, delta_std=config.delta_std,
+                    learning_rate=config.ars_learning_rate, policy_kwargs=dict(net_arch=[64, 64]),
+                    seed=config.seed, device="cpu")
+        return model, (venv if config.normalize else None)
     if checkpoint.exists():
         return TRPO.load(checkpoint, env=venv, device="cpu"), (venv if config.normalize else None)
     model = TRPO(
         "MlpPolicy", venv, learning_rate=config.learning_rate, n_steps=config.batch_steps // config.n_envs,
         batch_size=250, gamma=config.gamma, gae_lambda=config.gae_lambda, target_kl=config.target_kl,
-        policy_kwargs=dict(net_arch=dict(pi=[64, 64], vf=[64, 64])), seed=config.seed, device="cpu",
+        policy_kwargs=dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=config.log_std_init),
+        seed=config.seed, device="cpu",
     )
     return model, (venv if config.normalize else None)
 
@@ -196,7 +224,7 @@ def train(config: TrainConfig, out: Path, export: Path | None = WEIGHTS, progres
             if steps // config.eval_every > marks["eval"]:
                 marks["eval"] = steps // config.eval_every
                 policy = export_policy(self.model, normalizer)
-                returns = evaluate(policy, config.eval_episodes, 10_000 + config.seed)
+                returns = evaluate(policy, config.eval_episodes, 10_000 + config.seed, frame_skip=config.frame_skip)
                 wall = time.perf_counter() - started
                 with curve_path.open("a") as f:
                     f.write(f"{steps},{wall:.1f},{returns.mean()},{returns.std()},{returns.min()}\n")
@@ -219,9 +247,10 @@ def train(config: TrainConfig, out: Path, export: Path | None = WEIGHTS, progres
     policy = export_policy(model, normalizer)
     if (out / "best_policy.pt").exists():  # the best periodic evaluation, else the final policy
         policy.load_state_dict(torch.load(out / "best_policy.pt", weights_only=True))
-    returns = evaluate(policy, 50, 20_000)
+    returns = evaluate(policy, 50, 20_000, frame_skip=config.frame_skip)
     record = {
-        "algorithm": {"trpo": "TRPO (sb3-contrib)", "sac": "SAC (stable-baselines3)"}[config.algorithm],
+        "algorithm": {"trpo": "TRPO (sb3-contrib)", "sac": "SAC (stable-baselines3)",
+                      "ars": "ARS (sb3-contrib)"}[config.algorithm],
         "config": as_dict,
         "train_wall_s": round(state["wall"], 1),
         "eval_50": {"mean": float(returns.mean()), "std": float(returns.std()), "min": float(returns.min()),

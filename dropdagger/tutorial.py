@@ -7,8 +7,7 @@ when ``DROPDAGGER_QUICK=1`` is set (the test suite sets it)::
     tutorial.setup()                       # one torch thread, prints the mode
     EPISODES = tutorial.size(8, 50)        # 8 in quick mode, the paper's 50 otherwise
 
-Importing this module imports `dropdagger.plotting` and `dropdagger.demo`, which select
-matplotlib's Agg backend; a notebook selects ``%matplotlib inline`` after importing it.
+In Jupyter, matplotlib draws inline; headless scripts fall back to its Agg backend.
 """
 
 from __future__ import annotations
@@ -97,8 +96,9 @@ def output_dir(name: str, quick: bool | None = None, root: str | Path | None = N
 
 
 def interact(function: Callable[..., Any], **options: Sequence[Any]) -> None:
-    """Sliders over `options` (name -> values) with ipywidgets, or, in quick mode or without
-    a widget front end, one static call with `function`'s defaults (so it runs headless)."""
+    """Sliders over `options` (name -> values) with ipywidgets; in quick mode, or without
+    ipywidgets installed, one static call with `function`'s defaults (so it runs headless).
+    A default that is not among a parameter's values is replaced by its first value."""
     defaults = {}
     for name, values in options.items():
         values = list(values)
@@ -316,7 +316,8 @@ def summarize(rows: Sequence[Mapping], metrics: Sequence[str] = ("safety_return"
     (`experiments.read_table`)."""
     if not rows:
         raise ValueError("summarize needs result rows")
-    stats = {metric: plotting.aggregate(rows, metric) for metric in metrics}
+    per_setting = plotting.by_setting(rows)
+    stats = {metric: plotting.aggregate(rows, metric, per_setting) for metric in metrics}
     labels = list(stats[metrics[0]])
     width = max(len(label) for label in labels) + 2
     head = "".join(f"{m:>24s}" for m in metrics)
@@ -333,14 +334,10 @@ def summarize(rows: Sequence[Mapping], metrics: Sequence[str] = ("safety_return"
     return "\n".join(lines)
 
 
-def as_rows(records: Sequence[Mapping], rule: DecisionRule, config: DaggerConfig | None = None, seed: int = 0,
-            figure: str = "custom") -> list[dict]:
-    """Rows of a results table (as `experiments.read_table` returns them) from the records
-    `dagger.run` returns, for `plotting.plot_figure`, `summarize` and `plot_final`."""
-    params = rule.params()
-    dropout = (config or DaggerConfig()).novice.dropout
-    return [{"figure": figure, "rule": rule.id, "tau": params.get("tau", ""), "p": params.get("p", ""),
-             "dropout": dropout, "seed": seed, **record} for record in records]
+def as_rows(records: Sequence[Mapping], figure: str = "custom") -> list[dict]:
+    """The records `dagger.run` returns (which carry their rule, tau, p, dropout and seed) as
+    rows of a results table, for `plotting.plot_figure`, `summarize` and `plot_final`."""
+    return [{"figure": figure, **record} for record in records]
 
 
 def setting_means(rows: Sequence[Mapping], metric: str = "novice_fraction",
@@ -389,7 +386,8 @@ def plot_final(groups: Mapping[str, Sequence[Mapping]], metric: str = "learning_
     """One bar per line (rule setting) and group (e.g. clean / noisy observations): `metric` at
     each group's last DAgger epoch, mean over seeds, error bar +-1 sd over seeds."""
     ax = ax if ax is not None else plt.subplots(figsize=(7, 3.2))[1]
-    stats = {name: plotting.aggregate(rows, metric) for name, rows in groups.items()}
+    per_setting = any(plotting.by_setting(rows) for rows in groups.values())
+    stats = {name: plotting.aggregate(rows, metric, per_setting) for name, rows in groups.items()}
     labels: list[str] = []
     for per_line in stats.values():
         labels += [label for label in per_line if label not in labels]

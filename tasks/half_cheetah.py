@@ -8,7 +8,8 @@ Observation keys:
 
 Reward per step: forward velocity of the torso subtree's centre of mass minus
 0.05 * |a|^2 (rllab's ``1e-1 * 0.5 * sum(a^2)``). One physics step of 0.01 s per control
-step; episodes last 1 s = 100 steps. Reset noise: qpos + N(0, 0.01^2), qvel + N(0, 0.1^2).
+step (rllab's frame skip 1; `frame_skip` = 5 gives gym's HalfCheetah timing); episodes last
+100 control steps (1 s by default). Reset noise: qpos + N(0, 0.01^2), qvel + N(0, 0.1^2).
 Actions in [-1, 1]^6; out-of-range actions are clipped, malformed ones raise `ValueError`.
 """
 
@@ -26,7 +27,8 @@ from dm_control.utils import containers
 from tasks.actions import validate_action
 
 _MODEL_PATH = os.path.join(os.path.dirname(__file__), "half_cheetah.xml")
-DEFAULT_TIME_LIMIT = 1.0  # seconds: 100 steps of 0.01 s
+EPISODE_STEPS = 100
+PHYSICS_TIMESTEP = 0.01
 CONTROL_COST = 0.05
 QPOS_NOISE = 0.01
 QVEL_NOISE = 0.1
@@ -44,36 +46,47 @@ def get_model_and_assets() -> tuple[str, dict]:
 
 def _make(
     novice_noise: float,
-    time_limit: float,
+    time_limit: float | None,
+    frame_skip: int,
     random: object,
     environment_kwargs: dict | None,
 ) -> control.Environment:
+    if isinstance(frame_skip, bool) or not isinstance(frame_skip, (int, np.integer)) or frame_skip < 1:
+        raise ValueError(f"frame_skip must be an integer >= 1, got {frame_skip!r}")
+    if time_limit is None:
+        time_limit = EPISODE_STEPS * PHYSICS_TIMESTEP * frame_skip
     if not np.isfinite(time_limit) or time_limit <= 0:
         raise ValueError(f"time_limit must be a positive number of seconds, got {time_limit!r}")
+    environment_kwargs = dict(environment_kwargs or {})
+    if "n_sub_steps" in environment_kwargs:
+        raise ValueError("set the physics steps per control step with frame_skip, not environment_kwargs['n_sub_steps']")
     physics = Physics.from_xml_string(*get_model_and_assets())
     task = HalfCheetah(novice_noise=novice_noise, random=random)
-    return control.Environment(physics, task, time_limit=time_limit, **(environment_kwargs or {}))
+    return control.Environment(physics, task, time_limit=time_limit, n_sub_steps=int(frame_skip), **environment_kwargs)
 
 
 @SUITE.add("paper")
 def run(
-    time_limit: float = DEFAULT_TIME_LIMIT,
+    time_limit: float | None = None,
+    frame_skip: int = 1,
     random: object = None,
     environment_kwargs: dict | None = None,
 ) -> control.Environment:
-    """The novice sees the expert's clean state (paper Figure 3)."""
-    return _make(0.0, time_limit, random, environment_kwargs)
+    """The novice sees the expert's clean state (paper Figure 3). `time_limit` defaults to
+    100 control steps; `frame_skip` physics steps of 0.01 s make one control step."""
+    return _make(0.0, time_limit, frame_skip, random, environment_kwargs)
 
 
 @SUITE.add("paper")
 def run_noisy(
     novice_noise: float = NOVICE_NOISE,
-    time_limit: float = DEFAULT_TIME_LIMIT,
+    time_limit: float | None = None,
+    frame_skip: int = 1,
     random: object = None,
     environment_kwargs: dict | None = None,
 ) -> control.Environment:
     """The novice sees the state plus Gaussian noise of std `novice_noise` (paper Figure 4)."""
-    return _make(novice_noise, time_limit, random, environment_kwargs)
+    return _make(novice_noise, time_limit, frame_skip, random, environment_kwargs)
 
 
 class Physics(mujoco.Physics):

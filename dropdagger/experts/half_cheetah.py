@@ -115,7 +115,7 @@ def load_policy(path: Path = WEIGHTS) -> tuple[MLPPolicy, dict]:
             f"expert weights {path} map {payload['obs_size']} -> {payload['act_size']}, "
             f"expected {OBS_SIZE} -> {ACT_SIZE} for half_cheetah"
         )
-    policy = MLPPolicy(payload["obs_size"], payload["act_size"], payload["hidden"], **payload["options"])
+    policy = MLPPolicy(payload["obs_size"], payload["act_size"], payload["hidden"], **payload.get("options", {}))
     policy.load_state_dict(payload["state_dict"])
     policy.eval()
     return policy, sidecar

@@ -1,0 +1,183 @@
+"""The tutorial helpers: quick mode, output folders, and the drawings the notebooks use."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from dropdagger import rules, tutorial  # noqa: E402
+from dropdagger.dagger import DaggerConfig  # noqa: E402
+from dropdagger.novice import Novice, NoviceConfig  # noqa: E402
+
+
+@pytest.fixture(autouse=True)
+def _close_figures():
+    yield
+    plt.close("all")
+
+
+@pytest.mark.parametrize("value, quick", [("1", True), ("yes", True), ("true", True), ("", False), ("0", False),
+                                          ("false", False), ("No", False), (" off ", False)])
+def test_quick_from_env(value: str, quick: bool) -> None:
+    assert tutorial.quick_from_env({"DROPDAGGER_QUICK": value}) is quick
+    assert tutorial.quick_from_env({}) is False
+
+
+def test_size_follows_quick(monkeypatch) -> None:
+    monkeypatch.setattr(tutorial, "QUICK", True)
+    assert tutorial.size(3, 10) == 3
+    monkeypatch.setattr(tutorial, "QUICK", False)
+    assert tutorial.size(3, 10) == 10
+    assert tutorial.size([0], [0, 1, 2]) == [0, 1, 2]
+
+
+def test_output_dir(tmp_path: Path) -> None:
+    quick = tutorial.output_dir("nb", quick=True)
+    assert quick.is_dir() and not any(quick.iterdir()) and "dropdagger-nb-" in quick.name
+    assert tutorial.output_dir("nb", quick=True) != quick  # fresh every time
+    quick.rmdir()
+    full = tutorial.output_dir("nb", quick=False, root=tmp_path)
+    assert full == tmp_path / "results" / "notebooks" / "nb" and full.is_dir()
+    with pytest.raises(ValueError, match="plain folder name"):
+        tutorial.output_dir("../elsewhere", quick=False, root=tmp_path)
+
+
+def test_repo_root_finds_the_checkout() -> None:
+    here = Path(__file__).resolve().parent
+    root = tutorial.repo_root(here)
+    assert root is not None and (root / "dropdagger" / "tutorial.py").exists()
+
+
+def test_interact_falls_back_to_one_static_call(monkeypatch) -> None:
+    monkeypatch.setattr(tutorial, "QUICK", True)
+    calls = []
+
+    def show(tau=0.3, p=0.6, d=0.9):
+        calls.append((tau, p, d))
+
+    tutorial.interact(show, tau=[0.1, 0.3], p=[0.0, 0.3], d=[0.05, 0.1])
+    assert calls == [(0.3, 0.0, 0.05)]  # the defaults where listed, else the first option
+    with pytest.raises(ValueError, match="at least one value"):
+        tutorial.interact(show, tau=[])
+
+
+def test_p_hat_curve_and_tau_ball_agree_with_the_rule() -> None:
+    rng = np.random.default_rng(0)
+    samples = rng.normal(size=(200, 2)) * 0.3
+    expert = np.array([0.1, -0.1])
+    curve = tutorial.p_hat_curve(samples, expert, [0.0, 0.2, 0.4, 10.0])
+    assert curve[0] == 0.0 and curve[-1] == 1.0 and np.all(np.diff(curve) >= 0)
+    exact = rules.DropoutDAgger.p_hat(samples[:, None], expert[None], 0.4)[0]
+    assert curve[2] == pytest.approx(exact)
+    fig, ax = plt.subplots()
+    assert tutorial.plot_tau_ball(ax, samples, expert, 0.4, p=0.6) == pytest.approx(exact)
+    assert "expert acts" in ax.get_title() if exact < 0.6 else "novice acts" in ax.get_title()
+    with pytest.raises(ValueError, match=r"\(N, 2\)"):
+        tutorial.plot_tau_ball(ax, samples[:, :1], expert, 0.4)
+
+
+def test_room_drawings() -> None:
+    fig, ax = plt.subplots()
+    tutorial.draw_room(ax)
+    tutorial.draw_lidar(ax, (50.0, 50.0, 0.0), np.full(8, 20.0))
+    offsets = ax.collections[-1].get_offsets()
+    np.testing.assert_allclose(offsets[0], [70.0, 50.0])  # ray 0 straight ahead
+    np.testing.assert_allclose(offsets[2], [50.0, 70.0], atol=1e-9)  # counter-clockwise
+    episode_a = [({"pose": np.array([10.0 + i, 20.0, 0.0])}, i % 2 == 1) for i in range(5)]
+    episode_b = [({"pose": np.array([30.0, 30.0 + i, 1.5])}, True) for i in range(3)]
+    fig, ax = plt.subplots()
+    tutorial.plot_trajectories([episode_a, episode_b, []], ax, crashed=[False, True, False], title="t")
+    from matplotlib.collections import LineCollection
+
+    lines = [c for c in ax.collections if isinstance(c, LineCollection)]
+    assert [len(c.get_segments()) for c in lines] == [4, 2]
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert labels == ["expert acted", "novice acted", "crash"]
+    assert tutorial.novice_share([episode_a, episode_b]) == pytest.approx(5 / 8)
+    assert tutorial.novice_share([]) == 0.0
+
+
+def _rows() -> list[dict]:
+    rows = []
+    for seed in (0, 1):
+        for rule, tau, p in (("dropout_dagger", 0.3, 0.6), ("behavior_cloning", "", "")):
+            for epoch in range(3):
+                rows.append({"figure": "fig5", "rule": rule, "tau": tau, "p": p, "dropout": 0.05, "seed": seed,
+                             "epoch": epoch, "safety_return": 1.0, "learning_return": epoch / 2 + seed,
+                             "novice_fraction": 0.0 if rule == "behavior_cloning" else epoch / 4})
+    return rows
+
+
+def test_summarize_and_plot_final() -> None:
+    text = tutorial.summarize(_rows())
+    assert "DropoutDAgger" in text and "BehaviorCloning" in text and "2 seeds" in text
+    assert "1.5 +- 0.5" in text  # last epoch's learning: (1 + 2) / 2 over seeds 0 and 1
+    assert "0.5 +- 0.5" in tutorial.summarize(_rows(), epoch=0)
+    fig, ax = plt.subplots()
+    tutorial.plot_final({"a": _rows(), "b": _rows()}, "learning_return", ax=ax)
+    assert len(ax.patches) == 4
+    with pytest.raises(ValueError):
+        tutorial.summarize([])
+
+
+def test_setting_means_and_plot_by_setting() -> None:
+    rows = _rows()
+    rows += [{**r, "tau": 0.1, "dropout": 0.1} for r in rows if r["rule"] == "dropout_dagger"]
+    means = tutorial.setting_means(rows, "novice_fraction")
+    assert means == {(0.1, 0.6, 0.1): pytest.approx(0.375), (0.3, 0.6, 0.05): pytest.approx(0.375)}
+    fig, ax = plt.subplots()
+    tutorial.plot_by_setting(rows, ax=ax)
+    assert len(ax.patches) == 4  # 2 (tau, p) pairs x 2 dropout rates, one of each missing -> nan bars
+    with pytest.raises(ValueError, match="no DropoutDAgger"):
+        tutorial.setting_means(rows, first_epoch=5)
+
+
+def test_as_rows_feeds_plot_figure() -> None:
+    from dropdagger import dagger, experts, plotting
+
+    config = DaggerConfig(epochs=2, episodes=2, eval_episodes=1, novice=NoviceConfig(dropout=0.1, train_epochs=1))
+    records = dagger.run("dubins_room/exit", experts.load("dubins_room"), rules.DropoutDAgger(tau=0.2), config, seed=3)
+    rows = tutorial.as_rows(records)
+    assert rows[0]["rule"] == "dropout_dagger" and rows[0]["tau"] == 0.2 and rows[0]["dropout"] == 0.1
+    assert rows[1]["seed"] == 3 and rows[1]["figure"] == "custom"
+    plotting.plot_figure(rows, "custom")
+
+
+def test_decision_stability_and_novice_policy() -> None:
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(64, 3)).astype(np.float32)
+    novice = Novice(3, 2, NoviceConfig(train_epochs=3, dropout=0.1), seed=0)
+    novice.fit(obs, obs[:, :2] * 0.5, seed=0)
+    expert = obs[:16, :2] * 0.5
+    result = tutorial.decision_stability(novice, obs[:16], expert, tau=0.3, p=0.6, ns=[2, 8, 32], repeats=4,
+                                         reference_n=200)
+    assert result["p_hat_std"].shape == result["flip_rate"].shape == result["flip_margin"].shape == (3,)
+    assert np.all((0 <= result["flip_rate"]) & (result["flip_rate"] <= 1)) and result["p_ref"].shape == (16,)
+    act = tutorial.novice_policy(novice, ["a", "b"])
+    action = act({"b": obs[0, 2:], "a": obs[0, :2]})
+    np.testing.assert_allclose(action, novice.act(obs[:1])[0])
+
+
+def test_filmstrip_and_video(tmp_path: Path) -> None:
+    frames = [np.full((16, 24, 3), 40 * i, np.uint8) for i in range(5)]
+    fig = tutorial.filmstrip(frames, [str(i) for i in range(5)])
+    assert len(fig.axes) == 5
+    with pytest.raises(ValueError):
+        tutorial.filmstrip([])
+    pytest.importorskip("imageio_ffmpeg")
+    path = tutorial.write_video(frames, tmp_path / "sub" / "clip.mp4", fps=5)
+    assert path.exists() and path.stat().st_size > 0
+    pytest.importorskip("IPython")
+    assert "video" in tutorial.show_video(path)._repr_html_()
+
+
+def test_summarize_labels_settings_apart() -> None:
+    rows = _rows() + [{**r, "tau": 0.1} for r in _rows() if r["rule"] == "dropout_dagger"]
+    text = tutorial.summarize(rows)
+    assert "tau=0.1, p=0.6, d=0.05" in text and "tau=0.3, p=0.6, d=0.05" in text
