@@ -157,17 +157,21 @@ def poses_along(
     )
     s = np.asarray(s, dtype=np.float64)
     lengths = segments * radius
-    begins = np.cumsum(lengths, axis=-1) - lengths
-    x, y = starts[..., 0:1], starts[..., 1:2]
-    heading = starts[..., 2:3]  # heading at the start of the current segment
-    turned = np.zeros(np.broadcast_shapes(s.shape, heading.shape))
-    for j in range(3):
-        sign = signs[..., j : j + 1]
-        u = np.clip(s - begins[..., j : j + 1], 0.0, lengths[..., j : j + 1])
-        dx, dy, dtheta = _advance(heading, sign, u, radius)
-        x, y, turned = x + dx, y + dy, turned + dtheta
-        heading = heading + sign * segments[..., j : j + 1]
-    return np.stack([x, y, wrap_angle(starts[..., 2:3] + turned)], axis=-1)
+    ends = np.cumsum(lengths, axis=-1)
+    begins = ends - lengths
+    # The pose where each segment begins (..., 3 segments, 3), then one arc per sample from
+    # the start of the segment it falls in.
+    firsts = [starts]
+    for j in range(2):
+        dx, dy, dtheta = _advance(firsts[-1][..., 2], signs[..., j], lengths[..., j], radius)
+        firsts.append(np.stack([firsts[-1][..., 0] + dx, firsts[-1][..., 1] + dy, firsts[-1][..., 2] + dtheta], -1))
+    firsts = np.stack(firsts, axis=-2)
+    s = np.clip(s, 0.0, ends[..., 2:3])
+    index = (s >= begins[..., 1:2]).astype(np.intp) + (s >= begins[..., 2:3])
+    pick = lambda a: np.take_along_axis(a, index, axis=-1)  # noqa: E731  (..., S) of a (..., 3)
+    origin = [pick(firsts[..., k]) for k in range(3)]
+    dx, dy, dtheta = _advance(origin[2], pick(signs), s - pick(begins), radius)
+    return np.stack([origin[0] + dx, origin[1] + dy, wrap_angle(origin[2] + dtheta)], axis=-1)
 
 
 def _advance(

@@ -326,6 +326,12 @@ def fit_many(
             raise ValueError("fit_many needs novices with the same sizes and optimiser settings")
     cfg = first.config
     b = cfg.batch_size
+    # Largest dataset first: at every step the models still training are a leading slice,
+    # so a model whose epoch is over costs nothing while others go on.
+    by_size = sorted(range(len(novices)), key=lambda i: -len(datasets[i][0]))
+    novices = [novices[i] for i in by_size]
+    datasets = [datasets[i] for i in by_size]
+    seeds = [seeds[i] for i in by_size]
 
     xs, ys, gens = [], [], []
     for nov, (obs, act), seed in zip(novices, datasets, seeds):
@@ -408,19 +414,23 @@ def fit_many(
                 step.prepare(noise)
             # Adam's per-model step counts and bias corrections for the whole chunk at once.
             active = (torch.arange(chunk_start, chunk_start + chunk_steps)[:, None] < steps_model[None, :]).float()
+            live = active.sum(1).long().tolist()  # step j trains models [:live[j]]
             tc = (t + active.cumsum(0)).long()  # (chunk, M)
             t = t + active.sum(0)
             step_size = (corr1[tc] * active).unsqueeze(-1)
             inv_bc2 = corr2[tc].unsqueeze(-1)
             w1, w2 = ((1 - b1) * active).unsqueeze(-1), ((1 - b2) * active).unsqueeze(-1)
             for j in range(chunk_steps):
-                grad = step.gradient(params, xc[j], yc[j], scale[j], None if noise is None else [u[j] for u in noise])
+                k = live[j]
+                p, am, av = params[:k], adam_m[:k], adam_v[:k]
+                grad = step.gradient(p, xc[j, :k], yc[j, :k], scale[j, :k],
+                                     None if noise is None else [u[j, :k] for u in noise], k)
                 if wd:
-                    grad.add_(params, alpha=wd)
-                adam_m.lerp_(grad, w1[j])
-                adam_v.lerp_(grad.mul_(grad), w2[j])
-                denom = (adam_v * inv_bc2[j]).sqrt_().add_(eps)
-                params.addcdiv_(adam_m * step_size[j], denom, value=-1.0)
+                    grad.add_(p, alpha=wd)
+                am.lerp_(grad, w1[j, :k])
+                av.lerp_(grad.mul_(grad), w2[j, :k])
+                denom = (av * inv_bc2[j, :k]).sqrt_().add_(eps)
+                p.addcdiv_(am * step_size[j, :k], denom, value=-1.0)
 
     n_params = first.params.shape[1]
     start = 0
@@ -468,7 +478,7 @@ class _FixedStep:
         for layer_noise in noise:  # in place: uniforms -> scaled inverted-dropout masks
             layer_noise.lt_(self.keep).mul_(1 / self.keep)
 
-    def gradient(self, params, x, y, scale, masks) -> torch.Tensor:
+    def gradient(self, params, x, y, scale, masks, k: int) -> torch.Tensor:
         return loss_gradient(params, self.sizes, x, y, scale, masks, self.loss)
 
 
@@ -493,7 +503,8 @@ class _ConcreteStep:
         for layer_noise in noise:
             layer_noise.clamp_(1e-7, 1 - 1e-7)
 
-    def gradient(self, params, x, y, scale, noise) -> torch.Tensor:
+    def gradient(self, params, x, y, scale, noise, k: int) -> torch.Tensor:
+        """For the leading `k` models (those still training)."""
         params = params.detach().requires_grad_(True)
         weights_flat, logits = params[:, : self.n_params], params[:, self.n_params :]
         p = torch.sigmoid(logits)  # (M, layers)
@@ -509,7 +520,7 @@ class _ConcreteStep:
         squares = torch.stack([(w**2).sum((1, 2)) for w, _ in _layers(weights_flat, self.sizes)], 1)  # (M, layers)
         entropy = p * torch.log(p) + (1 - p) * torch.log1p(-p)
         active = (scale.sum(1) > 0).float()[:, None]  # no regulariser pull on a model without data here
-        reg = (self.weight_reg * squares / (1 - p) + self.rate_reg * self.fan_in * entropy) * active
+        reg = (self.weight_reg[:k] * squares / (1 - p) + self.rate_reg[:k] * self.fan_in * entropy) * active
         (grad,) = torch.autograd.grad(data + reg.sum(), params)
         return grad
 

@@ -172,7 +172,7 @@ def test_concrete_gradient_reaches_the_rates() -> None:
     params = torch.cat([novice.params, novice.dropout_logits], 1)
     step = _ConcreteStep(novice.sizes, novice.config, torch.tensor([100]), 2)
     noise = [torch.rand(1, 8, fan_in).clamp(1e-7, 1 - 1e-7) for fan_in, _ in novice.sizes]
-    grad = step.gradient(params, torch.randn(1, 8, 5), torch.randn(1, 8, 2), torch.full((1, 8), 1 / 8), noise)
+    grad = step.gradient(params, torch.randn(1, 8, 5), torch.randn(1, 8, 2), torch.full((1, 8), 1 / 8), noise, 1)
     assert torch.all(grad[:, -len(novice.sizes):] != 0)
 
 
