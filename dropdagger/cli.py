@@ -113,7 +113,7 @@ def _train_expert(args: argparse.Namespace) -> None:
         )
     options = {k: v for k, v in vars(args).items() if k in TrainConfig.__dataclass_fields__ and v is not None}
     config = TrainConfig(**options)
-    export = None if args.no_export else Path(args.export)
+    export = None if args.no_export else (args.export or "shipped")
     record = train(config, Path(args.out), export=export, progress=not args.quiet)
     print(record["eval_50"])
 
@@ -208,10 +208,6 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> None:
     parser = build_parser()
     args = parser.parse_args(argv)
-    if getattr(args, "export", "unset") is None:
-        from dropdagger.experts.half_cheetah import WEIGHTS
-
-        args.export = str(WEIGHTS)
     try:
         args.func(args)
     except ValueError as err:

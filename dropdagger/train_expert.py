@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 import tasks
-from dropdagger.experts.half_cheetah import WEIGHTS, MLPPolicy, save_policy
+from dropdagger.experts.half_cheetah import MLPPolicy, save_policy, weights_path
 
 ALGORITHMS = ("trpo", "sac", "ars")
 
@@ -181,8 +181,9 @@ def _build(config: TrainConfig, out: Path):
     return model, (venv if config.normalize else None)
 
 
-def train(config: TrainConfig, out: Path, export: Path | None = WEIGHTS, progress: bool = True) -> dict:
-    """Runs (or resumes) training in `out`; returns the training record."""
+def train(config: TrainConfig, out: Path, export: Path | None | str = "shipped", progress: bool = True) -> dict:
+    """Runs (or resumes) training in `out`; returns the training record. `export` is where
+    the weights go: by default the package's for the config's frame skip; None: nowhere."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     torch.set_num_threads(config.threads)
@@ -192,7 +193,9 @@ def train(config: TrainConfig, out: Path, export: Path | None = WEIGHTS, progres
     as_dict = json.loads(json.dumps(dataclasses.asdict(config)))
     if config_path.exists():  # resuming: everything but the step budget must match
         before = json.loads(config_path.read_text())
-        changed = sorted(k for k in as_dict if k != "total_steps" and before.get(k) != as_dict[k])
+        defaults = json.loads(json.dumps(dataclasses.asdict(TrainConfig(algorithm=config.algorithm))))
+        # A setting the saved run predates counts as its default.
+        changed = sorted(k for k in as_dict if k != "total_steps" and before.get(k, defaults[k]) != as_dict[k])
         if changed:
             raise ValueError(f"{out} holds a training run with other settings {changed}; use a new --out")
     config_path.write_text(json.dumps(as_dict, indent=2) + "\n")
@@ -257,6 +260,8 @@ def train(config: TrainConfig, out: Path, export: Path | None = WEIGHTS, progres
                     "seeds": "20000..20049"},
     }
     (out / "record.json").write_text(json.dumps(record, indent=2) + "\n")
+    if export == "shipped":
+        export = weights_path(config.frame_skip)
     if export is not None:
-        save_policy(policy, export, record)
+        save_policy(policy, Path(export), record)
     return record

@@ -62,6 +62,7 @@ def _make(
         raise ValueError("set the physics steps per control step with frame_skip, not environment_kwargs['n_sub_steps']")
     physics = Physics.from_xml_string(*get_model_and_assets())
     task = HalfCheetah(novice_noise=novice_noise, random=random)
+    task.frame_skip = int(frame_skip)
     return control.Environment(physics, task, time_limit=time_limit, n_sub_steps=int(frame_skip), **environment_kwargs)
 
 
@@ -120,6 +121,8 @@ class HalfCheetah(base.Task):
 
     expert_keys = ("state",)
     novice_keys = ("novice_state",)
+    frame_skip = 1
+    """Physics steps per control step (set by the task's factory; the expert depends on it)."""
 
     def __init__(self, novice_noise: float = 0.0, random: object = None) -> None:
         if not np.isfinite(novice_noise) or novice_noise < 0:

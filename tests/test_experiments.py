@@ -24,7 +24,7 @@ def test_presets_resolve_to_the_papers_settings() -> None:
     fig6 = resolve(load_preset("fig6"), [0])
     settings = {(e.rule_params["tau"], e.rule_params["p"], e.config["novice"]["dropout"]) for e in fig6}
     assert len(settings) == 10 and (0.6, 0.6, 0.1) in settings
-    assert load_preset("fig4")["task_kwargs"] == {"novice_noise": 0.1}
+    assert load_preset("fig4")["task_kwargs"] == {"frame_skip": 5, "novice_noise": 0.1}
 
 
 def test_fig5_and_fig6_share_their_common_run() -> None:

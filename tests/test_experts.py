@@ -17,12 +17,14 @@ from dropdagger.experts.half_cheetah import WEIGHTS, HalfCheetahExpert, MLPPolic
 RETURN_THRESHOLD = 0.75
 
 
-def test_shipped_expert_runs_well() -> None:
-    expert = experts.load("half_cheetah")
+@pytest.mark.parametrize("frame_skip", [1, 5])
+def test_shipped_expert_runs_well(frame_skip: int) -> None:
+    expert = experts.load("half_cheetah", env=tasks.load("half_cheetah", "run", task_kwargs={"frame_skip": frame_skip}))
     measured = expert.record["eval_50"]["mean"]
+    assert measured > (150 if frame_skip == 1 else 400)
     returns = []
     for seed in range(3):
-        env = tasks.load("half_cheetah", "run", task_kwargs={"random": 100 + seed})
+        env = tasks.load("half_cheetah", "run", task_kwargs={"random": 100 + seed, "frame_skip": frame_skip})
         timestep, total = env.reset(), 0.0
         while not timestep.last():
             timestep = env.step(expert(timestep.observation))
@@ -78,6 +80,15 @@ def test_round_trip_keeps_every_option(tmp_path) -> None:
 def test_bad_observations(observation, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         HalfCheetahExpert.load()(observation)
+
+
+def test_expert_matches_the_tasks_frame_skip(tmp_path) -> None:
+    env = tasks.load("half_cheetah", "run", task_kwargs={"frame_skip": 3})
+    with pytest.raises(FileNotFoundError, match="frame_skip=3"):
+        experts.load("half_cheetah", env=env)
+    with pytest.raises(ValueError, match="frame_skip=1, not 5"):
+        HalfCheetahExpert.load(WEIGHTS, frame_skip=5)
+    assert experts.load("half_cheetah", env=tasks.load("half_cheetah", "run")).record["eval_50"]["mean"] > 150
 
 
 def test_unknown_domain_lists_the_valid_ones() -> None:

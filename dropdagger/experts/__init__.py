@@ -24,7 +24,7 @@ def load(domain_name: str, env: object | None = None) -> Expert:
     if domain_name == "half_cheetah":
         from dropdagger.experts.half_cheetah import HalfCheetahExpert
 
-        return HalfCheetahExpert.load()
+        return HalfCheetahExpert.load(frame_skip=getattr(getattr(env, "task", None), "frame_skip", 1))
     raise ValueError(f"unknown domain {domain_name!r}; valid domains: {list(DOMAINS)}")
 
 

@@ -1,7 +1,10 @@
-"""The HalfCheetah expert: a (64, 64) tanh-squashed MLP trained by SAC, shipped as package data.
+"""The HalfCheetah experts: (64, 64) MLP policies trained by TRPO, shipped as package data.
 
-The weights file is checked against the SHA-256 recorded beside it and against the network
-shape it declares, so a corrupt or mismatched file fails loudly instead of acting badly.
+One expert per control rate: `half_cheetah_expert.pt` for the task's default (one 0.01 s
+physics step per control step) and `half_cheetah_expert_fs5.pt` for ``frame_skip=5`` (gym's
+timing, which the paper's HalfCheetah figures match). Each weights file is checked against
+the SHA-256 and the frame skip recorded beside it and against the network shape it
+declares, so a corrupt or mismatched file fails loudly instead of acting badly.
 """
 
 from __future__ import annotations
@@ -19,6 +22,12 @@ from dropdagger.experts.base import Expert
 
 DATA_DIR = Path(__file__).resolve().parent.parent / "data"
 WEIGHTS = DATA_DIR / "half_cheetah_expert.pt"
+
+
+def weights_path(frame_skip: int = 1) -> Path:
+    """The shipped weights for the task's `frame_skip`."""
+    return WEIGHTS if frame_skip == 1 else DATA_DIR / f"half_cheetah_expert_fs{frame_skip}.pt"
+
 FORMAT = "dropdagger-mlp-policy-v1"
 OBS_SIZE, ACT_SIZE = 20, 6
 
@@ -133,8 +142,18 @@ class HalfCheetahExpert(Expert):
         self.record = dict(record or {})
 
     @classmethod
-    def load(cls, path: Path = WEIGHTS) -> "HalfCheetahExpert":
-        return cls(*load_policy(path))
+    def load(cls, path: Path | None = None, frame_skip: int = 1) -> "HalfCheetahExpert":
+        """The shipped expert for `frame_skip` (or the weights at `path`)."""
+        if path is None:
+            path = weights_path(frame_skip)
+            if not path.exists():
+                shipped = sorted(p.name for p in DATA_DIR.glob("half_cheetah_expert*.pt"))
+                raise FileNotFoundError(f"no HalfCheetah expert for frame_skip={frame_skip}; shipped: {shipped}")
+        policy, record = load_policy(path)
+        trained = record.get("config", {}).get("frame_skip", 1)
+        if trained != frame_skip:
+            raise ValueError(f"expert weights {path} were trained with frame_skip={trained}, not {frame_skip}")
+        return cls(policy, record)
 
     def _act(self, observations: Mapping[str, np.ndarray]) -> np.ndarray:
         with torch.no_grad():
