@@ -29,13 +29,13 @@ demo: install
 
 test: install
 	$(BIN)/python -m pytest -n 2 --dist loadfile
-	$(BIN)/mkdocs build --strict --quiet
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
 
 test-all: install
 	$(BIN)/python -m pytest -n 2 --dist loadfile -m "slow or not slow"
 
 docs: install  # the site with the notebooks executed (quick mode) into site/
-	DOCS_EXECUTE=true DROPDAGGER_QUICK=1 $(BIN)/mkdocs build --strict
+	NO_MKDOCS_2_WARNING=1 DOCS_EXECUTE=true DROPDAGGER_QUICK=1 $(BIN)/mkdocs build --strict
 
 bench: install
 	for f in benchmarks/bench_*.py; do $(BIN)/python $$f || exit 1; done
