@@ -110,6 +110,10 @@ def _check(name: str, value: float, ok: bool, expected: str) -> None:
         raise ValueError(f"{name} must be {expected}, got {value!r}")
 
 
+def _check_tau(tau: float, name: str = "tau") -> None:
+    _check(name, tau, np.isfinite(tau) and tau >= 0, "a finite number >= 0")
+
+
 @dataclasses.dataclass
 class DecisionRule(abc.ABC):
     """Base class. Subclasses are dataclasses whose fields are their hyperparameters."""
@@ -201,14 +205,28 @@ class SafeDAggerStar(DecisionRule):
     tau: float = 0.6
 
     def __post_init__(self) -> None:
-        _check("tau", self.tau, np.isfinite(self.tau) and self.tau >= 0, "a finite number >= 0")
+        _check_tau(self.tau)
 
     def novice_acts(self, q: Query) -> np.ndarray:
         return q.space.distance(q.novice_action, q.expert_action) <= self.tau
 
 
+class _SamplingRule(DecisionRule):
+    """A rule that reads `n` MC-dropout samples and acts, where the novice acts, with their
+    summary (the mean; for discrete actions the majority)."""
+
+    n: int
+
+    @property
+    def n_samples(self) -> int:  # type: ignore[override]
+        return self.n
+
+    def novice_action(self, q: Query) -> np.ndarray:
+        return q.space.center(q.samples)
+
+
 @dataclasses.dataclass
-class DropoutDAgger(DecisionRule):
+class DropoutDAgger(_SamplingRule):
     """The novice's mean action acts iff a fraction >= p of its N MC-dropout samples lies
     within tau of the expert's action (the paper's rule)."""
 
@@ -219,13 +237,9 @@ class DropoutDAgger(DecisionRule):
     """N, the number of MC-dropout samples."""
 
     def __post_init__(self) -> None:
-        _check("tau", self.tau, np.isfinite(self.tau) and self.tau >= 0, "a finite number >= 0")
+        _check_tau(self.tau)
         _check("p", self.p, 0.0 <= self.p <= 1.0, "in [0, 1]")
         _check("n (N)", self.n, isinstance(self.n, (int, np.integer)) and self.n >= 1, "an integer >= 1")
-
-    @property
-    def n_samples(self) -> int:  # type: ignore[override]
-        return self.n
 
     @staticmethod
     def p_hat(samples: np.ndarray, expert_action: np.ndarray, tau: float, space: ActionSpace = CONTINUOUS) -> np.ndarray:
@@ -235,12 +249,9 @@ class DropoutDAgger(DecisionRule):
     def novice_acts(self, q: Query) -> np.ndarray:
         return self.p_hat(q.samples, q.expert_action, self.tau, q.space) >= self.p
 
-    def novice_action(self, q: Query) -> np.ndarray:
-        return q.space.center(q.samples)
-
 
 @dataclasses.dataclass
-class EnsembleDAgger(DecisionRule):
+class EnsembleDAgger(_SamplingRule):
     """The novice's mean action acts iff it is within tau of the expert's and the novice's
     predictive spread (L2 norm of the per-dimension std of its samples) is <= chi
     (Menda, Driggs-Campbell and Kochenderfer, 2019)."""
@@ -251,20 +262,13 @@ class EnsembleDAgger(DecisionRule):
     n: int = 50
 
     def __post_init__(self) -> None:
-        _check("tau", self.tau, np.isfinite(self.tau) and self.tau >= 0, "a finite number >= 0")
-        _check("chi", self.chi, np.isfinite(self.chi) and self.chi >= 0, "a finite number >= 0")
+        _check_tau(self.tau)
+        _check_tau(self.chi, "chi")
         _check("n (N)", self.n, isinstance(self.n, (int, np.integer)) and self.n >= 2, "an integer >= 2")
-
-    @property
-    def n_samples(self) -> int:  # type: ignore[override]
-        return self.n
 
     def novice_acts(self, q: Query) -> np.ndarray:
         center = q.space.center(q.samples)
         return (q.space.distance(center, q.expert_action) <= self.tau) & (q.space.spread(q.samples) <= self.chi)
-
-    def novice_action(self, q: Query) -> np.ndarray:
-        return q.space.center(q.samples)
 
 
 @dataclasses.dataclass
@@ -287,7 +291,7 @@ class SafeDAgger(DecisionRule):
     epochs: int = 50
 
     def __post_init__(self) -> None:
-        _check("tau", self.tau, np.isfinite(self.tau) and self.tau >= 0, "a finite number >= 0")
+        _check_tau(self.tau)
         _check("threshold", self.threshold, 0.0 <= self.threshold <= 1.0, "in [0, 1]")
         _check("holdout", self.holdout, 0.0 < self.holdout < 1.0, "in (0, 1)")
         self._classifier: torch.nn.Module | None = None
