@@ -15,6 +15,7 @@ nav:
   - Tasks: tasks.md
   - Experts: experts.md
   - Reproduction: reproduction.md
+  - Beyond the paper: beyond.md
   - Benchmarks: benchmarks.md
   - Tutorials:
       - The tasks: notebooks/01_tasks.ipynb
