@@ -33,12 +33,15 @@ def demo(out: Path, seed: int = 0) -> list[Path]:
     written = []
     env = tasks.load("dubins_room", "exit", task_kwargs={"random": seed})
     expert = experts.load("dubins_room", env=env)
-    observations, frames, total = rollout(env, expert, frames_every=10 ** 9)
+    observations, _, total = rollout(env, expert)
     poses = np.array([o["pose"] for o in observations])
+    from dropdagger.tutorial import draw_room
+
     fig, (ax_img, ax_lidar) = plt.subplots(1, 2, figsize=(10, 4.4))
-    ax_img.imshow(frames[-1])
+    draw_room(ax_img, env.physics.config)
+    ax_img.plot(poses[:, 0], poses[:, 1], color="tab:blue", lw=1.5)
+    ax_img.plot(*poses[0, :2], "o", color="tab:blue")
     ax_img.set_title(f"Dubins room: expert leaves in {len(poses) - 1} steps (return {total:+.0f})")
-    ax_img.axis("off")
     ax_lidar.plot(observations[0]["lidar"], ".", ms=3, label="noisy lidar (novice's view)")
     ax_lidar.plot(env.physics.lidar() if len(poses) == 1 else _clean_lidar(env, poses[0]), lw=1, label="exact ranges")
     ax_lidar.set_xlabel("ray")
