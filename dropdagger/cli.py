@@ -37,7 +37,7 @@ def _run(args: argparse.Namespace) -> None:
             raise ValueError(f"--{option.replace('_', '-')} does not apply to rule {args.rule!r} "
                              f"(its hyperparameters: {sorted(fields) or 'none'})")
         params[name] = value
-    make_rule(args.rule, **params)
+    params = make_rule(args.rule, **params).params()  # with the defaults of what was not given
     task_kwargs = dict(_parse_kv(args.task_kwarg))
     env_factory(args.task, task_kwargs)
     epochs = args.epochs or (QUICK["epochs"] if args.quick else 10)

@@ -135,11 +135,13 @@ def run_episodes(
     seeds: Sequence[int],
     controller: Controller,
     keep_trajectories: bool = False,
+    on_episode: Callable[[int, int], None] | None = None,
 ) -> Rollouts:
     """Runs one episode per seed, up to `len(batch.envs)` at a time in lockstep.
 
     `controller(novice_obs, expert_obs)` returns (actions, novice_acted, expert_queried,
     expert_actions or None) for the live episodes; labelled states are those queried.
+    `on_episode(done, total)` is called as episodes end (for progress bars).
     """
     n = len(seeds)
     returns, crashed = np.zeros(n), np.zeros(n, dtype=bool)
@@ -174,6 +176,8 @@ def run_episodes(
             if timestep.last():
                 crashed[episode] = timestep.discount == 0.0 and (timestep.reward or 0.0) < 0.0
                 del live[slot]
+                if on_episode is not None:
+                    on_episode(next_episode - len(live), n)
             else:
                 live[slot] = (episode, timestep)
     obs_size, label_size = batch.obs_size, batch.label_size
@@ -332,14 +336,15 @@ class _Run:
         return [{**base, **record} for record in self.records]
 
     # -- the phases of one epoch -------------------------------------------------------------
-    def collect(self) -> None:
+    def collect(self, on_episode: Callable[[int, int], None] | None = None) -> None:
         """Combined-system episodes and labelling (Algorithm 1, lines 5-7)."""
         spec, epoch = self.spec, self.epoch
         tic = time.perf_counter()
         rng = np.random.default_rng(_stream(spec.seed, epoch, "rule"))
         self.novice.generator.manual_seed(_stream(spec.seed, epoch, "samples"))
         controller = CombinedController(spec.expert, self.novice, spec.rule, epoch, rng, self.batch.space)
-        rollouts = run_episodes(self.batch, _seeds(spec.seed, epoch, 0, spec.config.episodes), controller)
+        rollouts = run_episodes(self.batch, _seeds(spec.seed, epoch, 0, spec.config.episodes), controller,
+                                on_episode=on_episode)
         obs, labels = rollouts.observations, rollouts.labels
         holdout = float(getattr(spec.rule, "holdout", 0.0))
         if holdout > 0 and len(obs):
@@ -372,7 +377,8 @@ class _Run:
             return {}
         return {f"dropout_rate_{i}": float(r) for i, r in enumerate(self.novice.dropout_rates().mean(0))}
 
-    def finish(self, train_seconds: float, group_size: int) -> None:
+    def finish(self, train_seconds: float, group_size: int,
+               on_episode: Callable[[int, int], None] | None = None) -> None:
         """Rule fitting, novice-alone evaluation, the epoch's record and checkpoint."""
         spec, epoch = self.spec, self.epoch
         tic = time.perf_counter()
@@ -381,7 +387,8 @@ class _Run:
             spec.rule.fit(self.novice, *fit_data, _stream(spec.seed, epoch, "rule_fit"), self.batch.space)
         fit_seconds = time.perf_counter() - tic
         tic = time.perf_counter()
-        evaluation = run_episodes(self.batch, _seeds(spec.seed, epoch, 1, spec.config.eval_episodes), novice_controller(self.novice))
+        evaluation = run_episodes(self.batch, _seeds(spec.seed, epoch, 1, spec.config.eval_episodes),
+                                  novice_controller(self.novice), on_episode=on_episode)
         self.records.append({
             **self.pending,
             "learning_return": float(evaluation.returns.mean()),
@@ -430,9 +437,12 @@ def run_group(specs: Sequence[RunSpec], progress: bool = False) -> list[list[dic
             break
         epoch = min(r.epoch for r in todo)
         current = [r for r in todo if r.epoch == epoch]
+        def episodes(run: _Run, phase: str) -> Callable[[int, int], None]:
+            name = run.spec.label or run.spec.rule.id
+            return lambda done, total: bar.set_postfix_str(f"{name} epoch {epoch}: {phase} episode {done}/{total}")
+
         for run in current:
-            bar.set_postfix_str(f"{run.spec.label or run.spec.rule.id} epoch {epoch}: episodes")
-            run.collect()
+            run.collect(episodes(run, "combined") if progress else None)
         bar.set_postfix_str(f"epoch {epoch}: training {len(current)} novice(s)")
         tic = time.perf_counter()
         groups: dict[tuple, list[_Run]] = {}
@@ -446,7 +456,7 @@ def run_group(specs: Sequence[RunSpec], progress: bool = False) -> list[list[dic
             )
         train_seconds = (time.perf_counter() - tic) / len(current)
         for run in current:
-            run.finish(train_seconds, len(current))
+            run.finish(train_seconds, len(current), episodes(run, "novice-alone") if progress else None)
             bar.update(1)
     bar.close()
     return [r.result_rows() for r in runs]

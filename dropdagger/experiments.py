@@ -133,12 +133,12 @@ def resolve(preset: dict, seeds: Iterable[int], quick: bool = False) -> list[Run
         rule = run.pop("rule")
         # Novice settings may differ per run (fig6's dropout rate, Concrete Dropout).
         nov = {**novice, **{k: run.pop(k) for k in list(run) if k in novice_fields}}
-        make_rule(rule, **run)  # validates the rule id and its hyperparameters
+        params = make_rule(rule, **run).params()  # validates; unset hyperparameters take their defaults
         config = DaggerConfig(novice=NoviceConfig.from_dict(nov), task_kwargs=task_kwargs, **dagger)
         for seed in seeds:
             if not isinstance(seed, int) or seed < 0:
                 raise ValueError(f"seeds must be integers >= 0, got {seed!r}")
-            entries.append(RunEntry(figure, task, task_kwargs, rule, run, config.to_dict(), seed))
+            entries.append(RunEntry(figure, task, task_kwargs, rule, params, config.to_dict(), seed))
     if not entries:
         raise ValueError(f"preset {figure!r} lists no [[runs]]")
     return entries
@@ -152,7 +152,8 @@ def _expert_for(task: str, task_kwargs: Mapping):
     return experts.load(task.split("/")[0], env=env)
 
 
-def run_unit(entries: Sequence[RunEntry], out: str, threads: int = 1) -> list[tuple[RunEntry, list[dict]]]:
+def run_unit(entries: Sequence[RunEntry], out: str, threads: int = 1,
+             progress: bool = False) -> list[tuple[RunEntry, list[dict]]]:
     """Runs entries that share a task as one group (a worker's unit of work)."""
     import torch
 
@@ -164,7 +165,7 @@ def run_unit(entries: Sequence[RunEntry], out: str, threads: int = 1) -> list[tu
         for e in entries
     ]
     tic = time.perf_counter()
-    records = run_group(specs)
+    records = run_group(specs, progress=progress)
     seconds = time.perf_counter() - tic
     return [(e, [{**r, "unit_seconds": seconds} for r in rec]) for e, rec in zip(entries, records)]
 
@@ -230,10 +231,10 @@ def execute(
 
     bar = tqdm(total=len(units), disable=not progress, desc="run groups")
     try:
-        if executor is None:
+        if executor is None:  # serial: the groups' own bars (epochs, episodes) show under this one
             outputs = []
             for unit in units:
-                outputs.append(run_unit(unit, str(out)))
+                outputs.append(run_unit(unit, str(out), progress=progress))
                 bar.update(1)
         else:
             futures = [executor.submit(run_unit, unit, str(out)) for unit in units]
