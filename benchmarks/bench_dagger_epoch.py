@@ -22,13 +22,15 @@ from dropdagger.dagger import DaggerConfig, env_factory
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--tasks", nargs="+", default=["dubins_room/exit", "half_cheetah/run"])
+    parser.add_argument("--frame-skip", type=int, default=1, help="half_cheetah's frame_skip (Figures 3-4 use 5)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     print(f"{'task':20s}{'rollout':>9s}{'label':>8s}{'train':>8s}{'eval':>8s}{'total':>8s}   steps  dataset  s/step(train)")
     for task in args.tasks:
-        expert = experts.load(task.split("/")[0], env=env_factory(task)(0))
+        kwargs = {"frame_skip": args.frame_skip} if task.startswith("half_cheetah") else {}
+        expert = experts.load(task.split("/")[0], env=env_factory(task, kwargs)(0))
         tic = time.perf_counter()
-        (record,) = dagger.run(task, expert, rules.DropoutDAgger(), DaggerConfig(epochs=1), seed=0)
+        (record,) = dagger.run(task, expert, rules.DropoutDAgger(), DaggerConfig(epochs=1, task_kwargs=kwargs), seed=0)
         total = time.perf_counter() - tic
         steps = record["dataset_size"] / 32 * 100
         print(f"{task:20s}{record['time_rollout']:9.1f}{record['time_label']:8.1f}{record['time_train']:8.1f}"
