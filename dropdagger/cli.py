@@ -21,7 +21,7 @@ def _run(args: argparse.Namespace) -> None:
     import dataclasses
 
     from dropdagger.dagger import DaggerConfig, env_factory
-    from dropdagger.experiments import RunEntry, execute, result_rows, write_table
+    from dropdagger.experiments import RunEntry, execute
     from dropdagger.novice import NoviceConfig
     from dropdagger.rules import RULES, make_rule
 
@@ -54,9 +54,7 @@ def _run(args: argparse.Namespace) -> None:
     entry = RunEntry("run", args.task, task_kwargs, args.rule, params, config.to_dict(), args.seed)
     out = Path(args.out)
     results = execute([entry], out, progress=not args.quiet)
-    rows = result_rows([entry], results)
-    write_table(rows, entry.directory(out))
-    last = rows[-1]
+    last = results[entry.directory(Path("."))][-1]
     print(f"{entry.directory(out)}/results.csv: epoch {int(last['epoch'])}: safety {last['safety_return']:.3f}, "
           f"learning {last['learning_return']:.3f}, novice share {last['novice_fraction']:.2f}")
 

@@ -21,14 +21,15 @@ from pathlib import Path
 
 import dm_env
 import numpy as np
-from dm_env import specs
 import torch
+from dm_env import specs
 from tqdm.auto import tqdm
 
 import tasks
 from dropdagger.experts.base import Expert
-from dropdagger.novice import Novice, NoviceConfig, optimiser_key, fit_many
+from dropdagger.novice import Novice, NoviceConfig, fit_many, optimiser_key
 from dropdagger.rules import CONTINUOUS, ActionSpace, DecisionRule, DiscreteActions, Query
+from dropdagger.tables import write_csv
 
 EnvFactory = Callable[[int], dm_env.Environment]
 
@@ -327,7 +328,7 @@ class _Run:
         tmp = self.checkpoint.with_suffix(".tmp")
         torch.save(state, tmp)
         os.replace(tmp, self.checkpoint)
-        write_records(Path(self.spec.out) / "results.csv", self.result_rows())
+        write_csv(Path(self.spec.out) / "results.csv", self.result_rows())
 
     def result_rows(self) -> list[dict]:
         params = self.spec.rule.params()
@@ -402,18 +403,6 @@ class _Run:
         })
         self.epoch += 1
         self.save()
-
-
-def write_records(path: Path, rows: list[dict]) -> None:
-    """Writes rows (dicts with the same keys) as CSV."""
-    import csv
-
-    if not rows:
-        return
-    with Path(path).open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
 
 
 def run_group(specs: Sequence[RunSpec], progress: bool = False) -> list[list[dict]]:

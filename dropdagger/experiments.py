@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import concurrent.futures
 import copy
-import csv
 import dataclasses
 import hashlib
 import json
@@ -32,6 +31,7 @@ else:  # pragma: no cover
 from dropdagger.dagger import DaggerConfig, RunSpec, run_group
 from dropdagger.novice import NoviceConfig
 from dropdagger.rules import make_rule
+from dropdagger.tables import read_csv, write_csv
 
 PRESET_DIR = Path(__file__).resolve().parent / "presets"
 FIGURES = ("fig3", "fig4", "fig5", "fig6")
@@ -273,34 +273,18 @@ def result_rows(entries: Sequence[RunEntry], results: Mapping[Path, list[dict]])
 def write_table(rows: Sequence[dict], out: Path) -> Path:
     """Writes DIR/results.csv (and results.parquet when pandas and pyarrow are installed)."""
     out.mkdir(parents=True, exist_ok=True)
-    fields = list(COLUMNS)
-    for row in rows:  # columns only some runs have (learned dropout rates) come last
-        fields += [k for k in row if k not in fields]
-    path = out / "results.csv"
-    with path.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=fields, restval="")
-        writer.writeheader()
-        writer.writerows(rows)
+    path = write_csv(out / "results.csv", rows, COLUMNS)
     try:
         import pandas as pd
 
-        pd.DataFrame(rows, columns=fields).astype({"tau": str, "p": str, "dropout": str}).to_parquet(out / "results.parquet")
+        table = pd.read_csv(path, dtype={"tau": str, "p": str, "dropout": str}, keep_default_na=False)
+        table.to_parquet(out / "results.parquet")
     except ImportError:
         pass
     return path
 
 
-def read_table(path: Path) -> list[dict]:
-    """Reads results.csv back, with numbers as floats."""
-    with Path(path).open() as f:
-        rows = list(csv.DictReader(f))
-    for row in rows:
-        for key, value in row.items():
-            try:
-                row[key] = float(value) if value != "" else ""
-            except ValueError:
-                pass
-    return rows
+read_table = read_csv  # rows of a results table, numbers as floats
 
 
 def reproduce(

@@ -29,9 +29,8 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Rectangle
 
 from dropdagger import demo, plotting  # noqa: F401  (both select the Agg backend: import them first)
-from dropdagger.dagger import DaggerConfig
 from dropdagger.novice import Novice
-from dropdagger.rules import DecisionRule, DropoutDAgger, distance
+from dropdagger.rules import DropoutDAgger, distance
 from tasks.dubins_room import RoomConfig
 
 T = TypeVar("T")

@@ -76,3 +76,6 @@ def parse_task(name: str) -> tuple[str, str]:
         valid = ", ".join(f"{d}/{t}" for d, t in ALL_TASKS)
         raise ValueError(f"unknown task {name!r}; valid tasks: {valid}")
     return domain, task
+
+
+__all__ = ["ALL_TASKS", "TASKS_BY_DOMAIN", "dubins_room", "half_cheetah", "load", "parse_task"]

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from dropdagger.novice import Novice, NoviceConfig, fit_many, loss_gradient, stacked_forward
+from dropdagger.novice import Novice, NoviceConfig, fit_many, loss_gradient
 
 
 def _data(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
