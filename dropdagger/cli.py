@@ -25,6 +25,8 @@ def _run(args: argparse.Namespace) -> None:
     from dropdagger.novice import NoviceConfig
     from dropdagger.rules import RULES, make_rule
 
+    if args.seed < 0:
+        raise ValueError(f"--seed must be an integer >= 0, got {args.seed}")
     if args.rule not in RULES:
         raise ValueError(f"unknown rule {args.rule!r}; valid rules: {sorted(RULES)}")
     fields = {f.name for f in dataclasses.fields(RULES[args.rule])}

@@ -44,6 +44,10 @@ def get_model_and_assets() -> tuple[str, dict]:
         return f.read(), {}
 
 
+def _is_number(value: object) -> bool:
+    return isinstance(value, (int, float, np.number)) and not isinstance(value, bool) and bool(np.isfinite(value))
+
+
 def _make(
     novice_noise: float,
     time_limit: float | None,
@@ -55,7 +59,7 @@ def _make(
         raise ValueError(f"frame_skip must be an integer >= 1, got {frame_skip!r}")
     if time_limit is None:
         time_limit = EPISODE_STEPS * PHYSICS_TIMESTEP * frame_skip
-    if not np.isfinite(time_limit) or time_limit <= 0:
+    if not _is_number(time_limit) or time_limit <= 0:
         raise ValueError(f"time_limit must be a positive number of seconds, got {time_limit!r}")
     environment_kwargs = dict(environment_kwargs or {})
     if "n_sub_steps" in environment_kwargs:
@@ -125,7 +129,7 @@ class HalfCheetah(base.Task):
     """Physics steps per control step (set by the task's factory; the expert depends on it)."""
 
     def __init__(self, novice_noise: float = 0.0, random: object = None) -> None:
-        if not np.isfinite(novice_noise) or novice_noise < 0:
+        if not _is_number(novice_noise) or novice_noise < 0:
             raise ValueError(f"novice_noise must be a finite number >= 0, got {novice_noise!r}")
         super().__init__(random=random)
         self.novice_noise = float(novice_noise)

@@ -36,6 +36,7 @@ def test_run_quick_writes_results(tmp_path: Path) -> None:
     (["run", "--task", "dubins_room/exit", "--rule", "vanilla_dagger", "--decay", "0"], "lambda"),
     (["run", "--task", "dubins_room/exit", "--rule", "behavior_cloning", "--tau", "0.3"], "does not apply"),
     (["run", "--task", "dubins_room/exit", "--rule", "behavior_cloning", "--task-kwarg", "sigma_2=-1"], "sigma_2"),
+    (["run", "--task", "dubins_room/exit", "--rule", "behavior_cloning", "--seed", "-1"], "--seed"),
     (["reproduce", "fig7"], "valid"),
     (["reproduce", "fig5", "--workers", "0"], "workers"),
     (["reproduce", "fig5", "--set", "dagger.epochs=-3"], "epochs"),

@@ -102,6 +102,10 @@ def test_noise_changes_only_the_novices_view() -> None:
     ({"novice_noise": -0.1}, "novice_noise"),
     ({"novice_noise": float("nan")}, "novice_noise"),
     ({"time_limit": 0}, "time_limit"),
+    ({"time_limit": "long"}, "time_limit"),
+    ({"novice_noise": "a"}, "novice_noise"),
+    ({"frame_skip": 0}, "frame_skip"),
+    ({"frame_skip": 2.5}, "frame_skip"),
 ])
 def test_bad_parameters(kwargs: dict, match: str) -> None:
     with pytest.raises(ValueError, match=match):
