@@ -25,8 +25,8 @@ def _run(args: argparse.Namespace) -> None:
     from dropdagger.novice import NoviceConfig
     from dropdagger.rules import RULES, make_rule
 
-    if args.seed < 0:
-        raise ValueError(f"--seed must be an integer >= 0, got {args.seed}")
+    if not 0 <= args.seed < 2**63:
+        raise ValueError(f"--seed must be an integer in [0, 2**63), got {args.seed}")
     if args.rule not in RULES:
         raise ValueError(f"unknown rule {args.rule!r}; valid rules: {sorted(RULES)}")
     fields = {f.name for f in dataclasses.fields(RULES[args.rule])}
@@ -42,13 +42,17 @@ def _run(args: argparse.Namespace) -> None:
     params = make_rule(args.rule, **params).params()  # with the defaults of what was not given
     task_kwargs = dict(_parse_kv(args.task_kwarg))
     env_factory(args.task, task_kwargs)
-    epochs = args.epochs or (QUICK["epochs"] if args.quick else 10)
-    episodes = args.episodes or (QUICK["episodes"] if args.quick else 50)
-    eval_episodes = args.eval_episodes or (QUICK["eval_episodes"] if args.quick else episodes)
+    def given(option: str, default: int) -> int:  # an explicit value (0 included, refused later) wins
+        value = getattr(args, option)
+        return (QUICK[option] if args.quick else default) if value is None else value
+
+    epochs = given("epochs", 10)
+    episodes = given("episodes", 50)
+    eval_episodes = given("eval_episodes", episodes)
     novice = NoviceConfig(
         dropout=0.05 if args.dropout is None else args.dropout,
         ensemble_size=args.ensemble_size,
-        train_epochs=args.train_epochs or (QUICK["train_epochs"] if args.quick else 100),
+        train_epochs=given("train_epochs", 100),
         warm_start=args.warm_start,
     )
     config = DaggerConfig(epochs=epochs, episodes=episodes, eval_episodes=eval_episodes, novice=novice,
@@ -85,22 +89,18 @@ def _reproduce(args: argparse.Namespace) -> None:
 
 
 def _plot(args: argparse.Namespace) -> None:
+    from dropdagger.experiments import results_table
     from dropdagger.plotting import plot_results
 
-    table = Path(args.dir) / "results.csv"
-    if not table.exists():
-        raise ValueError(f"{table} does not exist; run `dropdagger reproduce ... --out {args.dir}` first")
-    for path in plot_results(table, Path(args.out or Path(args.dir) / "figures")):
-        print(path)
+    for path in plot_results(results_table(args.dir), Path(args.out or Path(args.dir) / "figures")):
+        print(f"{path} (and .pdf)")
 
 
 def _report(args: argparse.Namespace) -> None:
+    from dropdagger.experiments import results_table
     from dropdagger.report import markdown
 
-    table = Path(args.dir) / "results.csv"
-    if not table.exists():
-        raise ValueError(f"{table} does not exist; run `dropdagger reproduce ... --out {args.dir}` first")
-    print(markdown(table))
+    print(markdown(results_table(args.dir)))
 
 
 def _train_expert(args: argparse.Namespace) -> None:
@@ -210,7 +210,7 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     try:
         args.func(args)
-    except ValueError as err:
+    except (ValueError, TypeError, KeyError, FileNotFoundError) as err:  # bad input: a message, not a traceback
         parser.exit(2, f"dropdagger {args.command}: error: {err}\n")
 
 

@@ -68,6 +68,9 @@ def env_factory(task: str | EnvFactory, task_kwargs: Mapping | None = None) -> E
         return task
     domain, name = tasks.parse_task(task)
     kwargs = dict(task_kwargs or {})
+    if "random" in kwargs:
+        raise ValueError(f"task_kwargs['random'] = {kwargs['random']!r} would be ignored: the loop seeds every "
+                         "episode from the run's seed; set the seed instead (`seed=`, `--seed`, `--seeds`)")
     tasks.load(domain, name, task_kwargs=kwargs)  # refuse bad parameters before any work
     return lambda seed: tasks.load(domain, name, task_kwargs={**kwargs, "random": seed})
 

@@ -58,6 +58,9 @@ def load_preset(name_or_path: str) -> dict:
         return tomllib.load(f)
 
 
+PRESET_KEYS = {"figure", "title", "task", "panels"}  # a preset's plain top-level settings
+
+
 def apply_overrides(preset: dict, overrides: Sequence[str]) -> dict:
     """Applies ``section.key=value`` settings (values parsed as TOML) to a copy of `preset`."""
     preset = copy.deepcopy(preset)
@@ -71,6 +74,9 @@ def apply_overrides(preset: dict, overrides: Sequence[str]) -> dict:
             value = raw
         node = preset
         parts = key.split(".")
+        if len(parts) == 1 and key not in PRESET_KEYS:
+            raise ValueError(f"--set {key}: unknown setting; top-level settings: {sorted(PRESET_KEYS)}, "
+                             "or section.key for a section")
         for part in parts[:-1]:
             if not isinstance(node.get(part), dict):
                 raise ValueError(f"--set {key}: no section {part!r}; sections: {sorted(k for k, v in preset.items() if isinstance(v, dict))}")
@@ -109,21 +115,40 @@ class RunEntry:
         return Path(out) / "runs" / self.task.replace("/", "-") / f"{self.setting()}-{self.config_hash()}" / f"seed{self.seed}"
 
 
+def shrink(preset: dict) -> dict:
+    """A copy of `preset` with its [quick] section applied (smoke-sized runs)."""
+    preset = copy.deepcopy(preset)
+    q = dict(preset.pop("quick", {}))
+    if "train_epochs" in q:
+        preset.setdefault("novice", {})["train_epochs"] = q.pop("train_epochs")
+    preset.setdefault("dagger", {}).update(q)
+    return preset
+
+
 def resolve(preset: dict, seeds: Iterable[int], quick: bool = False) -> list[RunEntry]:
     """Expands a preset into validated runs (bad names or values raise before any work)."""
     from dropdagger.dagger import env_factory
 
     figure = preset.get("figure", "custom")
+    if "task" not in preset:
+        raise ValueError(f"preset {figure!r} names no task; give task = \"DOMAIN/TASK\" (e.g. \"dubins_room/exit\")")
     task = preset["task"]
     task_kwargs = dict(preset.get("task_kwargs", {}))
     env_factory(task, task_kwargs)  # refuses unknown tasks or bad task parameters now
+    if quick:
+        preset = shrink(preset)
     dagger = dict(preset.get("dagger", {}))
     novice = dict(preset.get("novice", {}))
-    if quick:
-        q = dict(preset.get("quick", {}))
-        if "train_epochs" in q:
-            novice["train_epochs"] = q.pop("train_epochs")
-        dagger.update(q)
+    unknown = sorted(set(dagger) - {f.name for f in dataclasses.fields(DaggerConfig)} - {"novice", "task_kwargs"})
+    if unknown:
+        raise ValueError(f"unknown [dagger] settings {unknown}; valid: "
+                         f"{sorted(f.name for f in dataclasses.fields(DaggerConfig) if f.name not in ('novice', 'task_kwargs'))}")
+    unknown = sorted(set(novice) - {f.name for f in dataclasses.fields(NoviceConfig)})
+    if unknown:
+        raise ValueError(f"unknown [novice] settings {unknown}; valid: {sorted(f.name for f in dataclasses.fields(NoviceConfig))}")
+    seeds = list(seeds)
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"seeds must be distinct, got {seeds}")
     entries = []
     novice_fields = {f.name for f in dataclasses.fields(NoviceConfig)}
     for run in preset.get("runs", []):
@@ -136,8 +161,8 @@ def resolve(preset: dict, seeds: Iterable[int], quick: bool = False) -> list[Run
         params = make_rule(rule, **run).params()  # validates; unset hyperparameters take their defaults
         config = DaggerConfig(novice=NoviceConfig.from_dict(nov), task_kwargs=task_kwargs, **dagger)
         for seed in seeds:
-            if not isinstance(seed, int) or seed < 0:
-                raise ValueError(f"seeds must be integers >= 0, got {seed!r}")
+            if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed < 2**63:
+                raise ValueError(f"seeds must be integers in [0, 2**63), got {seed!r}")
             entries.append(RunEntry(figure, task, task_kwargs, rule, params, config.to_dict(), seed))
     if not entries:
         raise ValueError(f"preset {figure!r} lists no [[runs]]")
@@ -270,6 +295,23 @@ def result_rows(entries: Sequence[RunEntry], results: Mapping[Path, list[dict]])
     return rows
 
 
+def results_table(out: str | Path) -> Path:
+    """DIR/results.csv as `reproduce` wrote it; in a directory of `dropdagger run` outputs, it
+    is (re)gathered from their per-run tables (one line per run setting, `figure` the task)."""
+    out = Path(out)
+    table = out / "results.csv"
+    if table.exists() and (out / "reproduce.json").exists():
+        return table
+    rows = []
+    for path in sorted(out.glob("runs/*/*/seed*/results.csv")):
+        task = path.parent.parent.parent.name
+        rows += [{"figure": task, **row} for row in read_table(path)]
+    if not rows:
+        raise ValueError(f"{table} does not exist and {out} holds no runs; run `dropdagger reproduce ... --out "
+                         f"{out}` or `dropdagger run ... --out {out}` first")
+    return write_table(rows, out)
+
+
 def write_table(rows: Sequence[dict], out: Path) -> Path:
     """Writes DIR/results.csv (and results.parquet when pandas and pyarrow are installed)."""
     out.mkdir(parents=True, exist_ok=True)
@@ -303,8 +345,9 @@ def reproduce(
     out = Path(out)
     groups = {"all": list(FIGURES), "beyond": [n for n in preset_names() if n not in FIGURES]}
     names = [name for figure in figures for name in groups.get(figure, [figure])]
-    presets = [apply_overrides(load_preset(name), overrides) for name in names]
-    entries = [e for preset in presets for e in resolve(preset, list(seeds), quick)]
+    # --set applies after --quick's shrinking, so an explicit setting wins.
+    presets = [apply_overrides(shrink(load_preset(name)) if quick else load_preset(name), overrides) for name in names]
+    entries = [e for preset in presets for e in resolve(preset, list(seeds))]
     tic = time.perf_counter()
     results = execute(entries, out, workers, scheduler, executor=executor, progress=progress)
     rows = result_rows(entries, results)

@@ -165,9 +165,9 @@ def plot_results(table: str | Path, out: str | Path, presets: Mapping[str, Mappi
     for figure in sorted({r["figure"] for r in rows}):
         preset = (presets or {}).get(figure)
         if preset is None:
-            from dropdagger.experiments import FIGURES, load_preset
+            from dropdagger.experiments import load_preset, preset_names
 
-            preset = load_preset(figure) if figure in FIGURES else {}
+            preset = load_preset(figure) if figure in preset_names() else {}
         fig = plot_figure([r for r in rows if r["figure"] == figure], figure, preset.get("panels"), preset.get("title", ""))
         for ext in ("png", "pdf"):
             fig.savefig(out / f"{figure}.{ext}", dpi=130)

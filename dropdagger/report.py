@@ -5,6 +5,9 @@ every figure, the mean over seeds (and its spread) of the safety return averaged
 epochs, the worst epoch's safety, the learning return averaged over epochs (the area under
 the learning curve, divided by the number of epochs) and at the last epoch, the novice's
 share of actions, and the same quantities of the paper's published curve where it has one.
+Where a figure runs DropoutDAgger over a tau/p grid at several dropout rates, a second table
+says how much the grid moves the results at each rate (the sensitivity Concrete Dropout is
+meant to remove), and where rates are learned, a third gives them per DAgger epoch.
 """
 
 from __future__ import annotations
@@ -45,6 +48,15 @@ def summarise(rows: Sequence[Mapping]) -> dict[str, list[dict]]:
                                  len(seed_rows)))
             stats = np.array(per_seed)
             paper = published.get(figure, {}).get(keys[label], {})
+            gaps = {}
+            for metric in ("safety", "learning"):
+                by_epoch = defaultdict(list)
+                for seed_rows in seeds.values():
+                    for r in seed_rows:
+                        by_epoch[int(r["epoch"])].append(float(r[f"{metric}_return"]))
+                curve = paper.get(metric, [])
+                common = [e for e in by_epoch if e < len(curve)]
+                gaps[metric] = float(np.mean([abs(np.mean(by_epoch[e]) - curve[e]) for e in common])) if common else None
             summaries.append({
                 "line": label,
                 "seeds": len(per_seed),
@@ -59,9 +71,51 @@ def summarise(rows: Sequence[Mapping]) -> dict[str, list[dict]]:
                 "paper_safety_worst": float(np.min(paper["safety"])) if "safety" in paper else None,
                 "paper_learning_mean": float(np.mean(paper["learning"])) if "learning" in paper else None,
                 "paper_learning_last": float(paper["learning"][-1]) if "learning" in paper else None,
+                "gap_safety": gaps["safety"], "gap_learning": gaps["learning"],
             })
         out[figure] = summaries
     return out
+
+
+def _rate(row: Mapping) -> str:
+    return "concrete" if row["dropout"] == "concrete" else f"{float(row['dropout']):g}"
+
+
+def sensitivity(rows: Sequence[Mapping]) -> dict[str, list[dict]]:
+    """figure -> per dropout rate, the spread across DropoutDAgger's (tau, p) settings of the
+    per-setting means (over seeds) of learning, safety and the novice's share."""
+    out = {}
+    for figure in sorted({r["figure"] for r in rows}):
+        per: dict[str, dict[tuple, dict[str, list[float]]]] = defaultdict(lambda: defaultdict(lambda: defaultdict(list)))
+        for r in rows:
+            if r["figure"] == figure and r["rule"] == "dropout_dagger":
+                cell = per[_rate(r)][(r["tau"], r["p"])]
+                cell["learning"].append(float(r["learning_return"]))
+                cell["safety"].append(float(r["safety_return"]))
+                cell["share"].append(float(r["novice_fraction"]))
+        if len(per) < 2 or any(len(settings) < 2 for settings in per.values()):
+            continue
+        lines = []
+        for rate in sorted(per, key=lambda d: (d == "concrete", d)):
+            means = {m: np.array([np.mean(c[m]) for c in per[rate].values()]) for m in ("learning", "safety", "share")}
+            lines.append({"dropout": rate, "settings": len(per[rate]),
+                          **{f"{m}_{f.__name__}": float(f(v)) for m, v in means.items() for f in (np.min, np.max)},
+                          "learning_sd": float(means["learning"].std())})
+        out[figure] = lines
+    return out
+
+
+def learned_rates(rows: Sequence[Mapping]) -> dict[str, dict[int, dict[int, float]]]:
+    """figure -> layer -> epoch -> mean learned dropout rate over Concrete Dropout runs and seeds."""
+    acc: dict[str, dict[int, dict[int, list[float]]]] = defaultdict(lambda: defaultdict(lambda: defaultdict(list)))
+    for r in rows:
+        if r["dropout"] != "concrete":
+            continue
+        for key, value in r.items():
+            if key.startswith("dropout_rate_") and value not in ("", None):
+                acc[r["figure"]][int(key.rsplit("_", 1)[1])][int(r["epoch"])].append(float(value))
+    return {f: {layer: {e: float(np.mean(v)) for e, v in sorted(eps.items())} for layer, eps in sorted(layers.items())}
+            for f, layers in acc.items()}
 
 
 def _cell(value: float | None, sd: float | None = None, digits: int = 2) -> str:
@@ -73,7 +127,9 @@ def _cell(value: float | None, sd: float | None = None, digits: int = 2) -> str:
 
 def markdown(table: str | Path) -> str:
     """The report's tables as Markdown."""
-    summaries = summarise(read_table(Path(table)))
+    rows = read_table(Path(table))
+    summaries = summarise(rows)
+    grids, all_rates = sensitivity(rows), learned_rates(rows)
     parts = []
     for figure, lines in summaries.items():
         scale = max(abs(s["safety_mean"]) for s in lines)
@@ -97,5 +153,33 @@ def markdown(table: str | Path) -> str:
         seeds = sorted({s["seeds"] for s in lines})
         epochs = sorted({s["epochs"] for s in lines})
         parts.append(f"\n{'/'.join(map(str, seeds))} seeds, {'/'.join(map(str, epochs))} DAgger epochs; "
-                     "± is the standard deviation over seeds.\n")
+                     "± is the standard deviation over seeds.")
+        gap = {m: [s[f"gap_{m}"] for s in lines if s[f"gap_{m}"] is not None] for m in ("safety", "learning")}
+        if gap["safety"] or gap["learning"]:
+            parts.append("Distance to the published curves, |measured mean - published| averaged over lines and "
+                         "epochs: " + ", ".join(f"{m} {np.mean(v):.{digits}f}" for m, v in gap.items() if v) + ".")
+        parts.append("")
+        if figure in grids:
+            parts.append(f"Sensitivity to tau and p ({figure}): per dropout rate, the range over the tau/p settings "
+                         "of each setting's mean over epochs and seeds.\n")
+            parts.append("| dropout | settings | learning: min - max | learning: sd over settings | "
+                         "safety: min - max | novice's share: min - max |")
+            parts.append("|---|---|---|---|---|---|")
+            for g in grids[figure]:
+                parts.append(f"| {g['dropout']} | {g['settings']} | {g['learning_min']:.{digits}f} - "
+                             f"{g['learning_max']:.{digits}f} | {g['learning_sd']:.{digits}f} | "
+                             f"{g['safety_min']:.{digits}f} - {g['safety_max']:.{digits}f} | "
+                             f"{g['share_min']:.2f} - {g['share_max']:.2f} |")
+            parts.append("")
+        rates = all_rates.get(figure)
+        if rates:
+            epochs = sorted({e for per_epoch in rates.values() for e in per_epoch})
+            parts.append(f"Learned dropout rates ({figure}): mean over Concrete Dropout runs and seeds, "
+                         "layer 0 being the input layer.\n")
+            parts.append("| layer | " + " | ".join(f"epoch {e}" for e in epochs) + " |")
+            parts.append("|---|" + "---|" * len(epochs))
+            for layer, per_epoch in rates.items():
+                parts.append(f"| {layer} | " + " | ".join(f"{per_epoch[e]:.3f}" if e in per_epoch else "-"
+                                                        for e in epochs) + " |")
+            parts.append("")
     return "\n".join(parts)

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import abc
 import dataclasses
+from collections.abc import Callable
 from typing import ClassVar
 
 import numpy as np
@@ -105,13 +106,15 @@ def distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return CONTINUOUS.distance(a, b)
 
 
-def _check(name: str, value: float, ok: bool, expected: str) -> None:
-    if not ok:
+def _check(name: str, value: object, ok: Callable[[float], bool], expected: str, integer: bool = False) -> None:
+    """Refuses a hyperparameter that is not a number (an integer where asked) satisfying `ok`."""
+    kinds = (int, np.integer) if integer else (int, float, np.integer, np.floating)
+    if isinstance(value, bool) or not isinstance(value, kinds) or not ok(value):
         raise ValueError(f"{name} must be {expected}, got {value!r}")
 
 
 def _check_tau(tau: float, name: str = "tau") -> None:
-    _check(name, tau, np.isfinite(tau) and tau >= 0, "a finite number >= 0")
+    _check(name, tau, lambda v: np.isfinite(v) and v >= 0, "a finite number >= 0")
 
 
 @dataclasses.dataclass
@@ -187,8 +190,8 @@ class VanillaDAgger(DecisionRule):
     """lambda in the paper."""
 
     def __post_init__(self) -> None:
-        _check("beta_0", self.beta_0, 0.0 <= self.beta_0 <= 1.0, "in [0, 1]")
-        _check("lambda (decay)", self.decay, 0.0 < self.decay <= 1.0, "in (0, 1]")
+        _check("beta_0", self.beta_0, lambda v: 0.0 <= v <= 1.0, "in [0, 1]")
+        _check("lambda (decay)", self.decay, lambda v: 0.0 < v <= 1.0, "in (0, 1]")
 
     def beta(self, epoch: int) -> float:
         return self.beta_0 * self.decay**epoch
@@ -238,8 +241,8 @@ class DropoutDAgger(_SamplingRule):
 
     def __post_init__(self) -> None:
         _check_tau(self.tau)
-        _check("p", self.p, 0.0 <= self.p <= 1.0, "in [0, 1]")
-        _check("n (N)", self.n, isinstance(self.n, (int, np.integer)) and self.n >= 1, "an integer >= 1")
+        _check("p", self.p, lambda v: 0.0 <= v <= 1.0, "in [0, 1]")
+        _check("n (N)", self.n, lambda v: v >= 1, "an integer >= 1", integer=True)
 
     @staticmethod
     def p_hat(samples: np.ndarray, expert_action: np.ndarray, tau: float, space: ActionSpace = CONTINUOUS) -> np.ndarray:
@@ -264,7 +267,7 @@ class EnsembleDAgger(_SamplingRule):
     def __post_init__(self) -> None:
         _check_tau(self.tau)
         _check_tau(self.chi, "chi")
-        _check("n (N)", self.n, isinstance(self.n, (int, np.integer)) and self.n >= 2, "an integer >= 2")
+        _check("n (N)", self.n, lambda v: v >= 2, "an integer >= 2", integer=True)
 
     def novice_acts(self, q: Query) -> np.ndarray:
         center = q.space.center(q.samples)
@@ -292,8 +295,9 @@ class SafeDAgger(DecisionRule):
 
     def __post_init__(self) -> None:
         _check_tau(self.tau)
-        _check("threshold", self.threshold, 0.0 <= self.threshold <= 1.0, "in [0, 1]")
-        _check("holdout", self.holdout, 0.0 < self.holdout < 1.0, "in (0, 1)")
+        _check("threshold", self.threshold, lambda v: 0.0 <= v <= 1.0, "in [0, 1]")
+        _check("holdout", self.holdout, lambda v: 0.0 < v < 1.0, "in (0, 1)")
+        _check("epochs", self.epochs, lambda v: v >= 1, "an integer >= 1", integer=True)
         self._classifier: torch.nn.Module | None = None
         self._mean = self._std = None
 

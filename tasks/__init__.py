@@ -18,6 +18,7 @@ import os
 # Headless by default: MuJoCo renders offscreen through EGL unless the user chose a backend.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+import numpy as np  # noqa: E402
 from dm_control.rl import control  # noqa: E402
 
 from tasks import dubins_room, half_cheetah  # noqa: E402
@@ -57,6 +58,11 @@ def load(
             f"unknown task {task_name!r} in domain {domain_name!r}; valid tasks: {sorted(suite)}"
         )
     task_kwargs = dict(task_kwargs or {})
+    seed = task_kwargs.get("random")
+    if not (seed is None or isinstance(seed, np.random.RandomState)
+            or (isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) and 0 <= seed < 2**32)):
+        raise ValueError(f"task_kwargs['random'] must be None, an integer in [0, 2**32) or a "
+                         f"numpy.random.RandomState (as in dm_control), got {seed!r}")
     if environment_kwargs is not None:
         task_kwargs["environment_kwargs"] = environment_kwargs
     factory = suite[task_name]

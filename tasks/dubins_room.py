@@ -489,16 +489,14 @@ class DubinsExitDiscrete(DubinsExit):
     clipped: a nearest category is not a meaningful correction).
     """
 
-    def __init__(self, levels: int = 3, **kwargs: object) -> None:
+    def __init__(self, levels: int = 3, max_angular_velocity: float = RoomConfig.max_angular_velocity,
+                 **kwargs: object) -> None:
         if isinstance(levels, bool) or not isinstance(levels, (int, np.integer)) or levels < 2:
             raise ValueError(f"levels must be an integer >= 2, got {levels!r}")
         super().__init__(**kwargs)
         self.levels = int(levels)
-        self.action_values = np.linspace(-1.0, 1.0, self.levels)
-
-    def initialize_episode(self, physics: Physics) -> None:
-        self.action_values = np.linspace(-1.0, 1.0, self.levels) * physics.config.max_angular_velocity
-        super().initialize_episode(physics)
+        # Set here, not at reset: experts and rules read the levels from a fresh environment.
+        self.action_values = np.linspace(-1.0, 1.0, self.levels) * float(max_angular_velocity)
 
     def action_spec(self, physics: Physics) -> specs.DiscreteArray:
         return specs.DiscreteArray(self.levels, dtype=np.int64, name="angular_velocity_level")
@@ -531,8 +529,9 @@ def exit_discrete(levels: int = 3, **kwargs: object) -> control.Environment:
     unknown = sorted(set(kwargs) - set(_EXIT_PARAMETERS))
     if unknown:
         raise TypeError(f"exit_discrete() got unexpected parameters {unknown}")
-    params = {name: p.default for name, p in _EXIT_PARAMETERS.items()}
-    return _build(DubinsExitDiscrete, {"levels": levels}, {**params, **kwargs})
+    params = {**{name: p.default for name, p in _EXIT_PARAMETERS.items()}, **kwargs}
+    return _build(DubinsExitDiscrete, {"levels": levels, "max_angular_velocity": params["max_angular_velocity"]},
+                  params)
 
 
 exit_discrete.__signature__ = inspect.signature(exit).replace(  # type: ignore[attr-defined]

@@ -40,6 +40,13 @@ def test_run_quick_writes_results(tmp_path: Path) -> None:
     (["reproduce", "fig7"], "valid"),
     (["reproduce", "fig5", "--workers", "0"], "workers"),
     (["reproduce", "fig5", "--set", "dagger.epochs=-3"], "epochs"),
+    (["run", "--task", "dubins_room/exit", "--rule", "behavior_cloning", "--epochs", "0"], "epochs"),
+    (["run", "--task", "dubins_room/exit", "--rule", "behavior_cloning", "--task-kwarg", "random=3"], "--seed"),
+    (["run", "--task", "half_cheetah/run", "--rule", "behavior_cloning", "--task-kwarg", "frame_skip=3"],
+     "frame_skip in [1, 5]"),
+    (["reproduce", "fig5", "--set", "novice.foo=1"], "unknown [novice] settings ['foo']"),
+    (["reproduce", "fig5", "--set", "foo=1"], "unknown setting"),
+    (["reproduce", "fig5", "--seeds", "1", "1"], "distinct"),
     (["train-expert", "dubins_room"], "valid"),
 ])
 def test_bad_input_is_refused(tmp_path: Path, args: list[str], message: str) -> None:
@@ -52,3 +59,16 @@ def test_bad_input_is_refused(tmp_path: Path, args: list[str], message: str) -> 
 def test_plot_without_results_is_refused(tmp_path: Path) -> None:
     result = _cli("plot", str(tmp_path))
     assert result.returncode != 0 and "does not exist" in result.stderr
+
+
+def test_plot_and_report_gather_run_outputs(tmp_path: Path) -> None:
+    """A directory of `dropdagger run` outputs is plotted and reported like a reproduction."""
+    for rule in ("behavior_cloning", "expert_labels_only"):
+        result = _cli("run", "--task", "dubins_room/exit", "--rule", rule, "--epochs", "1", "--episodes", "2",
+                      "--train-epochs", "1", "--out", str(tmp_path), "--quiet")
+        assert result.returncode == 0, result.stderr
+    report = _cli("report", str(tmp_path))
+    assert report.returncode == 0, report.stderr
+    assert "| BehaviorCloning |" in report.stdout and "| ExpertLabelsOnly |" in report.stdout
+    assert _cli("plot", str(tmp_path)).returncode == 0
+    assert (tmp_path / "figures" / "dubins_room-exit.pdf").exists()

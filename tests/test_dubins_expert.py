@@ -174,3 +174,10 @@ def test_discrete_expert_leaves_through_the_exit() -> None:
     assert (returns == 1.0).all() and steps.max() < 150
     labels = expert.batch({"pose": np.array([[50.0, 50.0, np.pi / 2], [50.0, 50.0, 0.0]])})
     assert labels.dtype.kind == "i" and set(labels.tolist()) <= {0, 1, 2}
+
+
+def test_empty_batches_and_no_waypoints() -> None:
+    """An empty batch labels to an empty array; no waypoints disables detours, not the expert."""
+    expert = DubinsExpert(waypoints=np.zeros((0, 3)))
+    assert expert.batch({"pose": np.zeros((0, 3))}).shape == (0, 1)
+    assert expert({"pose": np.array([0.0, 0.0, np.pi / 2])}).shape == (1,)

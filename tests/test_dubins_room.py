@@ -324,6 +324,22 @@ def test_discrete_levels_drive_the_same_physics() -> None:
         np.testing.assert_array_equal(a.observation["pose"], b.observation["pose"])
 
 
+def test_discrete_levels_scale_with_the_turn_rate_before_any_reset() -> None:
+    """Experts and rules read the levels from fresh environments, before their first reset."""
+    from dropdagger import experts
+
+    env = tasks.load("dubins_room", "exit_discrete", task_kwargs={"random": 0, "max_angular_velocity": 0.5})
+    np.testing.assert_array_equal(env.task.action_values, [-0.5, 0.0, 0.5])
+    expert = experts.load("dubins_room", env=env)
+    step, exits = env.reset(), 0
+    for _ in range(400):
+        step = env.step(expert(step.observation))
+        if step.last():
+            exits += step.reward > 0
+            break
+    assert exits == 1
+
+
 @pytest.mark.parametrize("action, match", [(3, r"\[0, 3\)"), (-1, r"\[0, 3\)"), (1.5, "integer"),
                                            (np.array([1]), "shape"), (float("nan"), "finite")])
 def test_discrete_bad_actions_are_refused(action, match: str) -> None:

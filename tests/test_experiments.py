@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from dropdagger import experiments
-from dropdagger.experiments import apply_overrides, load_preset, plan_units, reproduce, resolve
+from dropdagger.experiments import apply_overrides, load_preset, plan_units, reproduce, resolve, shrink
 
 SMALL = ["dagger.epochs=2", "dagger.episodes=2", "dagger.eval_episodes=2", "novice.train_epochs=2"]
 
@@ -46,6 +46,9 @@ def test_quick_shrinks_and_overrides_apply() -> None:
     entry = resolve(preset, [0])[0]
     assert entry.task_kwargs["sigma_2"] == 10.0 and entry.config["epochs"] == 4
     assert entry.config_hash() != resolve(load_preset("fig5"), [0])[0].config_hash()
+    # An explicit setting wins over --quick's shrinking (reproduce applies --set after it).
+    shrunk = resolve(apply_overrides(shrink(load_preset("fig5")), ["dagger.epochs=7"]), [0])[0]
+    assert shrunk.config["epochs"] == 7 and shrunk.config["novice"]["train_epochs"] == 5
 
 
 @pytest.mark.parametrize("override, match", [
@@ -54,6 +57,9 @@ def test_quick_shrinks_and_overrides_apply() -> None:
     ("novice.dropout=1.2", "dropout"),
     ("nosection.x=1", "no section"),
     ("epochs", "key=value"),
+    ("dagger.foo=1", r"unknown \[dagger\] settings \['foo'\]"),
+    ("novice.foo=1", r"unknown \[novice\] settings"),
+    ("foo=1", "unknown setting"),
 ])
 def test_bad_settings_are_refused_before_any_work(override: str, match: str) -> None:
     with pytest.raises(ValueError, match=match):

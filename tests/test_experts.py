@@ -84,7 +84,7 @@ def test_bad_observations(observation, match: str) -> None:
 
 def test_expert_matches_the_tasks_frame_skip(tmp_path) -> None:
     env = tasks.load("half_cheetah", "run", task_kwargs={"frame_skip": 3})
-    with pytest.raises(FileNotFoundError, match="frame_skip=3"):
+    with pytest.raises(ValueError, match=r"frame_skip=3; experts ship for frame_skip in \[1, 5\]"):
         experts.load("half_cheetah", env=env)
     with pytest.raises(ValueError, match="frame_skip=1, not 5"):
         HalfCheetahExpert.load(WEIGHTS, frame_skip=5)

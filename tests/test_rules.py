@@ -191,3 +191,13 @@ def test_discrete_safe_dagger_star_vanilla_bc_elo() -> None:
     np.testing.assert_array_equal(rules.BehaviorCloning().decide(q).action, [2, 2, 2])
     np.testing.assert_array_equal(rules.ExpertLabelsOnly().decide(q).action, [1, 2, 0])
     assert rules.VanillaDAgger().decide(q).action.shape == (3,)
+
+
+@pytest.mark.parametrize("rule, params, match", [
+    ("dropout_dagger", {"tau": "0.3"}, "tau"), ("dropout_dagger", {"tau": None}, "tau"),
+    ("dropout_dagger", {"n": True}, "n"), ("vanilla_dagger", {"decay": "x"}, "lambda"),
+    ("safe_dagger", {"epochs": 0}, "epochs"), ("safe_dagger", {"epochs": 2.5}, "epochs"),
+])
+def test_non_numbers_are_refused_with_the_name(rule: str, params: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        make_rule(rule, **params)

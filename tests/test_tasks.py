@@ -168,3 +168,9 @@ def test_unknown_names_list_the_valid_ones() -> None:
         tasks.load("half_cheetah", "run", task_kwargs={"noise": 1})
     with pytest.raises(ValueError, match="valid tasks"):
         tasks.parse_task("half_cheetah")
+
+
+@pytest.mark.parametrize("seed", [1.5, "abc", -1, 2**40, True])
+def test_bad_seeds_are_refused_with_the_name(seed: object) -> None:
+    with pytest.raises(ValueError, match=r"task_kwargs\['random'\]"):
+        tasks.load("dubins_room", "exit", task_kwargs={"random": seed})

@@ -127,7 +127,10 @@ class DubinsExpert(Expert):
         (B,), ``detour`` (B,) whether it heads for a waypoint, ``clear`` (B,) whether it
         keeps clear of the walls.
         """
-        poses = np.asarray(poses, dtype=np.float64)
+        poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+        if not len(poses):  # nothing to plan (an empty batch, or no waypoints)
+            return {"word": np.zeros(0, dtype=int), "segments": np.zeros((0, 3)), "exit_length": np.zeros(0),
+                    "score": np.zeros(0), "detour": np.zeros(0, dtype=bool), "clear": np.zeros(0, dtype=bool)}
         cfg = self.config
         current = self._clearance_of(poses[:, :2])
         out = None

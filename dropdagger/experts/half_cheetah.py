@@ -147,8 +147,11 @@ class HalfCheetahExpert(Expert):
         if path is None:
             path = weights_path(frame_skip)
             if not path.exists():
-                shipped = sorted(p.name for p in DATA_DIR.glob("half_cheetah_expert*.pt"))
-                raise FileNotFoundError(f"no HalfCheetah expert for frame_skip={frame_skip}; shipped: {shipped}")
+                shipped = sorted(int(p.stem.rpartition("_fs")[2]) if "_fs" in p.stem else 1
+                                 for p in DATA_DIR.glob("half_cheetah_expert*.pt"))
+                raise ValueError(f"no HalfCheetah expert shipped for frame_skip={frame_skip}; experts ship for "
+                                 f"frame_skip in {shipped} (train one with `dropdagger train-expert half_cheetah "
+                                 f"--frame-skip {frame_skip}`, or pass its weights' path)")
         policy, record = load_policy(path)
         trained = record.get("config", {}).get("frame_skip", 1)
         if trained != frame_skip:

@@ -1,0 +1,54 @@
+"""The report's numbers, checked on a hand-made results table."""
+
+from __future__ import annotations
+
+import pytest
+
+from dropdagger import report
+from dropdagger.tables import write_csv
+
+
+def _row(figure, rule, seed, epoch, safety, learning, share=0.5, tau="", p="", dropout=0.05, rates=None):
+    row = {"figure": figure, "rule": rule, "tau": tau, "p": p, "dropout": dropout, "seed": seed, "epoch": epoch,
+           "safety_return": safety, "learning_return": learning, "novice_fraction": share, "crashes": 0,
+           "dataset_size": 10 * (epoch + 1)}
+    for i, r in enumerate(rates or []):
+        row[f"dropout_rate_{i}"] = r
+    return row
+
+
+def test_summary_means_worst_and_seed_spread(tmp_path):
+    rows = [_row("fig5", "behavior_cloning", 0, 0, 1.0, -1.0), _row("fig5", "behavior_cloning", 0, 1, 0.0, 0.0),
+            _row("fig5", "behavior_cloning", 1, 0, 1.0, 0.0), _row("fig5", "behavior_cloning", 1, 1, 1.0, 1.0)]
+    (line,) = report.summarise(rows)["fig5"]
+    assert line["seeds"] == 2 and line["epochs"] == 2
+    assert line["safety_mean"] == pytest.approx(0.75)  # seeds: 0.5 and 1.0
+    assert line["safety_mean_sd"] == pytest.approx(0.25)
+    assert line["safety_worst"] == pytest.approx(0.5)  # mean over seeds of each seed's worst epoch: 0 and 1
+    assert line["learning_last"] == pytest.approx(0.5)
+    assert line["paper_safety_mean"] == pytest.approx(1.0)  # the paper's BehaviorCloning in Figure 5 is always safe
+    assert line["gap_safety"] == pytest.approx(0.25)  # epoch means 1.0 and 0.5 against the published 1.0, 1.0
+    text = report.markdown(write_csv(tmp_path / "results.csv", rows))
+    assert "| BehaviorCloning | 0.75 ± 0.25 | 0.50 |" in text
+    assert "safety 0.25" in text
+    assert "Sensitivity" not in text and "Learned dropout" not in text
+
+
+def test_sensitivity_and_learned_rates(tmp_path):
+    rows = []
+    for d, shift in ((0.05, 0.0), ("concrete", 0.5)):
+        for (tau, p), learning in {(0.1, 0.3): -1.0, (0.6, 0.6): 1.0}.items():
+            for epoch in (0, 1):
+                rates = [0.2 - 0.1 * epoch] * 4 if d == "concrete" else None
+                rows.append(_row("grid", "dropout_dagger", 0, epoch, 1.0, learning * (1 - shift), tau=tau, p=p,
+                                 dropout=d, share=tau, rates=rates))
+    grids = {g["dropout"]: g for g in report.sensitivity(rows)["grid"]}
+    assert grids["0.05"]["learning_min"] == -1.0 and grids["0.05"]["learning_max"] == 1.0
+    assert grids["concrete"]["learning_sd"] == pytest.approx(0.5)
+    assert grids["concrete"]["share_min"] == pytest.approx(0.1) and grids["concrete"]["settings"] == 2
+    rates = report.learned_rates(rows)["grid"]
+    assert sorted(rates) == [0, 1, 2, 3]
+    assert rates[0] == {0: pytest.approx(0.2), 1: pytest.approx(0.1)}
+    text = report.markdown(write_csv(tmp_path / "results.csv", rows))
+    assert "| concrete | 2 | -0.50 - 0.50 | 0.50 |" in text
+    assert "| 0 | 0.200 | 0.100 |" in text
