@@ -3,6 +3,8 @@ site_description: Safe interactive imitation learning - DropoutDAgger and its ba
 repo_url: https://github.com/dropdagger/dropdagger
 docs_dir: docs
 strict: true
+exclude_docs: |
+  results/**/report.md
 theme:
   name: material
   features:
@@ -53,5 +55,8 @@ markdown_extensions:
   - pymdownx.arithmatex:
       generic: true
   - pymdownx.superfences
+  - pymdownx.snippets:  # the report tables are included from docs/results/*/report.md
+      base_path: [docs]
+      check_paths: true
 extra_javascript:
   - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js

@@ -2,14 +2,14 @@
 # Regenerates the results committed under docs/results/ (tables, figures, reports).
 #
 # Runs that are already finished under results/ are read from their checkpoints, not
-# recomputed; on a fresh clone this runs everything, about 12 hours on 2 cores
+# recomputed; on a fresh clone this runs everything, about 3 hours on 2 cores
 # (see docs/reproduction.md for the time per seed). Use: scripts/docs_results.sh [SEEDS...]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BIN=${BIN:-.venv/bin}
 SEEDS=${*:-0 1 2}
-# The beyond-the-paper Dubins experiments and the sigma_2 variants run at a reduced size
-# (6 DAgger epochs of 25 episodes, 50 training epochs), as docs/beyond.md says.
+# The experiments beyond the paper and the sigma_2 variants run at a reduced size (6 DAgger
+# epochs of 25 episodes, 50 training epochs), as docs/beyond.md and docs/reproduction.md say.
 SMALL=(--set dagger.epochs=6 --set dagger.episodes=25 --set dagger.eval_episodes=25 --set novice.train_epochs=50)
 
 collect() {  # collect NAME OUT ARGS...: run (or read) a reproduction, copy its table, figures and report
@@ -22,7 +22,8 @@ collect() {  # collect NAME OUT ARGS...: run (or read) a reproduction, copy its 
 }
 
 collect paper results/paper all
-collect concrete_cheetah results/paper concrete_cheetah concrete_cheetah_noisy
-collect beyond_dubins results/beyond concrete_dubins discrete_dubins --set task_kwargs.sigma_2=1.0 "${SMALL[@]}"
+collect beyond_cheetah results/beyond_cheetah concrete_cheetah concrete_cheetah_noisy "${SMALL[@]}"
+collect beyond_dubins results/beyond concrete_dubins discrete_dubins discrete_dubins_tau1 \
+  --set task_kwargs.sigma_2=1.0 "${SMALL[@]}"
 collect sigma2_1 results/sigma2_1 fig5 --set task_kwargs.sigma_2=1.0 "${SMALL[@]}"
 collect sigma2_0.1 results/sigma2_0.1 fig5 --set task_kwargs.sigma_2=0.1 "${SMALL[@]}"
