@@ -55,7 +55,10 @@ def load_preset(name_or_path: str) -> dict:
             "'beyond' (the rest), or a preset .toml file"
         )
     with path.open("rb") as f:
-        return tomllib.load(f)
+        try:
+            return tomllib.load(f)
+        except tomllib.TOMLDecodeError as err:
+            raise ValueError(f"preset {path} is not valid TOML: {err}") from err
 
 
 PRESET_KEYS = {"figure", "title", "task", "panels"}  # a preset's plain top-level settings

@@ -348,8 +348,8 @@ class Physics(control.Physics):
         """
         if camera_id not in (-1, 0):
             raise ValueError(f"camera_id must be -1 or 0 (the top-down view), got {camera_id!r}")
-        if height < 1 or width < 1:
-            raise ValueError(f"height and width must be >= 1, got {height}x{width}")
+        if not all(isinstance(n, (int, np.integer)) and not isinstance(n, bool) and n >= 1 for n in (height, width)):
+            raise ValueError(f"height and width must be integers >= 1, got {height!r} x {width!r}")
         cfg = self.config
         margin = 0.05 * cfg.room_size
         scale = min(height, width) / (cfg.room_size + 2 * margin)

@@ -311,6 +311,9 @@ def test_render_draws_the_room() -> None:
     assert env.physics.render(height=100, width=100, camera_id=0).shape == (100, 100, 3)
     with pytest.raises(ValueError, match="camera_id"):
         env.physics.render(camera_id=1)
+    for height, width in ((0, 5), (2.5, 4)):
+        with pytest.raises(ValueError, match="integers >= 1"):
+            env.physics.render(height=height, width=width)
 
 
 # --- the discrete variant --------------------------------------------------------------------

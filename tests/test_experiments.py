@@ -122,3 +122,10 @@ def test_local_processes_give_the_serial_results(tmp_path: Path) -> None:
                                 workers=2))
     key = lambda r: (r["setting"], r["seed"], r["epoch"])  # noqa: E731
     assert sorted(serial, key=key) == sorted(parallel, key=key)
+
+
+def test_a_malformed_preset_names_its_file(tmp_path) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text("figure = \n")
+    with pytest.raises(ValueError, match="bad.toml is not valid TOML"):
+        load_preset(str(bad))
