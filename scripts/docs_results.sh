@@ -26,4 +26,5 @@ collect beyond_cheetah results/beyond_cheetah concrete_cheetah concrete_cheetah_
 collect beyond_dubins results/beyond concrete_dubins discrete_dubins discrete_dubins_tau1 \
   --set task_kwargs.sigma_2=1.0 "${SMALL[@]}"
 collect sigma2_1 results/sigma2_1 fig5 --set task_kwargs.sigma_2=1.0 "${SMALL[@]}"
+collect sigma2_1_full results/sigma2_1_full fig5 --set task_kwargs.sigma_2=1.0
 collect sigma2_0.1 results/sigma2_0.1 fig5 --set task_kwargs.sigma_2=0.1 "${SMALL[@]}"
