@@ -21,11 +21,11 @@ def _run(args: argparse.Namespace) -> None:
     import dataclasses
 
     from dropdagger.dagger import DaggerConfig, env_factory
-    from dropdagger.experiments import RunEntry, execute
+    from dropdagger.experiments import RunEntry, execute, valid_seed
     from dropdagger.novice import NoviceConfig
     from dropdagger.rules import RULES, make_rule
 
-    if not 0 <= args.seed < 2**63:
+    if not valid_seed(args.seed):
         raise ValueError(f"--seed must be an integer in [0, 2**63), got {args.seed}")
     if args.rule not in RULES:
         raise ValueError(f"unknown rule {args.rule!r}; valid rules: {sorted(RULES)}")

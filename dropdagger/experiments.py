@@ -118,6 +118,11 @@ class RunEntry:
         return Path(out) / "runs" / self.task.replace("/", "-") / f"{self.setting()}-{self.config_hash()}" / f"seed{self.seed}"
 
 
+def valid_seed(seed: object) -> bool:
+    """Whether `seed` can seed a run: an integer in [0, 2**63) (the loop derives every stream from it)."""
+    return isinstance(seed, int) and not isinstance(seed, bool) and 0 <= seed < 2**63
+
+
 def shrink(preset: dict) -> dict:
     """A copy of `preset` with its [quick] section applied (smoke-sized runs)."""
     preset = copy.deepcopy(preset)
@@ -142,18 +147,16 @@ def resolve(preset: dict, seeds: Iterable[int], quick: bool = False) -> list[Run
         preset = shrink(preset)
     dagger = dict(preset.get("dagger", {}))
     novice = dict(preset.get("novice", {}))
-    unknown = sorted(set(dagger) - {f.name for f in dataclasses.fields(DaggerConfig)} - {"novice", "task_kwargs"})
-    if unknown:
-        raise ValueError(f"unknown [dagger] settings {unknown}; valid: "
-                         f"{sorted(f.name for f in dataclasses.fields(DaggerConfig) if f.name not in ('novice', 'task_kwargs'))}")
-    unknown = sorted(set(novice) - {f.name for f in dataclasses.fields(NoviceConfig)})
-    if unknown:
-        raise ValueError(f"unknown [novice] settings {unknown}; valid: {sorted(f.name for f in dataclasses.fields(NoviceConfig))}")
+    dagger_fields = {f.name for f in dataclasses.fields(DaggerConfig)} - {"novice", "task_kwargs"}
+    novice_fields = {f.name for f in dataclasses.fields(NoviceConfig)}
+    for section, settings, valid in (("dagger", dagger, dagger_fields), ("novice", novice, novice_fields)):
+        unknown = sorted(set(settings) - valid)
+        if unknown:
+            raise ValueError(f"unknown [{section}] settings {unknown}; valid: {sorted(valid)}")
     seeds = list(seeds)
     if len(set(seeds)) != len(seeds):
         raise ValueError(f"seeds must be distinct, got {seeds}")
     entries = []
-    novice_fields = {f.name for f in dataclasses.fields(NoviceConfig)}
     for run in preset.get("runs", []):
         run = dict(run)
         if "rule" not in run:
@@ -164,7 +167,7 @@ def resolve(preset: dict, seeds: Iterable[int], quick: bool = False) -> list[Run
         params = make_rule(rule, **run).params()  # validates; unset hyperparameters take their defaults
         config = DaggerConfig(novice=NoviceConfig.from_dict(nov), task_kwargs=task_kwargs, **dagger)
         for seed in seeds:
-            if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed < 2**63:
+            if not valid_seed(seed):
                 raise ValueError(f"seeds must be integers in [0, 2**63), got {seed!r}")
             entries.append(RunEntry(figure, task, task_kwargs, rule, params, config.to_dict(), seed))
     if not entries:

@@ -46,10 +46,15 @@ def _fmt(value: object) -> str:
     return f"{float(value):g}" if value not in ("", None) else ""
 
 
+def rate_label(row: Mapping) -> str:
+    """A row's dropout rate as labels show it: d (e.g. "0.05"), or "concrete" where learned."""
+    return "concrete" if row["dropout"] == "concrete" else _fmt(row["dropout"])
+
+
 def curve_key(row: Mapping, per_setting: bool = False) -> tuple[str, str, str]:
     """A line's (rule, label, key of the paper's curve): by rule, or by (tau, p, d) setting."""
     rule, tau, p = row["rule"], _fmt(row.get("tau")), _fmt(row.get("p"))
-    d = row["dropout"] if row["dropout"] == "concrete" else _fmt(row["dropout"])
+    d = rate_label(row)
     if per_setting:
         return rule, f"tau={tau}, p={p}, d={d}", f"{rule} tau={tau} p={p} d={d}"
     return rule, NAMES.get(rule, rule), rule

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from dropdagger.experiments import read_table
-from dropdagger.plotting import by_setting, curve_key, paper_curves
+from dropdagger.plotting import by_setting, curve_key, paper_curves, rate_label
 
 
 def summarise(rows: Sequence[Mapping]) -> dict[str, list[dict]]:
@@ -77,10 +77,6 @@ def summarise(rows: Sequence[Mapping]) -> dict[str, list[dict]]:
     return out
 
 
-def _rate(row: Mapping) -> str:
-    return "concrete" if row["dropout"] == "concrete" else f"{float(row['dropout']):g}"
-
-
 def sensitivity(rows: Sequence[Mapping]) -> dict[str, list[dict]]:
     """figure -> per dropout rate, the spread across DropoutDAgger's (tau, p) settings of the
     per-setting means (over seeds) of learning, safety and the novice's share."""
@@ -89,7 +85,7 @@ def sensitivity(rows: Sequence[Mapping]) -> dict[str, list[dict]]:
         per: dict[str, dict[tuple, dict[str, list[float]]]] = defaultdict(lambda: defaultdict(lambda: defaultdict(list)))
         for r in rows:
             if r["figure"] == figure and r["rule"] == "dropout_dagger":
-                cell = per[_rate(r)][(r["tau"], r["p"])]
+                cell = per[rate_label(r)][(r["tau"], r["p"])]
                 cell["learning"].append(float(r["learning_return"]))
                 cell["safety"].append(float(r["safety_return"]))
                 cell["share"].append(float(r["novice_fraction"]))
