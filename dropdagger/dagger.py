@@ -131,7 +131,18 @@ class Rollouts:
     """Per episode, the (expert observation, novice acted) of each step, when asked for."""
 
 
-Controller = Callable[[np.ndarray, dict], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]]
+class Controller:
+    """Who acts in a phase of episodes: called once per lockstep step with the live episodes."""
+
+    def begin(self, episodes: np.ndarray, expert_obs: dict) -> None:
+        """Episodes `episodes` (ids) start at these expert observations."""
+
+    def end(self, episodes: np.ndarray) -> None:
+        """Episodes `episodes` ended."""
+
+    def __call__(self, novice_obs: np.ndarray, expert_obs: dict, episodes: np.ndarray):
+        """(actions, novice_acted, expert_queried, expert_actions or None) for the live episodes."""
+        raise NotImplementedError
 
 
 def run_episodes(
@@ -157,13 +168,19 @@ def run_episodes(
     next_episode = 0
     seconds_expert = 0.0
     while live or next_episode < n:
+        started = []
         for slot in range(slots):
             if slot not in live and next_episode < n:
                 live[slot] = (next_episode, batch.reset(slot, int(seeds[next_episode])))
+                started.append(slot)
                 next_episode += 1
+        if started:
+            controller.begin(np.array([live[s][0] for s in started]),
+                             batch.split([live[s][1].observation for s in started])[1])
         order = sorted(live)
         novice_obs, expert_obs = batch.split([live[s][1].observation for s in order])
-        actions, novice_acted, queried, expert_actions = controller(novice_obs, expert_obs)
+        episode_ids = np.array([live[s][0] for s in order])
+        actions, novice_acted, queried, expert_actions = controller(novice_obs, expert_obs, episode_ids)
         seconds_expert += getattr(controller, "last_expert_seconds", 0.0)
         if expert_actions is not None and queried.any():
             obs_out.append(novice_obs[queried])
@@ -180,6 +197,7 @@ def run_episodes(
             if timestep.last():
                 crashed[episode] = timestep.discount == 0.0 and (timestep.reward or 0.0) < 0.0
                 del live[slot]
+                controller.end(np.array([episode]))
                 if on_episode is not None:
                     on_episode(next_episode - len(live), n)
             else:
@@ -208,7 +226,7 @@ def _stream(seed: int, epoch: int, name: str) -> int:
     return int(np.random.SeedSequence([seed, epoch, tag]).generate_state(1)[0])
 
 
-class CombinedController:
+class CombinedController(Controller):
     """The combined system: expert and novice propose, the rule decides (one call per step)."""
 
     def __init__(
@@ -219,9 +237,15 @@ class CombinedController:
         self.space = space
         self.last_expert_seconds = 0.0
 
-    def __call__(self, novice_obs: np.ndarray, expert_obs: dict):
+    def begin(self, episodes: np.ndarray, expert_obs: dict) -> None:
+        self.expert.begin_episodes(episodes, expert_obs)
+
+    def end(self, episodes: np.ndarray) -> None:
+        self.expert.end_episodes(episodes)
+
+    def __call__(self, novice_obs: np.ndarray, expert_obs: dict, episodes: np.ndarray):
         tic = time.perf_counter()
-        expert_action = self.expert.batch(expert_obs)
+        expert_action = self.expert.batch(expert_obs, episodes)
         self.last_expert_seconds = time.perf_counter() - tic
         n = self.rule.n_samples
         query = Query(
@@ -237,14 +261,18 @@ class CombinedController:
         return decision.action, decision.novice_acted, decision.expert_queried, expert_action
 
 
-def novice_controller(novice: Novice) -> Controller:
+class NoviceController(Controller):
     """The novice alone (learning performance): its deterministic action everywhere."""
 
-    def control(novice_obs: np.ndarray, expert_obs: dict):
-        n = len(novice_obs)
-        return novice.act(novice_obs), np.ones(n, dtype=bool), np.zeros(n, dtype=bool), None
+    def __init__(self, novice: Novice) -> None:
+        self.novice = novice
 
-    return control
+    def __call__(self, novice_obs: np.ndarray, expert_obs: dict, episodes: np.ndarray):
+        n = len(novice_obs)
+        return self.novice.act(novice_obs), np.ones(n, dtype=bool), np.zeros(n, dtype=bool), None
+
+
+novice_controller = NoviceController
 
 
 @dataclasses.dataclass

@@ -140,11 +140,14 @@ def test_rollouts_are_lockstep_batches(expert) -> None:
     calls = []
     batch = dagger.EnvBatch(dagger.env_factory(TASK), 3)
 
-    def controller(novice_obs, expert_obs):
-        calls.append(len(novice_obs))
-        actions = expert.batch(expert_obs)
-        n = len(actions)
-        return actions, np.zeros(n, bool), np.ones(n, bool), actions
+    class ExpertDrives(dagger.Controller):
+        def __call__(self, novice_obs, expert_obs, episodes):
+            calls.append(len(novice_obs))
+            actions = expert.batch(expert_obs)
+            n = len(actions)
+            return actions, np.zeros(n, bool), np.ones(n, bool), actions
+
+    controller = ExpertDrives()
 
     rollouts = dagger.run_episodes(batch, [1, 2, 3, 4, 5], controller)
     assert max(calls) == 3 and sum(calls) == rollouts.steps

@@ -27,10 +27,30 @@ class Expert(abc.ABC):
     def _act(self, observations: Mapping[str, np.ndarray]) -> np.ndarray:
         """Actions for checked, stacked float64 observations, shape (B, *action_shape)."""
 
-    def batch(self, observations: Mapping[str, np.ndarray]) -> np.ndarray:
-        """Labels a batch: each key holds an array of shape (B, *shape); returns (B, *action)."""
+    def batch(self, observations: Mapping[str, np.ndarray], episodes: np.ndarray | None = None) -> np.ndarray:
+        """Labels a batch: each key holds an array of shape (B, *shape); returns (B, *action).
+
+        Args:
+          observations: the expert's view of B states.
+          episodes: (B,) integer ids of the episodes the states belong to, for experts that
+            keep per-episode state (`begin_episodes`); stateless experts ignore them.
+        """
         checked = self._check(observations, batched=True)
         return self._act(checked)
+
+    def begin_episodes(self, episodes: np.ndarray, observations: Mapping[str, np.ndarray]) -> None:
+        """Tells the expert that episodes `episodes` (ids) start at `observations` (stacked).
+
+        The loop calls it before the first `batch` of an episode and queries the expert once
+        per step of every live episode, so a stateful expert may count its calls. Stateless
+        experts (the default) do nothing.
+        """
+
+    def end_episodes(self, episodes: np.ndarray) -> None:
+        """Tells the expert that episodes `episodes` ended (a stateful expert frees them)."""
+
+    def reseed(self, seed: int) -> None:
+        """Seeds the expert's own randomness (a sampling expert); deterministic ones ignore it."""
 
     def __call__(self, observation: Mapping[str, np.ndarray]) -> np.ndarray:
         """Labels one observation (a task's observation dict)."""
