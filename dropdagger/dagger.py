@@ -373,7 +373,7 @@ class _Run:
         spec, epoch = self.spec, self.epoch
         tic = time.perf_counter()
         rng = np.random.default_rng(_stream(spec.seed, epoch, "rule"))
-        self.novice.generator.manual_seed(_stream(spec.seed, epoch, "samples"))
+        self.novice.reseed(_stream(spec.seed, epoch, "samples"))
         controller = CombinedController(spec.expert, self.novice, spec.rule, epoch, rng, self.batch.space)
         rollouts = run_episodes(self.batch, _seeds(spec.seed, epoch, 0, spec.config.episodes), controller,
                                 on_episode=on_episode)

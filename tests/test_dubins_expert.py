@@ -181,3 +181,151 @@ def test_empty_batches_and_no_waypoints() -> None:
     expert = DubinsExpert(waypoints=np.zeros((0, 3)))
     assert expert.batch({"pose": np.zeros((0, 3))}).shape == (0, 1)
     assert expert({"pose": np.array([0.0, 0.0, np.pi / 2])}).shape == (1,)
+
+
+# --- following the plan (replan_distance > 0) ------------------------------------------------
+
+
+def _follower(distance: float) -> DubinsExpert:
+    return DubinsExpert.for_task(_env(), replan_distance=distance)
+
+
+def _planned(expert: DubinsExpert, start: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """Signs, segments and steps to the exit line of the plan from `start` (3,)."""
+    chosen = expert.plan(start[None])
+    step_length = expert.config.speed * expert.config.control_timestep
+    steps = int(math.ceil(chosen["exit_length"][0] / step_length))
+    return dubins_paths.word_signs(dubins_paths.WORDS[chosen["word"][0]]), chosen["segments"][0], steps
+
+
+def _counting_plans(expert: DubinsExpert) -> list[int]:
+    """Wraps expert.plan to record the batch size of each call."""
+    calls, plan = [], expert.plan
+    expert.plan = lambda poses: calls.append(len(poses)) or plan(poses)
+    return calls
+
+
+@pytest.fixture(scope="module")
+def replan_0_steps(expert: DubinsExpert) -> np.ndarray:
+    return drive(expert, [_env(s, n_rays=1) for s in range(30)])[1]
+
+
+@pytest.mark.parametrize("distance", [0.0, 2.0, math.inf])
+def test_following_the_plan_gets_out(distance: float, replan_0_steps: np.ndarray) -> None:
+    expert = _follower(distance)
+    calls = _counting_plans(expert)
+    returns, steps = drive(expert, [_env(s, n_rays=1) for s in range(30)])
+    assert np.all(returns == 1.0)
+    if distance > 0:
+        # One plan per episode, at its start: the car stays on its predicted poses.
+        assert calls == [30]
+    # Re-planning at every step sometimes switches to a path a step or two shorter on the way
+    # (its score is not time-consistent, see test_labels_equal_the_replanning_experts).
+    # Measured over these 30 starts: 0 to 2 steps longer, 4 more in all.
+    assert 0 <= (steps - replan_0_steps).min() and (steps - replan_0_steps).max() <= 2
+
+
+def test_replan_0_is_todays_expert(expert: DubinsExpert) -> None:
+    rng = np.random.default_rng(3)
+    poses = np.column_stack([rng.uniform(2, 98, (40, 2)), rng.uniform(-math.pi, math.pi, 40)])
+    today = expert.batch({"pose": poses})
+    cfg = expert.config  # the label as it was computed before plans were followed
+    chosen = expert.plan(poses)
+    signs = np.stack([dubins_paths.word_signs(dubins_paths.WORDS[w]) for w in chosen["word"]])
+    turn = dubins_paths.turn_over(signs, chosen["segments"], expert.radius, cfg.speed * cfg.control_timestep)
+    np.testing.assert_array_equal(today[:, 0], np.clip(turn / cfg.control_timestep, -1, 1))
+    ids = np.arange(40)
+    zero = _follower(0.0)
+    zero.begin_episodes(ids, {"pose": poses[::-1]})  # ignored: it plans from the queried poses
+    np.testing.assert_array_equal(zero.batch({"pose": poses}, ids), today)
+    np.testing.assert_array_equal(DubinsExpert.for_task(_env()).batch({"pose": poses}, ids), today)
+    # Without ids, any bound labels as today.
+    np.testing.assert_array_equal(_follower(math.inf).batch({"pose": poses}), today)
+
+
+def test_labels_equal_the_replanning_experts(expert: DubinsExpert) -> None:
+    follower = _follower(1.0)
+    starts = np.stack([_env(s).reset().observation["pose"] for s in range(30)])
+    follower.begin_episodes(np.arange(30), {"pose": starts})
+    first = follower.batch({"pose": starts}, np.arange(30))
+    np.testing.assert_array_equal(first, expert.batch({"pose": starts}))
+    # Along the exact path (each pose a few cm from the car's blended steps): the time-indexed
+    # label is the re-planned one wherever the re-plan is the rest of the same path.
+    rest_of_path = total = 0
+    for seed in range(10):
+        signs, segments, n = _planned(expert, starts[seed])
+        on_path = dubins_paths.poses_along(signs, segments, starts[seed], expert.radius, np.arange(n) * 1.0)
+        follower.begin_episodes(np.array([seed]), {"pose": starts[seed][None]})
+        labels = np.concatenate([follower.batch({"pose": p[None]}, np.array([seed])) for p in on_path])
+        replanned = expert.plan(on_path)
+        remaining = segments.sum() * expert.radius - np.arange(n)  # 1 m per step
+        same = np.abs(replanned["segments"].sum(axis=1) * expert.radius - remaining) < 1e-6
+        np.testing.assert_allclose(labels[same], expert.batch({"pose": on_path[same]}), atol=1e-9)
+        rest_of_path, total = rest_of_path + same.sum(), total + n
+    # The rest: near the exit, re-planning switches to another goal that crosses the line
+    # sooner (a different label, which following the plan does not copy); measured: 461 of 544.
+    assert rest_of_path >= 0.8 * total
+
+
+def test_off_the_plan_within_the_bound_follows_beyond_it_replans(expert: DubinsExpert) -> None:
+    start = np.array([30.0, 40.0, 0.0])
+    signs, segments, _ = _planned(expert, start)
+    assert signs[0] == 1.0 and segments[0] * expert.radius > 3.0  # a left turn first
+    one = np.array([1])
+    pushed = dubins_paths.poses_along(signs, segments, start, expert.radius, np.array([1.0]))[0]
+    pushed += np.array([0.0, 3.0, 1.4])  # the novice swerved left: 3 m off, heading +1.4 rad
+    labels = {}
+    for distance in (10.0, 2.0):
+        follower = _follower(distance)
+        follower.begin_episodes(one, {"pose": start[None]})
+        assert follower.batch({"pose": start[None]}, one)[0, 0] == 1.0
+        labels[distance] = follower.batch({"pose": pushed[None]}, one)[0, 0]
+    assert labels[10.0] == 1.0  # the plan's second step: still turning left
+    replanned = expert({"pose": pushed})[0]
+    assert labels[2.0] == replanned == -1.0  # facing past the exit: now it turns right
+    # After a re-plan, the new plan is followed: its second step, from its own prediction.
+    follower = _follower(2.0)
+    follower.begin_episodes(one, {"pose": start[None]})
+    follower.batch({"pose": start[None]}, one)
+    follower.batch({"pose": pushed[None]}, one)
+    signs, segments, _ = _planned(expert, pushed)
+    ahead = dubins_paths.poses_along(signs, segments, pushed, expert.radius, np.array([1.0]))[0]
+    time_indexed = follower._turn_rates(signs[None], segments[None], np.array([1]))
+    np.testing.assert_array_equal(follower.batch({"pose": ahead[None]}, one), time_indexed)
+
+
+def test_unannounced_and_restarted_episodes_plan_from_the_query(expert: DubinsExpert) -> None:
+    follower = _follower(math.inf)
+    a, b = np.array([[30.0, 40.0, 0.0]]), np.array([[70.0, 40.0, math.pi]])
+    calls = _counting_plans(follower)
+    np.testing.assert_array_equal(follower.batch({"pose": a}, np.array([7])), expert.batch({"pose": a}))
+    follower.begin_episodes(np.array([7]), {"pose": b})  # a known id starts again: a new plan
+    np.testing.assert_array_equal(follower.batch({"pose": b}, np.array([7])), expert.batch({"pose": b}))
+    follower.end_episodes(np.array([7]))
+    np.testing.assert_array_equal(follower.batch({"pose": a}, np.array([7])), expert.batch({"pose": a}))
+    assert calls == [1, 1, 1]
+    with pytest.raises(ValueError, match="repeat"):
+        follower.batch({"pose": np.concatenate([a, b])}, np.array([3, 3]))
+    with pytest.raises(ValueError, match="episodes"):
+        follower.batch({"pose": a}, np.array([0.5]))
+
+
+@pytest.mark.parametrize("value, shown", [(-1, "-1"), (math.nan, "nan"), ("x", "'x'"), (True, "True")])
+def test_bad_replan_distances_raise(value: object, shown: str) -> None:
+    with pytest.raises(ValueError, match=f"replan_distance.*got {shown}"):
+        DubinsExpert(replan_distance=value)
+
+
+def test_the_option_reaches_both_experts_through_load() -> None:
+    from dropdagger import experts
+    from dropdagger.experts.dubins import DiscreteDubinsExpert
+
+    assert experts.load("dubins_room", env=_env(), replan_distance=5.0).replan_distance == 5.0
+    envs = [tasks.load("dubins_room", "exit_discrete", task_kwargs={"random": s, "n_rays": 1})
+            for s in range(20)]
+    discrete = experts.load("dubins_room", env=envs[0], replan_distance=0.5)
+    assert isinstance(discrete, DiscreteDubinsExpert) and discrete.continuous.replan_distance == 0.5
+    calls = _counting_plans(discrete.continuous)
+    returns, steps = drive(discrete, envs)
+    # The discrete car cannot steer the blended steps: it drifts off and re-plans now and then.
+    assert np.all(returns == 1.0) and sum(calls) < 0.1 * steps.sum()

@@ -166,13 +166,13 @@ def test_concrete_dropout_rate_falls_as_data_grows() -> None:
 
 
 def test_concrete_gradient_reaches_the_rates() -> None:
-    from dropdagger.novice import _ConcreteStep
+    from dropdagger.novice.concrete import ConcreteStep
 
     novice = Novice(5, 2, NoviceConfig(concrete=True))
     params = torch.cat([novice.params, novice.dropout_logits], 1)
-    step = _ConcreteStep(novice.sizes, novice.config, torch.tensor([100]), 2)
+    step = ConcreteStep(novice.sizes, novice.config, torch.tensor([100]))
     noise = [torch.rand(1, 8, fan_in).clamp(1e-7, 1 - 1e-7) for fan_in, _ in novice.sizes]
-    grad = step.gradient(params, torch.randn(1, 8, 5), torch.randn(1, 8, 2), torch.full((1, 8), 1 / 8), noise, 1)
+    grad = step.gradient(params, torch.randn(1, 8, 5), torch.randn(1, 8, 2), torch.full((1, 8), 1 / 8), noise)
     assert torch.all(grad[:, -len(novice.sizes):] != 0)
 
 

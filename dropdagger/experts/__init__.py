@@ -11,20 +11,29 @@ from dropdagger.experts.base import Expert
 DOMAINS = ("dubins_room", "half_cheetah")
 
 
-def load(domain_name: str, env: object | None = None) -> Expert:
-    """The expert for `domain_name`; pass `env` to match a task built with non-default parameters."""
+def load(domain_name: str, env: object | None = None, **options: object) -> Expert:
+    """Returns the expert for `domain_name`.
+
+    Args:
+      domain_name: "dubins_room" or "half_cheetah".
+      env: an environment of the task, to match a task built with non-default parameters.
+      **options: the expert's own settings (its class's keyword arguments).
+
+    Raises:
+      ValueError: for an unknown domain or option.
+    """
     if domain_name == "dubins_room":
         from dropdagger.experts.dubins import DiscreteDubinsExpert, DubinsExpert
 
         if env is None:
-            return DubinsExpert()
+            return DubinsExpert(**options)
         if hasattr(getattr(env, "task", None), "action_values"):  # exit_discrete
-            return DiscreteDubinsExpert.for_task(env)
-        return DubinsExpert.for_task(env)
+            return DiscreteDubinsExpert.for_task(env, **options)
+        return DubinsExpert.for_task(env, **options)
     if domain_name == "half_cheetah":
         from dropdagger.experts.half_cheetah import HalfCheetahExpert
 
-        return HalfCheetahExpert.load(frame_skip=getattr(getattr(env, "task", None), "frame_skip", 1))
+        return HalfCheetahExpert.load(frame_skip=getattr(getattr(env, "task", None), "frame_skip", 1), **options)
     raise ValueError(f"unknown domain {domain_name!r}; valid domains: {list(DOMAINS)}")
 
 

@@ -28,6 +28,18 @@ length breaks the near-ties between paths that all leave within a step of each o
 every episode is as long as its first plan, within a step (`tests/test_dubins_expert.py`,
 `benchmarks/evaluate_dubins_expert.py`).
 Deterministic; labels a whole batch at once.
+
+Following its plan (`replan_distance` > 0): the paper's expert is "a finite-state controller
+following a Dubins path from the initial state". With episode ids (`begin_episodes`, then
+`batch(observations, episodes)`) the expert plans once per episode and labels step k with the
+plan's turn rate over [k, k + 1] steps of travel, as long as the queried position is within
+`replan_distance` of where the car would be after k steps of the plan's own labels; further
+away (a novice steered it off) or past the plan's end, it re-plans from the queried pose.
+Predicting the car's own steps, not the exact path, keeps it on its plan to rounding: a step
+that crosses a segment boundary uses the blended rate and ends centimetres off the path.
+Only the position counts: the bound is in metres, and a heading error becomes a position
+error of speed * dt * error per step, so the bound catches it within a few steps; a heading
+weight against metres would be one more arbitrary factor. 0 re-plans at every step.
 """
 
 from __future__ import annotations
@@ -41,6 +53,63 @@ from tasks.dubins_room import RoomConfig
 _SIGNS = np.stack([dubins_paths.word_signs(w) for w in dubins_paths.WORDS])  # (6, 3)
 _CHUNK = 256  # poses per block of path samples, to bound memory
 _TOUCH_MARGIN = 0.01  # metres: the last-resort margin, where no path keeps `clearance`
+
+
+def _episode_ids(episodes: np.ndarray, batch: int) -> np.ndarray:
+    """Episode ids as a (batch,) int array; refuses other shapes, non-integers and repeats
+    (one query per episode and step: a repeat would advance its plan twice)."""
+    ids = np.asarray(episodes)
+    if ids.shape != (batch,) or (batch and ids.dtype.kind not in "iu"):
+        raise ValueError(f"episodes must be ({batch},) integer ids, got {episodes!r}")
+    ids = ids.astype(np.int64)
+    if len(np.unique(ids)) != batch:
+        raise ValueError(f"episodes must not repeat an id within a batch, got {ids.tolist()}")
+    return ids
+
+
+class _Plans:
+    """Per-episode plans in rows of flat arrays, so a batch gathers them in one index.
+
+    Rows of ended episodes are reused; `put` for a known id overwrites its row (ids are
+    unique only within one phase of episodes).
+    """
+
+    def __init__(self) -> None:
+        self.rows: dict[int, int] = {}
+        self.free: list[int] = []
+        self.signs, self.segments = np.zeros((0, 3)), np.zeros((0, 3))
+        self.lengths, self.steps = np.zeros(0), np.zeros(0, dtype=np.int64)
+        self.predicted = np.zeros((0, 3))  # where the car is if it followed the plan so far
+
+    def slots(self, ids: np.ndarray) -> np.ndarray:
+        """Rows (B,) of ids, -1 for unknown ones."""
+        return np.array([self.rows.get(i, -1) for i in ids.tolist()], dtype=np.intp)
+
+    def put(self, ids: np.ndarray, signs: np.ndarray, segments: np.ndarray,
+            lengths: np.ndarray, starts: np.ndarray) -> None:
+        """Stores fresh plans (at step 0, predicted at their start) for ids."""
+        for i in ids.tolist():
+            if i not in self.rows:
+                if not self.free:
+                    self._grow()
+                self.rows[i] = self.free.pop()
+        slots = self.slots(ids)
+        self.signs[slots], self.segments[slots], self.lengths[slots] = signs, segments, lengths
+        self.steps[slots], self.predicted[slots] = 0, starts
+
+    def drop(self, ids: np.ndarray) -> None:
+        for i in ids.tolist():
+            row = self.rows.pop(int(i), None)
+            if row is not None:
+                self.free.append(row)
+
+    def _grow(self) -> None:
+        old = len(self.lengths)
+        extra = max(old, 64)
+        for name in ("signs", "segments", "lengths", "steps", "predicted"):
+            value = getattr(self, name)
+            setattr(self, name, np.concatenate([value, np.zeros((extra, *value.shape[1:]), value.dtype)]))
+        self.free.extend(range(old + extra - 1, old - 1, -1))
 
 
 class DubinsExpert(Expert):
@@ -59,6 +128,9 @@ class DubinsExpert(Expert):
       waypoints: poses (K, 3) to detour through where no path to the exit is clear (default:
         a 3 x 3 grid over the room's middle half, 8 headings each); an empty array disables
         detours. Those without a clear way out themselves are dropped.
+      replan_distance: metres (>= 0, may be inf) the queried position may stray from the
+        plan's prediction before an episode's plan is replaced (see the module); 0 (default)
+        re-plans at every step. Only `batch` calls with episode ids follow plans.
     """
 
     domain = "dubins_room"
@@ -74,7 +146,16 @@ class DubinsExpert(Expert):
         n_goals: int = 3,
         post_exit_weight: float = 0.1,
         waypoints: np.ndarray | None = None,
+        replan_distance: float = 0.0,
     ) -> None:
+        real = isinstance(replan_distance, (int, float, np.integer, np.floating))
+        if isinstance(replan_distance, bool) or not (real and replan_distance >= 0):
+            raise ValueError(
+                f"replan_distance must be a number of metres >= 0 (inf: never re-plan off the "
+                f"plan), got {replan_distance!r}"
+            )
+        self.replan_distance = float(replan_distance)
+        self._plans = _Plans()
         self.config = cfg = config or RoomConfig()
         self.radius = cfg.turning_radius
         goal_offset = 2 * self.radius if goal_offset is None else goal_offset
@@ -235,14 +316,74 @@ class DubinsExpert(Expert):
         }
 
     def _act(self, observations: dict[str, np.ndarray]) -> np.ndarray:
-        cfg = self.config
         chosen = self.plan(observations["pose"])
-        turn = dubins_paths.turn_over(
-            _SIGNS[chosen["word"]], chosen["segments"], self.radius,
-            cfg.speed * cfg.control_timestep,
-        )
+        return self._turn_rates(_SIGNS[chosen["word"]], chosen["segments"], np.zeros(len(chosen["word"])))
+
+    def _turn_rates(self, signs: np.ndarray, segments: np.ndarray, steps: np.ndarray) -> np.ndarray:
+        """Labels (B, 1): each path's mean turn rate over its control step `steps` (B,), clipped."""
+        cfg = self.config
+        step_length = cfg.speed * cfg.control_timestep
+        begin = step_length * np.asarray(steps, dtype=np.float64)[:, None]
+        turn = (dubins_paths.turn_over(signs, segments, self.radius, begin + step_length)
+                - dubins_paths.turn_over(signs, segments, self.radius, begin))
         limit = cfg.max_angular_velocity
         return np.clip(turn / cfg.control_timestep, -limit, limit)[:, None]
+
+    def batch(self, observations: dict[str, np.ndarray], episodes: np.ndarray | None = None) -> np.ndarray:
+        """Labels a batch; with episode ids and `replan_distance` > 0, follows their plans."""
+        if episodes is None or self.replan_distance == 0:
+            return super().batch(observations)
+        poses = self._check(observations, batched=True)["pose"]
+        ids = _episode_ids(episodes, len(poses))
+        plans = self._plans
+        slots = plans.slots(ids)
+        # Re-plan where the episode is new, past its plan's end or too far off its prediction.
+        step_length = self.config.speed * self.config.control_timestep
+        fresh = slots < 0
+        known = slots[~fresh]
+        stray = np.hypot(*(poses[~fresh, :2] - plans.predicted[known, :2]).T)
+        off = np.ones(len(ids), dtype=bool)
+        off[~fresh] = ~((stray <= self.replan_distance)
+                        & (plans.steps[known] * step_length < plans.lengths[known]))
+        if off.any():
+            self._store(ids[off], poses[off])
+            slots = plans.slots(ids)
+        labels = self._turn_rates(plans.signs[slots], plans.segments[slots], plans.steps[slots])
+        plans.predicted[slots] = self._car_step(plans.predicted[slots], labels[:, 0])
+        plans.steps[slots] += 1
+        return labels
+
+    def begin_episodes(self, episodes: np.ndarray, observations: dict[str, np.ndarray]) -> None:
+        """Plans each starting episode's path from its first pose (when following plans)."""
+        if self.replan_distance == 0:
+            return
+        poses = self._check(observations, batched=True)["pose"]
+        self._store(_episode_ids(episodes, len(poses)), poses)
+
+    def end_episodes(self, episodes: np.ndarray) -> None:
+        """Forgets the ended episodes' plans."""
+        self._plans.drop(np.asarray(episodes).reshape(-1))
+
+    def _store(self, ids: np.ndarray, poses: np.ndarray) -> None:
+        """Plans from poses (B, 3) and makes them the plans of episodes `ids`, at step 0."""
+        chosen = self.plan(poses)
+        self._plans.put(
+            ids, _SIGNS[chosen["word"]], chosen["segments"],
+            chosen["segments"].sum(axis=1) * self.radius, poses,
+        )
+
+    def _car_step(self, poses: np.ndarray, omega: np.ndarray) -> np.ndarray:
+        """Poses (B, 3) after one control step at angular velocities omega (B,): the car's own
+        kinematics (`tasks.dubins_room.arc_step`), as a one-segment path of curvature omega/speed."""
+        cfg = self.config
+        step_length = cfg.speed * cfg.control_timestep
+        signs = np.zeros((len(poses), 3))
+        signs[:, 0] = omega / cfg.max_angular_velocity  # curvature in units of 1 / radius
+        segments = np.zeros((len(poses), 3))
+        segments[:, 0] = step_length / self.radius
+        return dubins_paths.poses_along(
+            signs, segments, poses, self.radius, np.full((len(poses), 1), step_length)
+        )[:, 0]
 
     def _clearance_of(self, points: np.ndarray) -> np.ndarray:
         """Distance (...,) from points (..., 2) to the nearest wall (all axis-aligned)."""
@@ -309,7 +450,20 @@ class DiscreteDubinsExpert(Expert):
         return cls(levels, DubinsExpert.for_task(env).config, **kwargs)
 
     def _act(self, observations: dict[str, np.ndarray]) -> np.ndarray:
-        omega = self.continuous._act(observations)  # (B, 1)
+        return self._nearest(self.continuous._act(observations))
+
+    def batch(self, observations: dict[str, np.ndarray], episodes: np.ndarray | None = None) -> np.ndarray:
+        """Labels a batch; episode ids reach the continuous expert, which may follow plans."""
+        return self._nearest(self.continuous.batch(observations, episodes))
+
+    def begin_episodes(self, episodes: np.ndarray, observations: dict[str, np.ndarray]) -> None:
+        self.continuous.begin_episodes(episodes, observations)
+
+    def end_episodes(self, episodes: np.ndarray) -> None:
+        self.continuous.end_episodes(episodes)
+
+    def _nearest(self, omega: np.ndarray) -> np.ndarray:
+        """The index of the level nearest to each angular velocity of omega (B, 1)."""
         return np.abs(omega - self.levels[None, :]).argmin(axis=1)
 
 
@@ -319,7 +473,9 @@ def drive(
     """Runs one episode per env with `expert` driving, all in lockstep (one batch per step).
 
     Each env is reset (its own seed picks the start); `start_poses` (N, 3), if given, then
-    places the cars. Returns each episode's total reward (N,) and number of steps (N,).
+    places the cars. Episodes are announced to the expert as the loop does (ids 0..N-1), so a
+    plan-following expert follows its plans. Returns each episode's total reward (N,) and
+    number of steps (N,).
     """
     first = [env.reset() for env in envs]
     if start_poses is not None:
@@ -328,13 +484,15 @@ def drive(
     poses = np.stack([env.physics.pose() for env in envs])
     returns, steps = np.zeros(len(envs)), np.zeros(len(envs), dtype=int)
     running = np.array([not ts.last() for ts in first])
+    expert.begin_episodes(np.flatnonzero(running), {"pose": poses[running]})
     while running.any():
         live = np.flatnonzero(running)
-        actions = expert.batch({"pose": poses[live]})
+        actions = expert.batch({"pose": poses[live]}, live)
         for i, action in zip(live, actions):
             ts = envs[i].step(action)
             returns[i] += ts.reward
             steps[i] += 1
             poses[i] = ts.observation["pose"]
             running[i] = not ts.last()
+        expert.end_episodes(live[~running[live]])
     return returns, steps

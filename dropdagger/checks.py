@@ -1,0 +1,43 @@
+"""Argument checks shared by the library: one message style, naming the value and what was expected."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+INTEGERS = (int, np.integer)
+REALS = (int, float, np.integer, np.floating)
+
+
+def is_integer(value: object) -> bool:
+    """An int (or numpy integer), not a bool."""
+    return isinstance(value, INTEGERS) and not isinstance(value, (bool, np.bool_))
+
+
+def is_real(value: object) -> bool:
+    """A finite int or float (or numpy number), not a bool."""
+    return isinstance(value, REALS) and not isinstance(value, (bool, np.bool_)) and math.isfinite(value)
+
+
+def integer(name: str, value: object, minimum: int = 1, maximum: int | None = None) -> int:
+    """Returns `value` as an int if it is an integer in [minimum, maximum], else raises ValueError."""
+    if not is_integer(value) or value < minimum or (maximum is not None and value > maximum):
+        bound = f">= {minimum}" if maximum is None else f"in [{minimum}, {maximum}]"
+        raise ValueError(f"{name} must be an integer {bound}, got {value!r}")
+    return int(value)
+
+
+def real(name: str, value: object, ok: Callable[[float], bool] = lambda v: True, expected: str = "a finite number") -> float:
+    """Returns `value` as a float if it is a finite number satisfying `ok`, else raises ValueError."""
+    if not is_real(value) or not ok(float(value)):
+        raise ValueError(f"{name} must be {expected}, got {value!r}")
+    return float(value)
+
+
+def boolean(name: str, value: object) -> bool:
+    """Returns `value` if it is a bool, else raises ValueError (1 and "yes" are not booleans)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be true or false, got {value!r}")
+    return bool(value)

@@ -1,0 +1,104 @@
+"""The novice's settings: the paper's network and optimiser, and the options beyond it."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+
+from dropdagger import checks
+
+LOSSES = ("mse", "cross_entropy")
+DEVICES = ("cpu", "cuda")
+
+
+@dataclasses.dataclass(frozen=True)
+class NoviceConfig:
+    """The paper's novice and optimiser (docs: Specification, "The novice"), and options beyond it."""
+
+    hidden: tuple[int, ...] = (64, 64, 32)
+    dropout: float = 0.05
+    """Dropout probability d at every weight layer, in [0, 1) (ignored when `concrete`)."""
+    ensemble_size: int = 1
+    """K members; K = 1 is the paper's single dropout network."""
+    bootstrap: bool = True
+    """With K > 1, each member trains on its own bootstrap resample (else its own shuffle)."""
+    learning_rate: float = 1e-3
+    betas: tuple[float, float] = (0.9, 0.999)
+    weight_decay: float = 1e-5
+    """L2 weight added to the gradient, as torch.optim.Adam's weight_decay (not with `concrete`,
+    whose weight regulariser replaces it)."""
+    train_epochs: int = 100
+    """Passes over the data per training (the paper's "100 epochs"), unless `train_steps` is set."""
+    train_steps: int | None = None
+    """If set, a fixed number of minibatch updates per training instead of `train_epochs` passes
+    (the other reading of "trained for 100 epochs"): the passes continue until this many steps."""
+    batch_size: int = 32
+    warm_start: bool = False
+    """Continue from the previous DAgger epoch's weights instead of re-initialising."""
+    loss: str = "mse"
+    """"mse" for continuous actions; "cross_entropy" for discrete ones (act_size logits)."""
+    concrete: bool = False
+    """Learn each layer's dropout rate by Concrete Dropout instead of fixing it to `dropout`."""
+    concrete_init: float = 0.1
+    """Initial learned rate, in (0, 1)."""
+    concrete_temperature: float = 0.1
+    """Temperature of the relaxed Bernoulli masks."""
+    concrete_length_scale: float = 0.1
+    """Prior length scale l: the weight regulariser is l^2 / N * |W|^2 / (1 - p)."""
+    concrete_precision: float = 1.0
+    """Model precision tau: the rate regulariser is 2 / (tau N) * fan_in * -H(p)."""
+    device: str = "cpu"
+    """Where training runs: "cpu" (the native kernel, or torch without a C++ compiler) or "cuda"."""
+
+    def __post_init__(self) -> None:
+        checks.real("dropout", self.dropout, lambda v: 0.0 <= v < 1.0, "a number in [0, 1)")
+        for name in ("ensemble_size", "train_epochs", "batch_size"):
+            checks.integer(name, getattr(self, name), 1, 1_000_000)
+        if self.train_steps is not None:
+            checks.integer("train_steps", self.train_steps, 1)
+        hidden = tuple(self.hidden) if isinstance(self.hidden, (tuple, list)) else None
+        if not hidden or not all(checks.is_integer(h) and 1 <= h <= 65536 for h in hidden):
+            raise ValueError(f"hidden must be a non-empty list of integer widths in [1, 65536], got {self.hidden!r}")
+        object.__setattr__(self, "hidden", tuple(int(h) for h in hidden))
+        checks.real("learning_rate", self.learning_rate, lambda v: v > 0, "a finite number > 0")
+        betas = tuple(self.betas) if isinstance(self.betas, (tuple, list)) else ()
+        if len(betas) != 2 or not all(checks.is_real(b) and 0.0 <= b < 1.0 for b in betas):
+            raise ValueError(f"betas must be two numbers in [0, 1), got {self.betas!r}")
+        object.__setattr__(self, "betas", tuple(float(b) for b in betas))
+        checks.real("weight_decay", self.weight_decay, lambda v: v >= 0, "a finite number >= 0")
+        for name in ("bootstrap", "warm_start", "concrete"):
+            checks.boolean(name, getattr(self, name))
+        if self.loss not in LOSSES:
+            raise ValueError(f"loss must be one of {list(LOSSES)}, got {self.loss!r}")
+        checks.real("concrete_init", self.concrete_init, lambda v: 0.0 < v < 1.0, "a number in (0, 1)")
+        for name in ("concrete_temperature", "concrete_length_scale", "concrete_precision"):
+            checks.real(name, getattr(self, name), lambda v: v > 0, "a finite number > 0")
+        if self.device not in DEVICES:
+            raise ValueError(f"device must be one of {list(DEVICES)}, got {self.device!r}")
+
+    @property
+    def rate_label(self) -> float | str:
+        """The dropout rate for tables: d, or "concrete" where it is learned."""
+        return "concrete" if self.concrete else self.dropout
+
+    @classmethod
+    def from_dict(cls, data: Mapping) -> NoviceConfig:
+        """Returns the config of `dataclasses.asdict` output (JSON turns tuples into lists).
+
+        Raises:
+          ValueError: for a setting that is not a field, or a bad value.
+        """
+        if not isinstance(data, Mapping):
+            raise ValueError(f"a novice config must be a table of settings, got {data!r}")
+        valid = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - valid)
+        if unknown:
+            raise ValueError(f"unknown novice settings {unknown}; valid: {sorted(valid)}")
+        return cls(**data)
+
+
+def optimiser_key(cfg: NoviceConfig) -> tuple:
+    """The settings novices must share to train in one batched call (`fit_many`)."""
+    return (cfg.hidden, cfg.learning_rate, cfg.betas, cfg.weight_decay, cfg.train_epochs, cfg.train_steps,
+            cfg.batch_size, cfg.loss, cfg.concrete, cfg.concrete_temperature, cfg.concrete_length_scale,
+            cfg.concrete_precision, cfg.device)

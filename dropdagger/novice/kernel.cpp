@@ -1,0 +1,479 @@
+// Training kernel for many small dropout MLPs (the CPU trainer of dropdagger.novice).
+//
+// Every model runs its own schedule - passes of shuffled minibatches, inverted dropout on the
+// input of every weight layer, MSE or cross-entropy, L2 weight decay, Adam - independently of
+// the others, one model per thread at a time. A model's result therefore depends only on its
+// own data, keys and settings: it is the same trained alone or beside others, on any number
+// of threads. Random numbers come from counter-based hashes (see streams.py, which defines
+// the same functions for the torch trainer): no generator state, nothing shared.
+//
+// Compiled by trainer_native.py with the network's shape as constants:
+//   -DDD_SIZES=in,h1,...,out  -DDD_BATCH=b  -DDD_CROSS_ENTROPY=0|1
+// Parameter layout per model (as dropdagger.novice.model): for each layer, the weight
+// (in x out, row-major) then the bias (out).
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <thread>
+#include <vector>
+#if defined(__x86_64__) || defined(__i386__)
+#include <immintrin.h>
+#endif
+
+namespace {
+
+constexpr int SIZES[] = {DD_SIZES};
+constexpr int NL = sizeof(SIZES) / sizeof(int) - 1;  // weight layers
+constexpr int B = DD_BATCH;
+constexpr bool CE = DD_CROSS_ENTROPY;
+constexpr int IN = SIZES[0];
+constexpr int OUT = SIZES[NL];
+constexpr int LABEL = CE ? 1 : OUT;
+
+constexpr int weight_offset(int l) {
+  int p = 0;
+  for (int i = 0; i < l; i++) p += SIZES[i] * SIZES[i + 1] + SIZES[i + 1];
+  return p;
+}
+constexpr int P = weight_offset(NL);
+constexpr int act_offset(int l) {  // offset of layer l's input rows in the activation buffer
+  int a = 0;
+  for (int i = 0; i < l; i++) a += B * SIZES[i];
+  return a;
+}
+constexpr int ACTS = act_offset(NL);                  // all layers' inputs
+constexpr int pre_offset(int l) {
+  int a = 0;
+  for (int i = 0; i < l; i++) a += B * SIZES[i + 1];
+  return a;
+}
+constexpr int PRES = pre_offset(NL);                  // all layers' pre-activations
+constexpr int MAXW = [] { int m = 0; for (int l = 0; l < NL; l++) m = std::max(m, SIZES[l] * SIZES[l + 1]); return m; }();
+constexpr int MAXA = [] { int m = 0; for (int l = 0; l <= NL; l++) m = std::max(m, SIZES[l]); return m; }();
+
+// --- counter-based random numbers (streams.py has the same definitions) --------------------
+constexpr uint32_t GOLDEN32 = 0x9E3779B9u;
+
+inline uint64_t splitmix64(uint64_t x) {
+  uint64_t z = x + 0x9E3779B97F4A7C15ull;
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  return z ^ (z >> 31);
+}
+
+inline uint32_t fmix32(uint32_t h) {
+  h ^= h >> 16;
+  h *= 0x85EBCA6Bu;
+  h ^= h >> 13;
+  h *= 0xC2B2AE35u;
+  return h ^ (h >> 16);
+}
+
+// The 32-bit seed of counter `c` in the stream `key` (one per step and layer, or per pass).
+inline uint32_t stream_seed(uint64_t key, uint64_t c) { return (uint32_t)splitmix64(key + splitmix64(c)); }
+
+// --- dense layers ------------------------------------------------------------------------
+// GCC/Clang vector extensions: 16 floats (one AVX-512 register; two or four on smaller ISAs).
+typedef float v16 __attribute__((vector_size(64)));
+
+inline v16 load(const float* p) {
+  v16 r;
+  std::memcpy(&r, p, sizeof r);
+  return r;
+}
+
+inline void store(float* p, v16 v) { std::memcpy(p, &v, sizeof v); }
+
+// C[row][n] = bias[n] + sum_k A[row * RS + k * CS] * W[k * N + n] for rows [r0, r0 + RB):
+// RB rows by N columns of accumulators stay in registers while k runs.
+template <int RB, int KN, int N, int RS, int CS, bool BIAS>
+inline void gemm_block(const float* __restrict A, const float* __restrict W, const float* __restrict bias,
+                       float* __restrict C, int r0) {
+  constexpr int NV = N / 16, NR = N % 16;
+  v16 acc[RB][NV > 0 ? NV : 1];
+  float rest[RB][NR > 0 ? NR : 1];
+#pragma GCC unroll 8
+  for (int i = 0; i < RB; i++) {
+#pragma GCC unroll 8
+    for (int j = 0; j < NV; j++) acc[i][j] = BIAS ? load(bias + 16 * j) : (v16){};
+    for (int j = 0; j < NR; j++) rest[i][j] = BIAS ? bias[16 * NV + j] : 0.0f;
+  }
+  for (int k = 0; k < KN; k++) {
+    const float* __restrict w = W + k * N;
+    v16 wv[NV > 0 ? NV : 1];
+#pragma GCC unroll 8
+    for (int j = 0; j < NV; j++) wv[j] = load(w + 16 * j);
+#pragma GCC unroll 8
+    for (int i = 0; i < RB; i++) {
+      const float a = A[(r0 + i) * RS + k * CS];
+#pragma GCC unroll 8
+      for (int j = 0; j < NV; j++) acc[i][j] += a * wv[j];
+      for (int j = 0; j < NR; j++) rest[i][j] += a * w[16 * NV + j];
+    }
+  }
+#pragma GCC unroll 8
+  for (int i = 0; i < RB; i++) {
+#pragma GCC unroll 8
+    for (int j = 0; j < NV; j++) store(C + (r0 + i) * N + 16 * j, acc[i][j]);
+    for (int j = 0; j < NR; j++) C[(r0 + i) * N + 16 * NV + j] = rest[i][j];
+  }
+}
+
+// C (ROWS x N) = A . W (+ bias) for N < 16 (an output layer), vectorised over rows instead:
+// A's element (row, k) at A[row + k * CS], 16 consecutive rows per register.
+template <int ROWS, int KN, int N, int CS, bool BIAS>
+inline void gemm_narrow(const float* __restrict A, const float* __restrict W, const float* __restrict bias,
+                        float* __restrict C) {
+  constexpr int RV = ROWS / 16;
+  v16 acc[RV > 0 ? RV : 1][N];
+#pragma GCC unroll 4
+  for (int v = 0; v < RV; v++)
+    for (int n = 0; n < N; n++) acc[v][n] = (BIAS ? bias[n] : 0.0f) + (v16){};
+  for (int k = 0; k < KN; k++) {
+#pragma GCC unroll 4
+    for (int v = 0; v < RV; v++) {
+      const v16 a = load(A + 16 * v + k * CS);
+      for (int n = 0; n < N; n++) acc[v][n] += a * W[k * N + n];
+    }
+  }
+  for (int v = 0; v < RV; v++)
+    for (int n = 0; n < N; n++)
+      for (int l = 0; l < 16; l++) C[(16 * v + l) * N + n] = acc[v][n][l];
+  for (int r = 16 * RV; r < ROWS; r++) {  // the rows past the last full register
+    for (int n = 0; n < N; n++) {
+      float total = BIAS ? bias[n] : 0.0f;
+      for (int k = 0; k < KN; k++) total += A[r + k * CS] * W[k * N + n];
+      C[r * N + n] = total;
+    }
+  }
+}
+
+// C (ROWS x N) = A . W (+ bias), A's element (row, k) at A[row * RS + k * CS], W (KN x N):
+// blocks of RB rows, each N-wide row of accumulators in registers.
+template <int ROWS, int KN, int N, int RS, int CS, bool BIAS>
+inline void gemm(const float* __restrict A, const float* __restrict W, const float* __restrict bias,
+                 float* __restrict C) {
+  constexpr int NV = N / 16;
+  constexpr int RB = NV >= 4 ? 4 : NV == 3 ? 5 : 8;  // 16-24 accumulator registers
+  constexpr int FULL = ROWS / RB * RB;
+  for (int r = 0; r < FULL; r += RB) gemm_block<RB, KN, N, RS, CS, BIAS>(A, W, bias, C, r);
+  for (int r = FULL; r < ROWS; r++) gemm_block<1, KN, N, RS, CS, BIAS>(A, W, bias, C, r);
+}
+
+// The same product for any N: narrow outputs (N < 16) need A's rows contiguous (RS == 1),
+// which `scratch` (KN x ROWS) provides by transposing A when they are not.
+template <int ROWS, int KN, int N, int RS, int CS, bool BIAS>
+inline void matmul(const float* __restrict A, const float* __restrict W, const float* __restrict bias,
+                   float* __restrict C, float* __restrict scratch) {
+  if constexpr (N >= 16) {
+    gemm<ROWS, KN, N, RS, CS, BIAS>(A, W, bias, C);
+  } else if constexpr (RS == 1) {
+    gemm_narrow<ROWS, KN, N, CS, BIAS>(A, W, bias, C);
+  } else {
+    for (int r = 0; r < ROWS; r++)
+      for (int k = 0; k < KN; k++) scratch[k * ROWS + r] = A[r * RS + k * CS];
+    gemm_narrow<ROWS, KN, N, ROWS, BIAS>(scratch, W, bias, C);
+  }
+}
+
+template <int K, int N>
+inline void transpose(const float* __restrict W, float* __restrict T) {
+  for (int k = 0; k < K; k++)
+    for (int n = 0; n < N; n++) T[n * K + k] = W[k * N + n];
+}
+
+// --- one model's training ------------------------------------------------------------------
+struct Work {
+  const float* x;       // (n, IN) normalised inputs
+  const float* y;       // (n, LABEL) targets (action indices as floats for CE)
+  const int64_t* boot;  // (n) bootstrap rows, or null
+  int64_t n;
+  int64_t total;        // Adam steps of the whole training (it stops there)
+  float* params;        // (P)
+  float* m;             // (P) Adam first moments
+  float* v;             // (P) Adam second moments
+  uint64_t mask_key, order_key;
+  float keep;           // 1 - dropout
+};
+
+struct Settings {
+  int pass_begin, pass_end;
+  float lr, b1, b2, eps, wd;
+};
+
+struct Buffers {
+  float acts[ACTS];     // each layer's (masked) input
+  float masks[ACTS];    // each layer's dropout scale (0 or 1/keep)
+  float pres[PRES];     // each layer's pre-activation
+  float grad[P];
+  float dz[B * MAXA], da[B * MAXA];
+  float wt[MAXW];            // a transposed weight
+  float scratch[B * MAXA];   // transposed inputs of a narrow product
+  std::vector<uint32_t> keys, keys2;
+  std::vector<int64_t> perm, perm2;
+};
+
+// Stable argsort of 32-bit keys (two 16-bit LSD radix passes): the order of torch.argsort(stable=True).
+void argsort(Buffers& buf, int64_t n) {
+  buf.keys2.resize(n);
+  buf.perm2.resize(n);
+  buf.perm.resize(n);
+  for (int64_t j = 0; j < n; j++) buf.perm[j] = j;
+  uint32_t* src_k = buf.keys.data();
+  uint32_t* dst_k = buf.keys2.data();
+  int64_t* src_p = buf.perm.data();
+  int64_t* dst_p = buf.perm2.data();
+  std::vector<int64_t> count(65537);
+  for (int shift = 0; shift < 32; shift += 16) {
+    std::fill(count.begin(), count.end(), 0);
+    for (int64_t j = 0; j < n; j++) count[((src_k[j] >> shift) & 0xFFFF) + 1]++;
+    for (int d = 0; d < 65536; d++) count[d + 1] += count[d];
+    for (int64_t j = 0; j < n; j++) {
+      const int64_t at = count[(src_k[j] >> shift) & 0xFFFF]++;
+      dst_k[at] = src_k[j];
+      dst_p[at] = src_p[j];
+    }
+    std::swap(src_k, dst_k);
+    std::swap(src_p, dst_p);
+  }
+  // Two passes: the sorted order is back in perm / keys.
+}
+
+template <int L>
+inline void forward_layer(Buffers& buf, const float* params) {
+  constexpr int I = SIZES[L], O = SIZES[L + 1];
+  matmul<B, I, O, I, 1, true>(buf.acts + act_offset(L), params + weight_offset(L),
+                              params + weight_offset(L) + I * O, buf.pres + pre_offset(L), buf.scratch);
+  if constexpr (L + 1 < NL) {
+    float* next = buf.acts + act_offset(L + 1);
+    const float* mask = buf.masks + act_offset(L + 1);
+    const float* z = buf.pres + pre_offset(L);
+    for (int e = 0; e < B * O; e++) next[e] = (z[e] > 0.0f ? z[e] : 0.0f) * mask[e];
+    forward_layer<L + 1>(buf, params);
+  }
+}
+
+template <int L>
+inline void backward_layer(Buffers& buf, const float* params, float* dz) {
+  constexpr int I = SIZES[L], O = SIZES[L + 1];
+  float* gw = buf.grad + weight_offset(L);
+  float* gb = gw + I * O;
+  for (int o = 0; o < O; o++) gb[o] = 0.0f;
+  for (int r = 0; r < B; r++)
+    for (int o = 0; o < O; o++) gb[o] += dz[r * O + o];
+  matmul<I, B, O, 1, I, false>(buf.acts + act_offset(L), dz, nullptr, gw, buf.scratch);  // dW = H^T dz
+  if constexpr (L > 0) {
+    // dz of the layer below: (dz . W^T) * dropout scale, where its ReLU was active.
+    transpose<I, O>(params + weight_offset(L), buf.wt);
+    matmul<B, O, I, O, 1, false>(dz, buf.wt, nullptr, buf.da, buf.scratch);
+    const float* mask = buf.masks + act_offset(L);
+    const float* z = buf.pres + pre_offset(L - 1);
+    for (int e = 0; e < B * I; e++) buf.dz[e] = z[e] > 0.0f ? buf.da[e] * mask[e] : 0.0f;
+    backward_layer<L - 1>(buf, params, buf.dz);
+  }
+}
+
+// Each layer's dropout scales (0 or 1/keep) for counter `counter` of the stream `key`; a
+// layer whose keep is 1 gets no dropout.
+void fill_masks(Buffers& buf, uint64_t key, uint64_t counter, const float* keeps) {
+  for (int l = 0; l < NL; l++) {
+    float* mask = buf.masks + act_offset(l);
+    const int count = B * SIZES[l];
+    if (keeps[l] >= 1.0f) {
+      std::fill(mask, mask + count, 1.0f);
+      continue;
+    }
+    const uint32_t threshold = (uint32_t)std::min(std::floor((double)keeps[l] * 4294967296.0), 4294967295.0);
+    const float scale = 1.0f / keeps[l];
+    const uint32_t seed = stream_seed(key, counter * 64 + l);
+    for (int e = 0; e < count; e++) mask[e] = fmix32(seed + (uint32_t)e * GOLDEN32) < threshold ? scale : 0.0f;
+  }
+}
+
+// 1 / (sqrt(x) + eps) for x >= 0: with AVX-512, from its 14-bit reciprocal estimates refined
+// by one Newton step each (relative error ~1e-7, a quarter of the cost of sqrt and divide).
+inline v16 inverse_root_plus(v16 x, float eps) {
+#if defined(__AVX512F__)
+  const __m512 xv = _mm512_max_ps((__m512)x, _mm512_set1_ps(1e-30f));
+  __m512 y = _mm512_rsqrt14_ps(xv);
+  y = _mm512_mul_ps(y, _mm512_fnmadd_ps(_mm512_mul_ps(_mm512_set1_ps(0.5f), xv), _mm512_mul_ps(y, y),
+                                        _mm512_set1_ps(1.5f)));
+  const __m512 d = _mm512_fmadd_ps(xv, y, _mm512_set1_ps(eps));  // sqrt(x) + eps
+  __m512 r = _mm512_rcp14_ps(d);
+  r = _mm512_mul_ps(r, _mm512_fnmadd_ps(d, r, _mm512_set1_ps(2.0f)));
+  return (v16)r;
+#else
+  v16 r;
+  for (int i = 0; i < 16; i++) r[i] = 1.0f / (std::sqrt(x[i]) + eps);
+  return r;
+#endif
+}
+
+// Adam with L2 weight decay added to the gradient (torch.optim.Adam's weight_decay), after
+// `t` >= 1 updates.
+void adam(const Work& w, const Settings& s, const float* __restrict g, int64_t t) {
+  const float step_size = (float)(s.lr / (1.0 - std::pow((double)s.b1, (double)t)));
+  const float inv_bc2 = (float)(1.0 / (1.0 - std::pow((double)s.b2, (double)t)));
+  const float w1 = 1.0f - s.b1, w2 = 1.0f - s.b2;
+  float* __restrict p = w.params;
+  float* __restrict m = w.m;
+  float* __restrict v = w.v;
+  constexpr int FULL = P / 16 * 16;
+  for (int i = 0; i < FULL; i += 16) {
+    const v16 pi = load(p + i);
+    const v16 gi = load(g + i) + s.wd * pi;
+    const v16 mi = load(m + i) + w1 * (gi - load(m + i));
+    const v16 vi = load(v + i) + w2 * (gi * gi - load(v + i));
+    store(m + i, mi);
+    store(v + i, vi);
+    store(p + i, pi - (mi * step_size) * inverse_root_plus(vi * inv_bc2, s.eps));
+  }
+  for (int i = FULL; i < P; i++) {
+    const float gi = g[i] + s.wd * p[i];
+    m[i] += w1 * (gi - m[i]);
+    v[i] += w2 * (gi * gi - v[i]);
+    p[i] -= (m[i] * step_size) / (std::sqrt(v[i] * inv_bc2) + s.eps);
+  }
+}
+
+void train_model(Buffers& buf, const Work& w, const Settings& s) {
+  const int64_t n = w.n;
+  const int64_t steps = (n + B - 1) / B;
+  int64_t t = (int64_t)s.pass_begin * steps;  // Adam steps already taken
+  buf.keys.resize(n);
+  float keeps[NL];
+  std::fill(keeps, keeps + NL, w.keep);
+  const bool dropout = w.keep < 1.0f;
+  if (!dropout) fill_masks(buf, 0, 0, keeps);
+  for (int pass = s.pass_begin; pass < s.pass_end && t < w.total; pass++) {
+    const uint32_t pseed = stream_seed(w.order_key, (uint64_t)pass);
+    for (int64_t j = 0; j < n; j++) buf.keys[j] = fmix32(pseed + (uint32_t)j * GOLDEN32);
+    argsort(buf, n);
+    for (int64_t step = 0; step < steps && t < w.total; step++, t++) {
+      const int64_t lo = step * B;
+      const int valid = (int)std::min<int64_t>(B, n - lo);
+      if (dropout) fill_masks(buf, w.mask_key, (uint64_t)t, keeps);
+      // Gather the minibatch; rows past the data are zeros with zero weight.
+      float* x0 = buf.acts;
+      float target[B * LABEL];
+      for (int r = 0; r < B; r++) {
+        if (r < valid) {
+          int64_t row = buf.perm[lo + r];
+          if (w.boot) row = w.boot[row];
+          for (int i = 0; i < IN; i++) x0[r * IN + i] = w.x[row * IN + i] * buf.masks[r * IN + i];
+          for (int i = 0; i < LABEL; i++) target[r * LABEL + i] = w.y[row * LABEL + i];
+        } else {
+          std::fill(x0 + r * IN, x0 + (r + 1) * IN, 0.0f);
+          std::fill(target + r * LABEL, target + (r + 1) * LABEL, 0.0f);
+        }
+      }
+      forward_layer<0>(buf, w.params);
+      // Output gradient of the mean loss over the valid rows.
+      const float weight = 1.0f / (float)valid;
+      const float* z = buf.pres + pre_offset(NL - 1);
+      for (int r = 0; r < B; r++) {
+        float* d = buf.dz + r * OUT;
+        if (r >= valid) {
+          std::fill(d, d + OUT, 0.0f);
+          continue;
+        }
+        if constexpr (CE) {
+          float top = z[r * OUT];
+          for (int o = 1; o < OUT; o++) top = std::max(top, z[r * OUT + o]);
+          float total = 0.0f;
+          for (int o = 0; o < OUT; o++) total += (d[o] = std::exp(z[r * OUT + o] - top));
+          for (int o = 0; o < OUT; o++) d[o] /= total;
+          d[(int)target[r]] -= 1.0f;
+          for (int o = 0; o < OUT; o++) d[o] *= weight;
+        } else {
+          const float scale = 2.0f * weight / (float)OUT;
+          for (int o = 0; o < OUT; o++) d[o] = (z[r * OUT + o] - target[r * OUT + o]) * scale;
+        }
+      }
+      backward_layer<NL - 1>(buf, w.params, buf.dz);
+      adam(w, s, buf.grad, t + 1);
+    }
+  }
+}
+
+// Treats subnormal floats as zero on this thread while alive. Adam's moments of weights
+// whose gradient vanishes (a dead ReLU) decay into subnormals, whose arithmetic is ~100x
+// slower; flushing them changes an update by less than 1e-38.
+struct FlushDenormals {
+#if defined(__x86_64__) || defined(__i386__)
+  unsigned saved = _mm_getcsr();
+  FlushDenormals() { _mm_setcsr(saved | 0x8040); }  // FTZ | DAZ
+  ~FlushDenormals() { _mm_setcsr(saved); }
+#endif
+};
+
+}  // namespace
+
+extern "C" {
+
+int dd_param_count() { return P; }
+
+// Trains `n_models` models over passes [pass_begin, pass_end), each up to its total steps,
+// on `threads` threads.
+int dd_train(int n_models, int threads, const float* const* xs, const float* const* ys, const int64_t* const* boots,
+             const int64_t* counts, const int64_t* totals, float* const* params, float* const* adam_m, float* const* adam_v,
+             const uint64_t* mask_keys, const uint64_t* order_keys, const float* keeps, int pass_begin,
+             int pass_end, float lr, float b1, float b2, float eps, float wd) {
+  const Settings s{pass_begin, pass_end, lr, b1, b2, eps, wd};
+  std::atomic<int> next{0};
+  auto worker = [&] {
+    const FlushDenormals flush;
+    Buffers* buf = new Buffers();
+    for (int i = next++; i < n_models; i = next++) {
+      const Work w{xs[i], ys[i], boots[i], counts[i], totals[i], params[i], adam_m[i], adam_v[i], mask_keys[i], order_keys[i],
+                   keeps[i]};
+      train_model(*buf, w, s);
+    }
+    delete buf;
+  };
+  threads = std::max(1, std::min(threads, n_models));
+  std::vector<std::thread> pool;
+  for (int k = 1; k < threads; k++) pool.emplace_back(worker);
+  worker();
+  for (auto& th : pool) th.join();
+  return 0;
+}
+
+// MC-dropout forward passes: out[i][r] (n x rows x OUT) is sample i of row r of x (rows x IN,
+// normalised), drawn by member i % members (params members x P; keeps members x NL). The
+// masks of sample i on block b of B rows are counter ((call * n + i) * blocks + b) of `key`.
+int dd_sample(int members, int threads, const float* params, const float* keeps, const float* x, int64_t rows,
+              int64_t n, uint64_t key, uint64_t call, float* out) {
+  const int64_t blocks = (rows + B - 1) / B;
+  const int64_t items = n * blocks;
+  std::atomic<int64_t> next{0};
+  auto worker = [&] {
+    const FlushDenormals flush;
+    Buffers* buf = new Buffers();
+    float input[B * IN];
+    for (int64_t item = next++; item < items; item = next++) {
+      const int64_t i = item / blocks, b = item % blocks;
+      const int k = (int)(i % members);
+      const int64_t r0 = b * B;
+      const int valid = (int)std::min<int64_t>(B, rows - r0);
+      fill_masks(*buf, key, (uint64_t)((call * n + i) * blocks + b), keeps + k * NL);
+      std::fill(input, input + B * IN, 0.0f);
+      std::memcpy(input, x + r0 * IN, sizeof(float) * valid * IN);
+      for (int e = 0; e < B * IN; e++) buf->acts[e] = input[e] * buf->masks[e];
+      forward_layer<0>(*buf, params + (int64_t)k * P);
+      std::memcpy(out + (i * rows + r0) * OUT, buf->pres + pre_offset(NL - 1), sizeof(float) * valid * OUT);
+    }
+    delete buf;
+  };
+  threads = (int)std::max<int64_t>(1, std::min<int64_t>(threads, items));
+  std::vector<std::thread> pool;
+  for (int t = 1; t < threads; t++) pool.emplace_back(worker);
+  worker();
+  for (auto& th : pool) th.join();
+  return 0;
+}
+
+}  // extern "C"

@@ -1,0 +1,172 @@
+"""The CPU training kernel (kernel.cpp), compiled once per network shape with the system's
+C++ compiler and cached; `available()` says whether it can be used here.
+
+The kernel is a plain shared library called through ctypes (no Python in the training loop,
+no torch headers to compile against); it runs each model's whole schedule on one thread,
+models spread over `threads` threads.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+SOURCE = Path(__file__).with_name("kernel.cpp")
+FLAGS = ("-O3", "-march=native", "-mprefer-vector-width=512", "-ffp-contract=fast", "-fno-math-errno", "-std=c++17", "-shared", "-fPIC",
+         "-pthread")
+
+
+def cache_dir() -> Path:
+    """Where compiled kernels are kept: $DROPDAGGER_CACHE, else $XDG_CACHE_HOME/dropdagger, else ~/.cache."""
+    root = os.environ.get("DROPDAGGER_CACHE") or Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "dropdagger"
+    return Path(root) / "kernels"
+
+
+@functools.cache
+def compiler() -> str | None:
+    """The C++ compiler ($CXX, else c++ or g++ on PATH), or None."""
+    for name in (os.environ.get("CXX"), "c++", "g++"):
+        if name and shutil.which(name):
+            return shutil.which(name)
+    return None
+
+
+@functools.cache
+def _compiler_version(cxx: str) -> str:
+    return subprocess.run([cxx, "--version"], capture_output=True, text=True, check=False).stdout
+
+
+@functools.cache
+def library(sizes: tuple[int, ...], batch: int, cross_entropy: bool) -> ctypes.CDLL:
+    """The kernel for one network shape, compiled on first use (a few seconds) and cached."""
+    cxx = compiler()
+    if cxx is None:
+        raise RuntimeError("no C++ compiler found (set CXX, or install g++)")
+    defines = (f"-DDD_SIZES={','.join(map(str, sizes))}", f"-DDD_BATCH={batch}", f"-DDD_CROSS_ENTROPY={int(cross_entropy)}")
+    digest = hashlib.sha256("\0".join([SOURCE.read_text(), *FLAGS, *defines, _compiler_version(cxx)]).encode()).hexdigest()
+    path = cache_dir() / f"train_{digest[:20]}.so"
+    if not path.exists():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=path.parent) as tmp:
+            built = Path(tmp) / path.name
+            result = subprocess.run([cxx, *FLAGS, *defines, str(SOURCE), "-o", str(built)],
+                                    capture_output=True, text=True, check=False)
+            if result.returncode != 0:
+                raise RuntimeError(f"compiling {SOURCE} failed:\n{result.stderr[-2000:]}")
+            os.replace(built, path)  # atomic: concurrent processes never load a half-written file
+    lib = ctypes.CDLL(str(path))
+    pointers = ctypes.POINTER(ctypes.c_void_p)
+    lib.dd_train.argtypes = [ctypes.c_int, ctypes.c_int, pointers, pointers, pointers, ctypes.c_void_p, ctypes.c_void_p,
+                             pointers,
+                             pointers, pointers, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int,
+                             ctypes.c_int, ctypes.c_float, ctypes.c_float, ctypes.c_float, ctypes.c_float,
+                             ctypes.c_float]
+    lib.dd_train.restype = ctypes.c_int
+    lib.dd_sample.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
+                              ctypes.c_int64, ctypes.c_int64, ctypes.c_uint64, ctypes.c_uint64, ctypes.c_void_p]
+    lib.dd_sample.restype = ctypes.c_int
+    lib.dd_param_count.restype = ctypes.c_int
+    return lib
+
+
+@functools.cache
+def available() -> bool:
+    """Whether the native kernel builds and loads here (else training runs on torch)."""
+    if os.environ.get("DROPDAGGER_TRAINER", "").lower() == "torch":
+        return False
+    try:
+        library((2, 2), 1, False)
+        return True
+    except (RuntimeError, OSError) as err:
+        warnings.warn(f"the native training kernel is unavailable ({err}); training runs on torch, slower",
+                      RuntimeWarning, stacklevel=2)
+        return False
+
+
+def _pointers(arrays: Sequence[np.ndarray | None]):
+    return (ctypes.c_void_p * len(arrays))(*[None if a is None else a.ctypes.data for a in arrays])
+
+
+def train(
+    sizes: tuple[int, ...],
+    batch: int,
+    cross_entropy: bool,
+    xs: Sequence[np.ndarray],
+    ys: Sequence[np.ndarray],
+    boots: Sequence[np.ndarray | None],
+    totals: Sequence[int],
+    params: np.ndarray,
+    adam_m: np.ndarray,
+    adam_v: np.ndarray,
+    mask_keys: Sequence[int],
+    order_keys: Sequence[int],
+    keeps: Sequence[float],
+    passes: tuple[int, int],
+    hyper: tuple[float, float, float, float, float],
+    threads: int,
+) -> None:
+    """Trains models (rows of `params`, updated in place with their Adam moments) over passes
+    [begin, end), model i up to Adam step totals[i]. xs[i] (n_i, in) float32, ys[i]
+    (n_i, out or 1) float32, boots[i] int64 or None; hyper = (lr, beta1, beta2, eps, weight decay)."""
+    lib = library(tuple(sizes), int(batch), bool(cross_entropy))
+    n = len(xs)
+    for name, array, dtype in (("params", params, np.float32), ("adam_m", adam_m, np.float32),
+                               ("adam_v", adam_v, np.float32)):
+        if array.dtype != dtype or not array.flags.c_contiguous or array.shape != (n, lib.dd_param_count()):
+            raise ValueError(f"{name} must be a C-contiguous float32 array of shape ({n}, {lib.dd_param_count()})")
+    for x, y, boot in zip(xs, ys, boots):
+        if x.dtype != np.float32 or y.dtype != np.float32 or not (x.flags.c_contiguous and y.flags.c_contiguous):
+            raise ValueError("xs and ys must be C-contiguous float32 arrays")
+        if boot is not None and (boot.dtype != np.int64 or len(boot) != len(x)):
+            raise ValueError("bootstrap rows must be int64 arrays as long as their data")
+    # Everything the kernel reads stays referenced here until it returns.
+    counts = np.array([len(x) for x in xs], dtype=np.int64)
+    total = np.asarray(totals, dtype=np.int64)
+    masks = np.asarray(mask_keys, dtype=np.uint64)
+    orders = np.asarray(order_keys, dtype=np.uint64)
+    keep = np.asarray(keeps, dtype=np.float32)
+    code = lib.dd_train(
+        n, int(threads), _pointers(xs), _pointers(ys), _pointers(boots), counts.ctypes.data, total.ctypes.data,
+        _pointers(list(params)), _pointers(list(adam_m)), _pointers(list(adam_v)),
+        masks.ctypes.data, orders.ctypes.data, keep.ctypes.data, int(passes[0]), int(passes[1]), *map(float, hyper),
+    )
+    if code != 0:
+        raise RuntimeError(f"the native training kernel failed with code {code}")
+
+
+def sample(
+    sizes: tuple[int, ...],
+    batch: int,
+    cross_entropy: bool,
+    params: np.ndarray,
+    keeps: np.ndarray,
+    x: np.ndarray,
+    n: int,
+    key: int,
+    call: int,
+    threads: int,
+) -> np.ndarray:
+    """n MC-dropout forward passes of normalised states x (rows, in): (n, rows, out) outputs,
+    sample i drawn by member i % members of `params` (members, P) with keeps (members, layers)."""
+    lib = library(tuple(sizes), int(batch), bool(cross_entropy))
+    params = np.ascontiguousarray(params, dtype=np.float32)
+    keeps = np.ascontiguousarray(keeps, dtype=np.float32)
+    x = np.ascontiguousarray(x, dtype=np.float32)
+    if params.ndim != 2 or params.shape[1] != lib.dd_param_count() or keeps.shape != (len(params), len(sizes) - 1):
+        raise ValueError(f"params must be (members, {lib.dd_param_count()}) with keeps (members, {len(sizes) - 1})")
+    out = np.empty((int(n), len(x), sizes[-1]), dtype=np.float32)
+    code = lib.dd_sample(len(params), int(threads), params.ctypes.data, keeps.ctypes.data, x.ctypes.data, len(x),
+                         int(n), ctypes.c_uint64(key), ctypes.c_uint64(call), out.ctypes.data)
+    if code != 0:
+        raise RuntimeError(f"the native sampling kernel failed with code {code}")
+    return out

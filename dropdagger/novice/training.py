@@ -1,0 +1,268 @@
+"""Training novices: many runs' novices (and their ensemble members) in one call.
+
+`fit_many` trains every model on its own data with its own minibatch schedule: passes of
+shuffled minibatches (or a fixed number of updates), inverted dropout on every weight
+layer's input, MSE or cross-entropy, L2 weight decay, Adam. All randomness comes from the
+counter-based streams of `streams.py`, keyed by the novice's seed and member, so a model
+ends with the same weights whether it trains alone or beside others.
+
+Two trainers compute the same schedule:
+  * "native": kernel.cpp through `native.py`, on the CPU (the default where a C++ compiler
+    is found): each model's whole schedule runs on one thread, models spread over threads;
+  * "torch": batched matmuls over the models in lockstep (any device, and Concrete Dropout).
+They agree to float rounding (tests compare them); each is deterministic.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+
+from dropdagger.novice import native, streams
+from dropdagger.novice.concrete import ConcreteStep
+from dropdagger.novice.config import NoviceConfig, optimiser_key
+from dropdagger.novice.gradients import loss_gradient
+
+EPS = 1e-8
+
+
+@dataclasses.dataclass
+class Schedule:
+    """One model's training: its data, keys and number of updates."""
+
+    x: np.ndarray
+    """(n, in) normalised observations, float32."""
+    y: np.ndarray
+    """(n, act) targets, or (n, 1) action indices, float32."""
+    boot: np.ndarray | None
+    """Bootstrap rows (n,) that pass orders index into, or None."""
+    mask_key: int
+    order_key: int
+    keep: float
+    steps_per_pass: int
+    total: int
+
+    @property
+    def passes(self) -> int:
+        return -(-self.total // self.steps_per_pass)
+
+
+def trainer_for(config: NoviceConfig) -> str:
+    """Which trainer `fit_many` uses for novices with `config`: "native" or "torch"."""
+    if config.concrete or config.device != "cpu" or not native.available():
+        return "torch"
+    return "native"
+
+
+def normaliser(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Mean and standard deviation per input (1 where a column is constant)."""
+    std, mean = torch.std_mean(x, dim=0, unbiased=False)
+    return mean, torch.where(std > 1e-6, std, torch.ones_like(std))
+
+
+def labels(novice, actions: np.ndarray, n: int) -> np.ndarray:
+    """Training targets: (n, act_size) floats, or (n, 1) action indices for a discrete novice."""
+    if novice.discrete:
+        y = np.asarray(actions).reshape(-1)
+        if (y.shape != (n,) or not np.all(np.isfinite(y)) or np.any(y != np.round(y)) or y.min() < 0
+                or y.max() >= novice.act_size):
+            raise ValueError(f"discrete labels must be N = {n} action indices in [0, {novice.act_size}), "
+                             f"got shape {np.shape(actions)}")
+        return y.astype(np.float32).reshape(-1, 1)
+    y = np.asarray(actions, dtype=np.float32)
+    if y.shape != (n, novice.act_size):
+        raise ValueError(f"actions must have shape ({n}, {novice.act_size}), got {y.shape}")
+    if not np.all(np.isfinite(y)):
+        raise ValueError("actions must be finite")
+    return np.ascontiguousarray(y)
+
+
+def _schedules(novices: Sequence, datasets: Sequence, seeds: Sequence[int]) -> list[list[Schedule]]:
+    """Checks each novice's data, fits its normaliser, re-initialises it unless warm-started,
+    and lays out its members' schedules."""
+    out = []
+    for nov, (obs, act), seed in zip(novices, datasets, seeds):
+        x = np.asarray(obs, dtype=np.float32)
+        if x.ndim != 2 or x.shape[1] != nov.obs_size or len(x) == 0:
+            raise ValueError(f"dataset observations must have shape (N >= 1, {nov.obs_size}), got {x.shape}")
+        if not np.all(np.isfinite(x)):
+            raise ValueError("dataset observations must be finite")
+        y = labels(nov, act, len(x))
+        cfg = nov.config
+        if not cfg.warm_start or not nov.trained:
+            nov.reinitialise(seed)
+        xt = torch.from_numpy(x)
+        nov.obs_mean, nov.obs_std = normaliser(xt)
+        x = ((xt - nov.obs_mean) / nov.obs_std).numpy()
+        n = len(x)
+        per_pass = -(-n // cfg.batch_size)
+        total = cfg.train_steps if cfg.train_steps is not None else cfg.train_epochs * per_pass
+        keep = 1.0 if cfg.concrete else float(np.float32(1.0 - cfg.dropout))
+        rows = []
+        for member in range(nov.members):
+            mask_key, order_key, boot_key = streams.model_keys(seed, member)
+            boot = streams.bootstrap_rows(boot_key, n) if nov.members > 1 and cfg.bootstrap else None
+            rows.append(Schedule(x, y, boot, mask_key, order_key, keep, per_pass, total))
+        out.append(rows)
+    return out
+
+
+def fit_many(novices: Sequence, datasets: Sequence[tuple[np.ndarray, np.ndarray]], seeds: Sequence[int],
+             threads: int | None = None) -> str:
+    """Trains several novices (same layer sizes and optimiser settings) in one call.
+
+    Args:
+      novices: `Novice` objects; each is re-initialised from its seed unless its config says
+        `warm_start` and it was trained before, and fits its normaliser to its own data.
+      datasets: one (observations (N, obs), actions (N, act) or indices (N,)) per novice.
+      seeds: one training seed per novice (its masks, orders and bootstrap derive from it).
+      threads: CPU threads for the native trainer (default: torch's thread count).
+
+    Returns:
+      The trainer used, "native" or "torch".
+
+    Raises:
+      ValueError: for mismatched arguments, novices that cannot share a call, or bad data.
+    """
+    if not (len(novices) == len(datasets) == len(seeds)) or not novices:
+        raise ValueError("fit_many needs one dataset and one seed per novice")
+    first = novices[0]
+    for nov in novices[1:]:
+        if nov.sizes != first.sizes or optimiser_key(nov.config) != optimiser_key(first.config):
+            raise ValueError("fit_many needs novices with the same sizes and optimiser settings")
+    schedules = _schedules(novices, datasets, seeds)
+    trainer = trainer_for(first.config)
+    params = torch.cat([nov.params for nov in novices])
+    rows = [s for group in schedules for s in group]
+    if trainer == "native":
+        params = _fit_native(first, rows, params, threads or torch.get_num_threads())
+    else:
+        extra = torch.cat([nov.dropout_logits for nov in novices]) if first.config.concrete else None
+        params = _fit_torch(first, rows, params if extra is None else torch.cat([params, extra], 1))
+    if not torch.isfinite(params).all():
+        raise ValueError(f"training diverged (non-finite weights) with learning_rate={first.config.learning_rate!r}; "
+                         "use a smaller learning rate")
+    n_params = first.params.shape[1]
+    start = 0
+    for nov in novices:
+        block = params[start : start + nov.members]
+        nov.params = block[:, :n_params].clone()
+        if nov.config.concrete:
+            nov.dropout_logits = block[:, n_params:].clone()
+        nov.trained = True
+        start += nov.members
+    return trainer
+
+
+def _fit_native(first, rows: list[Schedule], params: torch.Tensor, threads: int) -> torch.Tensor:
+    """The native kernel, called once per slice of passes (so an interrupt lands between them)."""
+    cfg = first.config
+    sizes = (first.obs_size, *cfg.hidden, first.act_size)
+    order = sorted(range(len(rows)), key=lambda i: -rows[i].total)  # largest first: threads finish together
+    p = np.ascontiguousarray(params.numpy()[order], dtype=np.float32)
+    m, v = np.zeros_like(p), np.zeros_like(p)
+    passes = max(r.passes for r in rows)
+    slice_size = max(1, -(-passes // 10))
+    hyper = (cfg.learning_rate, cfg.betas[0], cfg.betas[1], EPS, cfg.weight_decay)
+    for begin in range(0, passes, slice_size):
+        live = [i for i, k in enumerate(order) if rows[k].passes > begin]  # a leading slice
+        picked = [rows[order[i]] for i in live]
+        native.train(sizes, cfg.batch_size, cfg.loss == "cross_entropy", [r.x for r in picked],
+                     [r.y for r in picked], [r.boot for r in picked], [r.total for r in picked],
+                     p[: len(live)], m[: len(live)], v[: len(live)], [r.mask_key for r in picked],
+                     [r.order_key for r in picked], [r.keep for r in picked],
+                     (begin, begin + slice_size), hyper, threads)
+    out = np.empty_like(p)
+    out[order] = p
+    return torch.from_numpy(out)
+
+
+def _dropout_bits(seeds: np.ndarray, count: int, device: torch.device) -> torch.Tensor:
+    """(k, count) int64 tensor of 32-bit hashes for each row's seed (streams.bits, on `device`)."""
+    index = torch.arange(count, device=device, dtype=torch.int64) * streams.GOLDEN32
+    seed = torch.as_tensor(seeds.astype(np.int64), device=device)[:, None]
+    return streams.fmix32_torch((seed + index) & streams.MASK32)
+
+
+def _fit_torch(first, rows: list[Schedule], params: torch.Tensor) -> torch.Tensor:
+    """Batched matmuls over all models in lockstep; a model whose schedule is over sits out."""
+    cfg = first.config
+    device = torch.device(cfg.device)
+    sizes = first.sizes
+    b = cfg.batch_size
+    order = sorted(range(len(rows)), key=lambda i: -rows[i].steps_per_pass)  # live models: a leading slice
+    rows = [rows[i] for i in order]
+    m = len(rows)
+    params = params[order].to(device).contiguous()
+    n_pad = max(r.steps_per_pass for r in rows) * b
+    x_all = torch.zeros(m, n_pad, first.obs_size, device=device)
+    y_all = torch.zeros(m, n_pad, rows[0].y.shape[1], device=device)
+    for i, r in enumerate(rows):
+        x_all[i, : len(r.x)], y_all[i, : len(r.y)] = torch.from_numpy(r.x), torch.from_numpy(r.y)
+    counts = torch.tensor([len(r.x) for r in rows], device=device)
+    per_pass = np.array([r.steps_per_pass for r in rows])
+    totals = np.array([r.total for r in rows])
+    keep = torch.tensor([r.keep for r in rows], device=device).view(-1, 1, 1)
+    threshold = torch.tensor([streams.keep_threshold(r.keep) if r.keep < 1 else 2**32 for r in rows],
+                             device=device).view(-1, 1, 1)
+    dropout = any(r.keep < 1 for r in rows) or cfg.concrete
+    step = ConcreteStep(sizes, cfg, counts.to(torch.float64)) if cfg.concrete else None
+    adam_m, adam_v = torch.zeros_like(params), torch.zeros_like(params)
+    (b1, b2), lr = cfg.betas, cfg.learning_rate
+    wd = 0.0 if cfg.concrete else cfg.weight_decay
+    horizon = int(totals.max()) + 1
+    steps_t = torch.arange(horizon, dtype=torch.float64)
+    corr1 = (lr / (1 - b1**steps_t)).float().to(device)  # entry t: after t updates (t >= 1)
+    corr2 = (1 / (1 - b2**steps_t)).float().to(device)
+    positions = torch.arange(n_pad, device=device)
+    rows_index = torch.arange(m, device=device)
+    for p in range(max(r.passes for r in rows)):
+        orders = torch.zeros(m, n_pad, dtype=torch.long)
+        for i, r in enumerate(rows):
+            if r.passes > p:
+                perm = streams.pass_order(r.order_key, p, len(r.x))
+                orders[i, : len(perm)] = torch.from_numpy(perm if r.boot is None else r.boot[perm])
+        orders = orders.to(device)
+        for j in range(int(per_pass.max())):
+            t = p * per_pass + j  # each model's update count so far
+            active = (j < per_pass) & (t < totals)
+            if not active.any():
+                continue
+            k = int(np.flatnonzero(active).max()) + 1
+            idx = orders[:k, j * b : (j + 1) * b]
+            x = x_all[rows_index[:k, None], idx]
+            y = y_all[rows_index[:k, None], idx]
+            valid = (positions[j * b : (j + 1) * b][None, :] < counts[:k, None]).float()
+            scale = valid / valid.sum(-1, keepdim=True).clamp(min=1)
+            noise = None
+            if dropout:
+                counters = (t[:k, None].astype(np.uint64) * np.uint64(streams.LAYER_SLOTS)
+                            + np.arange(len(sizes), dtype=np.uint64)[None, :])
+                seeds = np.stack([streams.stream_seeds(r.mask_key, c) for r, c in zip(rows[:k], counters)])
+                noise = []
+                for layer, (fan_in, _) in enumerate(sizes):
+                    h = _dropout_bits(seeds[:, layer], b * fan_in, device).view(k, b, fan_in)
+                    if cfg.concrete:
+                        noise.append(((h >> 8).float() + 0.5) * 2.0**-24)
+                    else:
+                        noise.append(torch.where(h < threshold[:k], 1.0 / keep[:k], 0.0))
+            live = torch.as_tensor(active[:k], device=device).float()[:, None]
+            pk = params[:k]
+            if step is not None:
+                grad = step.gradient(pk, x, y, scale, noise)
+            else:
+                grad = loss_gradient(pk, sizes, x, y, scale, noise, cfg.loss)
+            if wd:
+                grad = grad + wd * pk
+            tc = torch.as_tensor(np.minimum(t[:k] + 1, horizon - 1), device=device)
+            adam_m[:k].lerp_(grad, (1 - b1) * live)
+            adam_v[:k].lerp_(grad * grad, (1 - b2) * live)
+            denom = (adam_v[:k] * corr2[tc][:, None]).sqrt_().add_(EPS)
+            pk.addcdiv_(adam_m[:k] * (corr1[tc][:, None] * live), denom, value=-1.0)
+    out = torch.empty_like(params)
+    out[torch.tensor(order, device=device)] = params
+    return out.cpu()
+
