@@ -1,42 +1,45 @@
-"""The DAgger loop (the paper's Algorithm 1) for any decision rule, with lockstep rollouts.
+"""The DAgger loop (the paper's Algorithm 1) for any decision rule.
 
 Per DAgger epoch i = 0..K-1: run the combined system (the rule picks who acts at every step)
-for `episodes` episodes, all in lockstep; keep the expert's label of every state where it
-was queried (everywhere, for the paper's rules); aggregate; train the novice on all data;
-evaluate the novice alone. Every random draw derives from (seed, epoch), so a run that is
-interrupted and resumed from its per-epoch checkpoint ends with the same results as one that
-was not. `run_group` advances several runs on one task together and trains their novices
-in one batched optimisation (`novice.fit_many`); each run's results are the same as alone.
+for `episodes` episodes in lockstep (`rollout.run_episodes`); keep the expert's label of every
+state where it was queried (everywhere, for the paper's rules); aggregate; train the novice on
+all data; evaluate the novice alone. Every random draw derives from (seed, epoch), so a run
+that is interrupted and resumed from its per-epoch checkpoint (`runs.RunFolder`) ends with
+the same results as one that was not. `run_group` advances several runs on one task together
+and trains their novices in one call (`novice.fit_many`); each run's results are the same as
+alone.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import hashlib
+import functools
 import json
-import os
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
-import dm_env
 import numpy as np
 import torch
-from dm_env import specs
 from tqdm.auto import tqdm
 
-import tasks
+from dropdagger import checks
 from dropdagger.experts.base import Expert
 from dropdagger.novice import Novice, NoviceConfig, fit_many, optimiser_key
-from dropdagger.rules import CONTINUOUS, ActionSpace, DecisionRule, DiscreteActions, Query
-from dropdagger.tables import write_csv
+from dropdagger.rollout import (EVAL_POLICIES, CombinedController, EnvBatch, EnvFactory, NoviceController, env_factory,
+                                episode_seeds, rollout, run_episodes, stream)
+from dropdagger.rules import DecisionRule, DiscreteActions
+from dropdagger.runs import RunFolder, open_runs
 
-EnvFactory = Callable[[int], dm_env.Environment]
+__all__ = ["DaggerConfig", "RunSpec", "env_factory", "identity_columns", "load_run", "rollout", "run", "run_group"]
+
+COLUMNS = ("rule", "tau", "p", "dropout", "seed", "epoch", "safety_return", "learning_return", "novice_fraction",
+           "crashes", "dataset_size")
 
 
 @dataclasses.dataclass(frozen=True)
 class DaggerConfig:
-    """One DAgger run's settings (PAPER.md); the rule's hyperparameters live in the rule."""
+    """One DAgger run's settings (docs: Specification); the rule's hyperparameters live in the rule."""
 
     epochs: int = 10
     episodes: int = 50
@@ -46,233 +49,59 @@ class DaggerConfig:
     novice: NoviceConfig = NoviceConfig()
     task_kwargs: Mapping = dataclasses.field(default_factory=dict)
     """Passed to the task's factory when the task is given by name (e.g. lidar noise)."""
+    eval_policy: str = "deterministic"
+    """How the novice acts alone: "deterministic" (dropout off), "sample" (one MC-dropout
+    sample per step) or "mean" (the mean of 50 samples)."""
 
     def __post_init__(self) -> None:
         for name in ("epochs", "episodes", "eval_episodes"):
-            value = getattr(self, name)
-            if not isinstance(value, (int, np.integer)) or value < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+            checks.integer(name, getattr(self, name), 1, 100_000)
+        if not isinstance(self.novice, NoviceConfig):
+            raise ValueError(f"novice must be a NoviceConfig, got {self.novice!r}")
+        if not isinstance(self.task_kwargs, Mapping):
+            raise ValueError(f"task_kwargs must be a mapping of task parameters, got {self.task_kwargs!r}")
+        if self.eval_policy not in EVAL_POLICIES:
+            raise ValueError(f"eval_policy must be one of {list(EVAL_POLICIES)}, got {self.eval_policy!r}")
 
     def to_dict(self) -> dict:
         return json.loads(json.dumps(dataclasses.asdict(self)))
 
     @classmethod
-    def from_dict(cls, data: Mapping) -> "DaggerConfig":
+    def from_dict(cls, data: Mapping) -> DaggerConfig:
+        """Returns the config of `to_dict` output.
+
+        Raises:
+          ValueError: for a setting that is not a field, or a bad value.
+        """
+        if not isinstance(data, Mapping):
+            raise ValueError(f"a DAgger config must be a table of settings, got {data!r}")
         data = dict(data)
+        valid = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - valid)
+        if unknown:
+            raise ValueError(f"unknown DAgger settings {unknown}; valid: {sorted(valid)}")
         return cls(novice=NoviceConfig.from_dict(data.pop("novice", {})), **data)
 
 
-def env_factory(task: str | EnvFactory, task_kwargs: Mapping | None = None) -> EnvFactory:
-    """A seed -> environment function for a registered "domain/task" name or a user factory."""
-    if callable(task):
-        return task
-    domain, name = tasks.parse_task(task)
-    kwargs = dict(task_kwargs or {})
-    if "random" in kwargs:
-        raise ValueError(f"task_kwargs['random'] = {kwargs['random']!r} would be ignored: the loop seeds every "
-                         "episode from the run's seed; set the seed instead (`seed=`, `--seed`, `--seeds`)")
-    tasks.load(domain, name, task_kwargs=kwargs)  # refuse bad parameters before any work
-    return lambda seed: tasks.load(domain, name, task_kwargs={**kwargs, "random": seed})
+def task_identity(task: str | EnvFactory, name: str = "") -> str:
+    """What names a run's task in its identity: the registered name, `name`, or the factory's
+    qualified name (with a partial's arguments).
 
-
-class EnvBatch:
-    """A fixed pool of environments stepped in lockstep; episodes are reseeded, not rebuilt."""
-
-    def __init__(self, make_env: EnvFactory, size: int) -> None:
-        self.make_env = make_env
-        self.envs = [make_env(i) for i in range(size)]
-        task = getattr(self.envs[0], "task", None)
-        spec = self.envs[0].observation_spec()
-        self.novice_keys = tuple(getattr(task, "novice_keys", spec.keys()))
-        self.expert_keys = tuple(getattr(task, "expert_keys", spec.keys()))
-        self.obs_size = int(sum(np.prod(spec[k].shape, dtype=int) for k in self.novice_keys))
-        action_spec = self.envs[0].action_spec()
-        if isinstance(action_spec, specs.DiscreteArray):
-            # Discrete actions: the novice has one logit per action, labels are indices, and
-            # rules measure distances between the actions' values (the task's `action_values`).
-            values = getattr(task, "action_values", np.arange(action_spec.num_values))
-            self.space: ActionSpace = DiscreteActions(tuple(float(v) for v in values))
-            self.act_size, self.label_size = int(action_spec.num_values), 1
-        else:
-            self.space = CONTINUOUS
-            self.act_size = self.label_size = int(np.prod(action_spec.shape, dtype=int))
-
-    def reset(self, slot: int, seed: int) -> dm_env.TimeStep:
-        env = self.envs[slot]
-        random = getattr(getattr(env, "task", None), "random", None)
-        if isinstance(random, np.random.RandomState):
-            random.seed(seed)
-        else:
-            env = self.envs[slot] = self.make_env(seed)
-        return env.reset()
-
-    def split(self, observations: Sequence[Mapping]) -> tuple[np.ndarray, dict]:
-        """Stacks observations into the novice's flat view and the expert's dict view."""
-        novice = np.stack(
-            [np.concatenate([np.ravel(o[k]) for k in self.novice_keys]) for o in observations]
-        ).astype(np.float32)
-        expert = {k: np.stack([o[k] for o in observations]) for k in self.expert_keys}
-        return novice, expert
-
-
-@dataclasses.dataclass
-class Rollouts:
-    """What a phase of episodes produced."""
-
-    returns: np.ndarray
-    crashed: np.ndarray
-    steps: int
-    novice_steps: int
-    expert_queries: int
-    observations: np.ndarray
-    labels: np.ndarray
-    seconds_expert: float = 0.0
-    trajectories: list | None = None
-    """Per episode, the (expert observation, novice acted) of each step, when asked for."""
-
-
-class Controller:
-    """Who acts in a phase of episodes: called once per lockstep step with the live episodes."""
-
-    def begin(self, episodes: np.ndarray, expert_obs: dict) -> None:
-        """Episodes `episodes` (ids) start at these expert observations."""
-
-    def end(self, episodes: np.ndarray) -> None:
-        """Episodes `episodes` ended."""
-
-    def __call__(self, novice_obs: np.ndarray, expert_obs: dict, episodes: np.ndarray):
-        """(actions, novice_acted, expert_queried, expert_actions or None) for the live episodes."""
-        raise NotImplementedError
-
-
-def run_episodes(
-    batch: EnvBatch,
-    seeds: Sequence[int],
-    controller: Controller,
-    keep_trajectories: bool = False,
-    on_episode: Callable[[int, int], None] | None = None,
-) -> Rollouts:
-    """Runs one episode per seed, up to `len(batch.envs)` at a time in lockstep.
-
-    `controller(novice_obs, expert_obs)` returns (actions, novice_acted, expert_queried,
-    expert_actions or None) for the live episodes; labelled states are those queried.
-    `on_episode(done, total)` is called as episodes end (for progress bars).
+    Raises:
+      ValueError: for a lambda or a function defined inside another (they cannot be told
+        apart by name) without an explicit `name`.
     """
-    n = len(seeds)
-    returns, crashed = np.zeros(n), np.zeros(n, dtype=bool)
-    steps = novice_steps = queries = 0
-    obs_out, label_out = [], []
-    trajectories: list = [[] for _ in range(n)] if keep_trajectories else None
-    slots = len(batch.envs)
-    live: dict[int, tuple[int, dm_env.TimeStep]] = {}
-    next_episode = 0
-    seconds_expert = 0.0
-    while live or next_episode < n:
-        started = []
-        for slot in range(slots):
-            if slot not in live and next_episode < n:
-                live[slot] = (next_episode, batch.reset(slot, int(seeds[next_episode])))
-                started.append(slot)
-                next_episode += 1
-        if started:
-            controller.begin(np.array([live[s][0] for s in started]),
-                             batch.split([live[s][1].observation for s in started])[1])
-        order = sorted(live)
-        novice_obs, expert_obs = batch.split([live[s][1].observation for s in order])
-        episode_ids = np.array([live[s][0] for s in order])
-        actions, novice_acted, queried, expert_actions = controller(novice_obs, expert_obs, episode_ids)
-        seconds_expert += getattr(controller, "last_expert_seconds", 0.0)
-        if expert_actions is not None and queried.any():
-            obs_out.append(novice_obs[queried])
-            label_out.append(np.asarray(expert_actions, dtype=np.float32).reshape(len(queried), -1)[queried])
-        steps += len(order)
-        novice_steps += int(novice_acted.sum())
-        queries += int(queried.sum())
-        for row, slot in enumerate(order):
-            episode, _ = live[slot]
-            timestep = batch.envs[slot].step(actions[row])
-            returns[episode] += timestep.reward or 0.0
-            if keep_trajectories:
-                trajectories[episode].append(({k: v[row] for k, v in expert_obs.items()}, bool(novice_acted[row])))
-            if timestep.last():
-                crashed[episode] = timestep.discount == 0.0 and (timestep.reward or 0.0) < 0.0
-                del live[slot]
-                controller.end(np.array([episode]))
-                if on_episode is not None:
-                    on_episode(next_episode - len(live), n)
-            else:
-                live[slot] = (episode, timestep)
-    obs_size, label_size = batch.obs_size, batch.label_size
-    return Rollouts(
-        returns=returns,
-        crashed=crashed,
-        steps=steps,
-        novice_steps=novice_steps,
-        expert_queries=queries,
-        observations=np.concatenate(obs_out) if obs_out else np.zeros((0, obs_size), np.float32),
-        labels=np.concatenate(label_out) if label_out else np.zeros((0, label_size), np.float32),
-        seconds_expert=seconds_expert,
-        trajectories=trajectories,
-    )
-
-
-def _seeds(seed: int, epoch: int, phase: int, count: int) -> np.ndarray:
-    """Episode seeds for (run seed, epoch, phase): shared by every rule, so all see the same starts."""
-    return np.random.SeedSequence([seed, epoch, phase]).generate_state(count)
-
-
-def _stream(seed: int, epoch: int, name: str) -> int:
-    tag = int.from_bytes(hashlib.sha256(name.encode()).digest()[:4], "little")
-    return int(np.random.SeedSequence([seed, epoch, tag]).generate_state(1)[0])
-
-
-class CombinedController(Controller):
-    """The combined system: expert and novice propose, the rule decides (one call per step)."""
-
-    def __init__(
-        self, expert: Expert, novice: Novice, rule: DecisionRule, epoch: int, rng: np.random.Generator,
-        space: ActionSpace = CONTINUOUS,
-    ) -> None:
-        self.expert, self.novice, self.rule, self.epoch, self.rng = expert, novice, rule, epoch, rng
-        self.space = space
-        self.last_expert_seconds = 0.0
-
-    def begin(self, episodes: np.ndarray, expert_obs: dict) -> None:
-        self.expert.begin_episodes(episodes, expert_obs)
-
-    def end(self, episodes: np.ndarray) -> None:
-        self.expert.end_episodes(episodes)
-
-    def __call__(self, novice_obs: np.ndarray, expert_obs: dict, episodes: np.ndarray):
-        tic = time.perf_counter()
-        expert_action = self.expert.batch(expert_obs, episodes)
-        self.last_expert_seconds = time.perf_counter() - tic
-        n = self.rule.n_samples
-        query = Query(
-            epoch=self.epoch,
-            novice_observation=novice_obs,
-            novice_action=self.novice.act(novice_obs),
-            expert_action=expert_action,
-            samples=self.novice.sample(novice_obs, n) if n > 0 else None,
-            rng=self.rng,
-            space=self.space,
-        )
-        decision = self.rule.decide(query)
-        return decision.action, decision.novice_acted, decision.expert_queried, expert_action
-
-
-class NoviceController(Controller):
-    """The novice alone (learning performance): its deterministic action everywhere."""
-
-    def __init__(self, novice: Novice) -> None:
-        self.novice = novice
-
-    def __call__(self, novice_obs: np.ndarray, expert_obs: dict, episodes: np.ndarray):
-        n = len(novice_obs)
-        return self.novice.act(novice_obs), np.ones(n, dtype=bool), np.zeros(n, dtype=bool), None
-
-
-novice_controller = NoviceController
+    if name:
+        return name
+    if isinstance(task, str):
+        return task
+    if isinstance(task, functools.partial):
+        return f"{task_identity(task.func)}(*{task.args!r}, **{dict(sorted(task.keywords.items()))!r})"
+    qualname = getattr(task, "__qualname__", "")
+    if not qualname or "<lambda>" in qualname or "<locals>" in qualname:
+        raise ValueError(f"the task factory {task!r} cannot be told apart from others by its name; give the run "
+                         "a task_name (RunSpec(task_name=...), run(task_name=...)) or use a module-level function")
+    return f"{getattr(task, '__module__', '?')}:{qualname}"
 
 
 @dataclasses.dataclass
@@ -286,101 +115,94 @@ class RunSpec:
     seed: int = 0
     out: Path | None = None
     label: str = ""
+    task_name: str = ""
+    """Names a task factory in the run's identity (needed for lambdas and local functions)."""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.expert, Expert):
+            raise ValueError(f"expert must be an Expert (e.g. dropdagger.experts.load(...)), got {self.expert!r}")
+        if not isinstance(self.rule, DecisionRule):
+            raise ValueError(f"rule must be a DecisionRule (e.g. rules.make_rule('dropout_dagger')), got {self.rule!r}")
+        if not isinstance(self.config, DaggerConfig):
+            raise ValueError(f"config must be a DaggerConfig, got {self.config!r}")
+        checks.integer("seed", self.seed, 0, 2**63 - 1)
+        if not (isinstance(self.task, str) or callable(self.task)):
+            raise ValueError(f"task must be a 'domain/task' name or a function seed -> environment, got {self.task!r}")
+
+    def identity(self) -> dict:
+        """What a run's results depend on (its folder refuses anything else)."""
+        return {"task": task_identity(self.task, self.task_name), "rule": self.rule.id,
+                "rule_params": self.rule.params(), "config": self.config.to_dict(), "seed": self.seed,
+                "expert": self.expert.identity()}
+
+
+def identity_columns(rule: str, rule_params: Mapping, novice: NoviceConfig, seed: int) -> dict:
+    """The columns that tell a run's rows apart in a results table."""
+    return {"rule": rule, "tau": rule_params.get("tau", ""), "p": rule_params.get("p", ""),
+            "dropout": novice.rate_label, "seed": seed}
 
 
 class _Run:
-    """A run's state between epochs, saved to and restored from its checkpoint."""
+    """A run's state between epochs, saved to and restored from its folder."""
 
-    def __init__(self, spec: RunSpec, batch: EnvBatch) -> None:
-        self.spec = spec
-        self.batch = batch
+    def __init__(self, spec: RunSpec, batch: EnvBatch, folder: RunFolder | None) -> None:
+        self.spec, self.batch, self.folder = spec, batch, folder
+        view = batch.view
         config = spec.config.novice
-        if isinstance(batch.space, DiscreteActions) and config.loss != "cross_entropy":
+        if isinstance(view.space, DiscreteActions) and config.loss != "cross_entropy":
             config = dataclasses.replace(config, loss="cross_entropy")  # a categorical novice
-        self.novice = Novice(batch.obs_size, batch.act_size, config, seed=spec.seed)
-        self.obs = np.zeros((0, batch.obs_size), np.float32)
-        self.labels = np.zeros((0, batch.label_size), np.float32)
+        elif not isinstance(view.space, DiscreteActions) and config.loss == "cross_entropy":
+            raise ValueError("loss='cross_entropy' needs a task with discrete actions; this one's are continuous")
+        self.novice = Novice(view.obs_size, view.act_size, config, seed=spec.seed)
+        self.obs = np.zeros((0, view.obs_size), np.float32)
+        self.labels = np.zeros((0, view.label_size), np.float32)
         self.hold_obs, self.hold_labels = self.obs.copy(), self.labels.copy()
         self.records: list[dict] = []
         self.epoch = 0
         self.pending: dict = {}
-        if spec.out is not None:
-            self._restore()
+        state = folder.load() if folder is not None else None
+        if state is not None:
+            self.epoch = int(state["epoch"])
+            self.records = list(state["records"])
+            self.obs, self.labels = state["obs"].numpy(), state["labels"].numpy()
+            self.hold_obs, self.hold_labels = state["hold_obs"].numpy(), state["hold_labels"].numpy()
+            self.novice.load_state_dict(state["novice"])
+            spec.rule.load_state_dict(state["rule"])
+            folder.write_table(self.rows(), COLUMNS)  # repairs a deleted or truncated table
 
     @property
-    def checkpoint(self) -> Path:
-        return Path(self.spec.out) / "checkpoint.pt"
+    def done(self) -> bool:
+        return self.epoch >= self.spec.config.epochs
 
-    def identity(self) -> dict:
-        task = self.spec.task if isinstance(self.spec.task, str) else getattr(self.spec.task, "__name__", "custom")
-        return {"task": task, "rule": self.spec.rule.id, "rule_params": self.spec.rule.params(),
-                "config": self.spec.config.to_dict(), "seed": self.spec.seed, "expert": self.spec.expert.domain}
-
-    def _restore(self) -> None:
-        out = Path(self.spec.out)
-        out.mkdir(parents=True, exist_ok=True)
-        config_path = out / "config.json"
-        identity = json.loads(json.dumps(self.identity()))
-        if config_path.exists():
-            saved = json.loads(config_path.read_text())
-            saved_identity = {k: saved.get(k) for k in identity}
-            if saved_identity != identity:
-                raise ValueError(
-                    f"{out} holds results of another configuration ({saved_identity}); "
-                    f"refusing to mix them with {identity}: choose another output directory"
-                )
-        else:
-            from dropdagger import __version__
-
-            config_path.write_text(json.dumps({**identity, "version": __version__}, indent=2) + "\n")
-        if not self.checkpoint.exists():
-            return
-        state = torch.load(self.checkpoint, map_location="cpu", weights_only=True)
-        self.epoch = int(state["epoch"])
-        self.records = list(state["records"])
-        self.obs, self.labels = state["obs"].numpy(), state["labels"].numpy()
-        self.hold_obs, self.hold_labels = state["hold_obs"].numpy(), state["hold_labels"].numpy()
-        self.novice.load_state_dict(state["novice"])
-        self.spec.rule.load_state_dict(state["rule"])
+    def rows(self) -> list[dict]:
+        spec = self.spec
+        ident = identity_columns(spec.rule.id, spec.rule.params(), spec.config.novice, spec.seed)
+        return [{**ident, **record} for record in self.records]
 
     def save(self) -> None:
-        if self.spec.out is None:
+        if self.folder is None:
             return
-        state = {
-            "epoch": self.epoch,
-            "records": self.records,
-            "obs": torch.from_numpy(self.obs),
-            "labels": torch.from_numpy(self.labels),
-            "hold_obs": torch.from_numpy(self.hold_obs),
-            "hold_labels": torch.from_numpy(self.hold_labels),
-            "novice": self.novice.state_dict(),
-            "rule": self.spec.rule.state_dict(),
-        }
-        tmp = self.checkpoint.with_suffix(".tmp")
-        torch.save(state, tmp)
-        os.replace(tmp, self.checkpoint)
-        write_csv(Path(self.spec.out) / "results.csv", self.result_rows())
-
-    def result_rows(self) -> list[dict]:
-        params = self.spec.rule.params()
-        base = {"rule": self.spec.rule.id, "tau": params.get("tau", ""), "p": params.get("p", ""),
-                "dropout": self.spec.config.novice.rate_label, "seed": self.spec.seed}
-        return [{**base, **record} for record in self.records]
+        state = {"epoch": self.epoch, "records": self.records, "obs": torch.from_numpy(self.obs),
+                 "labels": torch.from_numpy(self.labels), "hold_obs": torch.from_numpy(self.hold_obs),
+                 "hold_labels": torch.from_numpy(self.hold_labels), "novice": self.novice.state_dict(),
+                 "rule": self.spec.rule.state_dict()}
+        self.folder.save(state, self.rows(), COLUMNS)
 
     # -- the phases of one epoch -------------------------------------------------------------
     def collect(self, on_episode: Callable[[int, int], None] | None = None) -> None:
         """Combined-system episodes and labelling (Algorithm 1, lines 5-7)."""
         spec, epoch = self.spec, self.epoch
         tic = time.perf_counter()
-        rng = np.random.default_rng(_stream(spec.seed, epoch, "rule"))
-        self.novice.reseed(_stream(spec.seed, epoch, "samples"))
-        controller = CombinedController(spec.expert, self.novice, spec.rule, epoch, rng, self.batch.space)
-        rollouts = run_episodes(self.batch, _seeds(spec.seed, epoch, 0, spec.config.episodes), controller,
+        rng = np.random.default_rng(stream(spec.seed, epoch, "rule"))
+        self.novice.reseed(stream(spec.seed, epoch, "samples"))
+        spec.expert.reseed(stream(spec.seed, epoch, "expert"))
+        controller = CombinedController(spec.expert, self.novice, spec.rule, epoch, rng, self.batch.view.space)
+        rollouts = run_episodes(self.batch, episode_seeds(spec.seed, epoch, 0, spec.config.episodes), controller,
                                 on_episode=on_episode)
         obs, labels = rollouts.observations, rollouts.labels
-        holdout = float(getattr(spec.rule, "holdout", 0.0))
+        holdout = spec.rule.holdout_share()
         if holdout > 0 and len(obs):
-            held = np.random.default_rng(_stream(spec.seed, epoch, "holdout")).uniform(size=len(obs)) < holdout
+            held = np.random.default_rng(stream(spec.seed, epoch, "holdout")).uniform(size=len(obs)) < holdout
             self.hold_obs = np.concatenate([self.hold_obs, obs[held]])
             self.hold_labels = np.concatenate([self.hold_labels, labels[held]])
             obs, labels = obs[~held], labels[~held]
@@ -399,28 +221,23 @@ class _Run:
         }
 
     def training_data(self) -> tuple[np.ndarray, np.ndarray]:
-        if len(self.obs) == 0:  # e.g. SafeDAgger trusting its novice everywhere: keep the old novice
+        if len(self.obs) == 0:  # e.g. SafeDAgger trusting its novice everywhere: train on the held-out share
             return self.hold_obs, self.hold_labels
         return self.obs, self.labels
 
-    def _learned_rates(self) -> dict:
-        """Concrete Dropout's learned rate per layer (mean over members), for the records."""
-        if not self.novice.config.concrete:
-            return {}
-        return {f"dropout_rate_{i}": float(r) for i, r in enumerate(self.novice.dropout_rates().mean(0))}
-
-    def finish(self, train_seconds: float, group_size: int,
-               on_episode: Callable[[int, int], None] | None = None) -> None:
+    def finish(self, train_seconds: float, trainer: str, on_episode: Callable[[int, int], None] | None = None) -> None:
         """Rule fitting, novice-alone evaluation, the epoch's record and checkpoint."""
         spec, epoch = self.spec, self.epoch
         tic = time.perf_counter()
         fit_data = (self.hold_obs, self.hold_labels) if len(self.hold_obs) else (self.obs, self.labels)
         if len(fit_data[0]):
-            spec.rule.fit(self.novice, *fit_data, _stream(spec.seed, epoch, "rule_fit"), self.batch.space)
+            spec.rule.fit(self.novice, *fit_data, stream(spec.seed, epoch, "rule_fit"), self.batch.view.space)
         fit_seconds = time.perf_counter() - tic
         tic = time.perf_counter()
-        evaluation = run_episodes(self.batch, _seeds(spec.seed, epoch, 1, spec.config.eval_episodes),
-                                  novice_controller(self.novice), on_episode=on_episode)
+        controller = NoviceController(self.novice, spec.config.eval_policy, self.batch.view.space)
+        evaluation = run_episodes(self.batch, episode_seeds(spec.seed, epoch, 1, spec.config.eval_episodes),
+                                  controller, on_episode=on_episode)
+        rates = self.novice.dropout_rates().mean(0) if self.novice.config.concrete else []
         self.records.append({
             **self.pending,
             "learning_return": float(evaluation.returns.mean()),
@@ -428,58 +245,76 @@ class _Run:
             "learning_crashes": int(evaluation.crashed.sum()),
             "dataset_size": int(len(self.obs) + len(self.hold_obs)),
             "time_train": train_seconds + fit_seconds,
-            "train_group_size": group_size,
+            "trainer": trainer,
             "time_eval": time.perf_counter() - tic,
-            **self._learned_rates(),
+            **{f"dropout_rate_{i}": float(r) for i, r in enumerate(rates)},
         })
         self.epoch += 1
         self.save()
 
 
+def _train(runs: Sequence[_Run], epoch: int) -> tuple[float, str]:
+    """Trains the runs' novices, one `fit_many` call per set of shared optimiser settings;
+    returns the seconds per run and the trainer used."""
+    tic = time.perf_counter()
+    groups: dict[tuple, list[_Run]] = {}
+    for run in runs:
+        groups.setdefault(optimiser_key(run.novice.config), []).append(run)
+    trainer = ""
+    for group in groups.values():
+        trainer = fit_many([r.novice for r in group], [r.training_data() for r in group],
+                           [stream(r.spec.seed, epoch, "train") for r in group])
+    return (time.perf_counter() - tic) / len(runs), trainer
+
+
 def run_group(specs: Sequence[RunSpec], progress: bool = False) -> list[list[dict]]:
-    """Runs several DAgger runs that share a task; returns each run's per-epoch records
-    (with its rule, tau, p, dropout and seed, as rows of a results table)."""
+    """Runs several DAgger runs that share a task; returns each run's per-epoch records.
+
+    Raises:
+      ValueError: for runs on different tasks, or bad settings.
+      runs.RunFolderError: for an output folder that is locked, unwritable or holds another
+        configuration's files.
+    """
     if not specs:
         return []
     first = specs[0]
-    make_env = env_factory(first.task, first.config.task_kwargs)
     for spec in specs[1:]:
-        if spec.task != first.task or dict(spec.config.task_kwargs) != dict(first.config.task_kwargs):
+        if task_identity(spec.task, spec.task_name) != task_identity(first.task, first.task_name) or \
+                dict(spec.config.task_kwargs) != dict(first.config.task_kwargs):
             raise ValueError("run_group needs runs on the same task with the same task parameters")
-    size = max(max(s.config.episodes, s.config.eval_episodes) for s in specs)
-    batch = EnvBatch(make_env, min(size, 64))
-    runs = [_Run(spec, batch) for spec in specs]
-    total = sum(spec.config.epochs for spec in specs)
-    bar = tqdm(total=total, initial=sum(r.epoch for r in runs), disable=not progress, desc="DAgger epochs")
-    while True:
-        todo = [r for r in runs if r.epoch < r.spec.config.epochs]
-        if not todo:
-            break
-        epoch = min(r.epoch for r in todo)
-        current = [r for r in todo if r.epoch == epoch]
-        def episodes(run: _Run, phase: str) -> Callable[[int, int], None]:
-            name = run.spec.label or run.spec.rule.id
-            return lambda done, total: bar.set_postfix_str(f"{name} epoch {epoch}: {phase} episode {done}/{total}")
+    make_env = env_factory(first.task, first.config.task_kwargs)
+    folders = [RunFolder(s.out, s.identity()) if s.out is not None else None for s in specs]
+    with open_runs([f for f in folders if f is not None]):  # locks every folder before any work
+        size = max(max(s.config.episodes, s.config.eval_episodes) for s in specs)
+        batch = EnvBatch(make_env, min(size, 64))
+        runs = [_Run(spec, batch, folder) for spec, folder in zip(specs, folders)]
+        bar = tqdm(total=sum(s.config.epochs for s in specs), initial=sum(r.epoch for r in runs), disable=not progress,
+                   desc="DAgger epochs", mininterval=1.0 if _interactive() else 60.0)
+        while not all(run.done for run in runs):
+            epoch = min(r.epoch for r in runs if not r.done)
+            current = [r for r in runs if not r.done and r.epoch == epoch]
 
-        for run in current:
-            run.collect(episodes(run, "combined") if progress else None)
-        bar.set_postfix_str(f"epoch {epoch}: training {len(current)} novice(s)")
-        tic = time.perf_counter()
-        groups: dict[tuple, list[_Run]] = {}
-        for run in current:  # fit_many batches novices with identical optimiser settings
-            groups.setdefault(optimiser_key(run.novice.config), []).append(run)
-        for group in groups.values():
-            fit_many(
-                [r.novice for r in group],
-                [r.training_data() for r in group],
-                [_stream(r.spec.seed, epoch, "train") for r in group],
-            )
-        train_seconds = (time.perf_counter() - tic) / len(current)
-        for run in current:
-            run.finish(train_seconds, len(current), episodes(run, "novice-alone") if progress else None)
-            bar.update(1)
-    bar.close()
-    return [r.result_rows() for r in runs]
+            def episodes(run: _Run, phase: str) -> Callable[[int, int], None] | None:
+                name = run.spec.label or run.spec.rule.id
+                return (lambda done, total: bar.set_postfix_str(f"{name} epoch {epoch}: {phase} {done}/{total}",
+                                                                refresh=False)) if progress else None
+
+            for run in current:
+                run.collect(episodes(run, "combined"))
+            bar.set_postfix_str(f"epoch {epoch}: training {len(current)} novice(s)", refresh=False)
+            seconds, trainer = _train(current, epoch)
+            for run in current:
+                run.finish(seconds, trainer, episodes(run, "novice-alone"))
+                bar.update(1)
+        bar.close()
+    return [r.records for r in runs]
+
+
+def _interactive() -> bool:
+    """Whether progress goes to a terminal (else bars refresh rarely, to keep logs short)."""
+    import sys
+
+    return sys.stderr.isatty()
 
 
 def run(
@@ -490,46 +325,47 @@ def run(
     seed: int = 0,
     out: str | Path | None = None,
     progress: bool = False,
+    task_name: str = "",
 ) -> list[dict]:
-    """Runs DAgger with `rule` on `task`; returns one record (dict) per DAgger epoch, with
-    the run's rule, tau, p, dropout and seed.
+    """Runs DAgger with `rule` on `task`.
 
-    `task` is a registered name such as ``"dubins_room/exit"`` or a function seed -> env.
-    With `out`, the run checkpoints there after every epoch and resumes from it.
+    Args:
+      task: a registered name such as ``"dubins_room/exit"``, or a function seed -> env.
+      expert: the labeller (`dropdagger.experts.load`).
+      rule: who acts (`dropdagger.rules`).
+      config: epochs, episodes, the novice's settings.
+      seed: every random draw of the run derives from it.
+      out: a folder to checkpoint into after every epoch (and resume from).
+      progress: show a progress bar.
+      task_name: names a task factory in the run's identity (needed for lambdas).
+
+    Returns:
+      One row per DAgger epoch: the run's rule, tau, p, dropout and seed, and the epoch's
+      metrics (safety_return, learning_return, novice_fraction, crashes, ...).
     """
-    spec = RunSpec(task, expert, rule, config, seed, Path(out) if out is not None else None)
-    return run_group([spec], progress=progress)[0]
+    spec = RunSpec(task, expert, rule, config, seed, Path(out) if out is not None else None, task_name=task_name)
+    records = run_group([spec], progress=progress)[0]
+    ident = identity_columns(rule.id, rule.params(), config.novice, seed)
+    return [{**ident, **record} for record in records]
 
 
 def load_run(out: str | Path) -> dict:
-    """A run's checkpoint: ``records``, the trained ``novice``, and the dataset (``observations``,
-    ``labels``) as of its last finished epoch."""
-    path = Path(out) / "checkpoint.pt"
-    if not path.exists():
-        raise FileNotFoundError(f"no checkpoint at {path}; pass the directory a run wrote (`out=`)")
-    state = torch.load(path, map_location="cpu", weights_only=True)
+    """A run's checkpoint: ``records``, the trained ``novice``, ``epoch``, and the dataset
+    (``observations``, ``labels``) as of its last finished epoch.
+
+    Raises:
+      FileNotFoundError: where `out` holds no checkpoint.
+      runs.RunFolderError: for a damaged checkpoint.
+    """
+    out = Path(out)
+    config = out / "config.json"
+    if not (out / "checkpoint.pt").exists() or not config.exists():
+        raise FileNotFoundError(f"no checkpoint at {out / 'checkpoint.pt'}; pass the folder a run wrote (`out=`)")
+    try:
+        identity = {k: v for k, v in json.loads(config.read_text()).items() if k not in ("version", "identity_hash")}
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{config} is not valid JSON: {err}") from err
+    state = RunFolder(out, identity).load()
     novice = Novice.from_state_dict(state["novice"])
     return {"records": list(state["records"]), "novice": novice, "epoch": int(state["epoch"]),
             "observations": state["obs"].numpy(), "labels": state["labels"].numpy()}
-
-
-def rollout(
-    task: str | EnvFactory,
-    expert: Expert,
-    novice: Novice,
-    rule: DecisionRule | None,
-    episodes: int,
-    seed: int = 0,
-    epoch: int = 0,
-    task_kwargs: Mapping | None = None,
-) -> Rollouts:
-    """Episodes of the combined system under `rule` (or of the novice alone, `rule=None`),
-    keeping each step's expert observation and who acted (``Rollouts.trajectories``)."""
-    batch = EnvBatch(env_factory(task, task_kwargs), min(episodes, 64))
-    if rule is None:
-        controller = novice_controller(novice)
-    else:
-        rng = np.random.default_rng(_stream(seed, epoch, "rule"))
-        controller = CombinedController(expert, novice, rule, epoch, rng, batch.space)
-    return run_episodes(batch, _seeds(seed, epoch, 0 if rule is not None else 1, episodes), controller,
-                        keep_trajectories=True)

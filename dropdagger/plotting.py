@@ -69,16 +69,48 @@ def by_setting(rows: Sequence[Mapping]) -> bool:
     return any(row.get("figure") == "fig6" for row in rows) or any(len(v) > 1 for v in settings.values())
 
 
-def _styles(labels: Sequence[str], rules: Mapping[str, str], per_setting: bool) -> dict[str, dict]:
-    """Colour by rule, or by (tau, p) with the line style telling d (solid, dashed, dash-dot)."""
+def line_of(row: Mapping) -> str:
+    """What makes a row part of one line: its setting column (the rule's full settings and
+    the configuration's hash) where the table has one, else rule, tau, p and d."""
+    return str(row.get("setting") or f"{row['rule']}|{row.get('tau')}|{row.get('p')}|{row['dropout']}")
+
+
+def lines(rows: Sequence[Mapping]) -> dict[str, tuple[str, str, str]]:
+    """line -> (rule, label, key of the paper's curve), labels made unique: lines that would
+    share a label (settings that differ only in a hyperparameter the label does not show, or
+    runs of two configurations) get their setting appended."""
+    per_setting = by_setting(rows)
+    out: dict[str, tuple[str, str, str]] = {}
+    for row in rows:
+        out.setdefault(line_of(row), curve_key(row, per_setting))
+    counts = defaultdict(int)
+    for _, label, _ in out.values():
+        counts[label] += 1
+    return {line: (rule, label if counts[label] == 1 else f"{label} [{line}]", key)
+            for line, (rule, label, key) in out.items()}
+
+
+def _styles(order: Sequence[str], info: Mapping[str, tuple[str, str, str]], per_setting: bool) -> dict[str, dict]:
+    """Colour by rule (or by (tau, p), the line style telling d), and a marker per line, so
+    lines that lie on top of each other stay visible."""
     colors = plt.get_cmap("tab10").colors
+    markers = ["o", "s", "^", "D", "v", "P", "X", "*", "<", ">"]
+    styles = {}
     if not per_setting:
-        return {lab: {"color": COLORS.get(rules[lab], colors[i % 10]), "linestyle": "-"} for i, lab in enumerate(labels)}
-    heads = sorted({lab.rsplit(",", 1)[0] for lab in labels})
-    rates = sorted({lab.rsplit("d=", 1)[1] for lab in labels}, key=lambda d: (d == "concrete", d))
+        for i, line in enumerate(order):
+            rule = info[line][0]
+            styles[line] = {"color": COLORS.get(rule, colors[i % 10]), "linestyle": "-",
+                            "marker": markers[(list(NAMES).index(rule) if rule in NAMES else i) % len(markers)]}
+        return styles
+    labels = {line: info[line][1] for line in order}
+    heads = sorted({lab.rsplit(",", 1)[0] for lab in labels.values()})
+    rates = sorted({lab.rsplit("d=", 1)[-1].split(" ")[0] for lab in labels.values()}, key=lambda d: (d == "concrete", d))
     dashes = ["-", "--", "-.", (0, (1, 1))]
-    return {lab: {"color": colors[heads.index(lab.rsplit(",", 1)[0]) % 10],
-                  "linestyle": dashes[rates.index(lab.rsplit("d=", 1)[1]) % len(dashes)]} for lab in labels}
+    for line, lab in labels.items():
+        head, rate = lab.rsplit(",", 1)[0], lab.rsplit("d=", 1)[-1].split(" ")[0]
+        styles[line] = {"color": colors[heads.index(head) % 10], "linestyle": dashes[rates.index(rate) % len(dashes)],
+                        "marker": markers[rates.index(rate) % len(markers)]}
+    return styles
 
 
 def _metric(row: Mapping, metric: str) -> float | None:
@@ -88,92 +120,105 @@ def _metric(row: Mapping, metric: str) -> float | None:
     return float(row[metric])
 
 
-def aggregate(rows: Sequence[Mapping], metric: str, per_setting: bool = False
-              ) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, int]]:
-    """label -> (epochs, mean over seeds, std over seeds, number of seeds)."""
+def aggregate(rows: Sequence[Mapping], metric: str) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, int]]:
+    """line -> (epochs, mean over seeds, std over seeds, number of seeds)."""
     by_line: dict[str, dict[float, list[float]]] = defaultdict(lambda: defaultdict(list))
     for row in rows:
-        _, label, _ = curve_key(row, per_setting)
         value = _metric(row, metric)
         if value is not None:
-            by_line[label][float(row["epoch"])].append(value)
+            by_line[line_of(row)][float(row["epoch"])].append(value)
     out = {}
-    for label, per_epoch in by_line.items():
+    for line, per_epoch in by_line.items():
         epochs = np.array(sorted(per_epoch))
         values = [per_epoch[e] for e in epochs]
-        out[label] = (epochs, np.array([np.mean(v) for v in values]), np.array([np.std(v) for v in values]),
-                      min(len(v) for v in values))
+        out[line] = (epochs, np.array([np.mean(v) for v in values]), np.array([np.std(v) for v in values]),
+                     min(len(v) for v in values))
     return out
 
 
+def figure_title(figure: str, title: str = "", quick: bool = False) -> str:
+    """A figure's heading: the paper's figure number and the preset's title, and the size."""
+    name = f"Figure {figure[3:]}" if figure in ("fig3", "fig4", "fig5", "fig6") else figure
+    return f"{name}: {title}" + (" (quick size)" if quick else "") if title else name + (" (quick size)" if quick else "")
+
+
 def plot_figure(rows: Sequence[Mapping], figure: str, panels: Sequence[str] | None = None, title: str = "",
-                show_paper: bool = True) -> plt.Figure:
+                show_paper: bool = True, quick: bool = False) -> plt.Figure:
     """One figure of the paper from its rows of the results table."""
     panels = tuple(panels or DEFAULT_PANELS.get(figure, ("safety", "learning", "novice_fraction")))
     published = paper_curves().get(figure, {}) if show_paper else {}
-    legend_width = 2.4
+    legend_width = 2.6
     fig, axes = plt.subplots(1, len(panels), figsize=(4.4 * len(panels) + legend_width, 3.8), squeeze=False)
-    setting_lines = by_setting(rows)
-    lines = {}
-    for row in rows:
-        rule, label, key = curve_key(row, setting_lines)
-        lines.setdefault(label, (rule, key))
-    order = sorted(lines, key=lambda lab: (list(NAMES).index(lines[lab][0]) if lines[lab][0] in NAMES else 99, lab))
-    styles = _styles(order, {lab: lines[lab][0] for lab in order}, setting_lines)
+    info = lines(rows)
+    per_setting = by_setting(rows)
+    order = sorted(info, key=lambda line: (list(NAMES).index(info[line][0]) if info[line][0] in NAMES else 99,
+                                           info[line][1]))
+    styles = _styles(order, info, per_setting)
+    last_epoch = max(float(r["epoch"]) for r in rows)
+    offsets = {line: 0.05 * (i - (len(order) - 1) / 2) for i, line in enumerate(order)}  # lines side by side
     seeds = 0
+    paper_marks = {}
     for ax, panel in zip(axes[0], panels):
         metric = {"safety": "safety_return", "learning": "learning_return"}.get(panel, panel)
-        stats = aggregate(rows, metric, setting_lines)
-        for label in order:
-            if label not in stats:  # e.g. no learned rate for a fixed-rate novice
+        stats = aggregate(rows, metric)
+        for line in order:
+            if line not in stats:  # e.g. no learned rate for a fixed-rate novice
                 continue
-            rule, key = lines[label]
-            style = styles[label]
-            epochs, mean, std, n = stats[label]
+            rule, label, key = info[line]
+            style = styles[line]
+            epochs, mean, std, n = stats[line]
             seeds = max(seeds, n)
-            ax.plot(epochs, mean, label=label, lw=1.8, zorder=3 if rule == "dropout_dagger" else 2, **style)
+            ax.plot(epochs + offsets[line], mean, label=label, lw=1.6, ms=4, zorder=3 if rule == "dropout_dagger" else 2,
+                    **style)
             if n > 1:
-                ax.fill_between(epochs, mean - std, mean + std, color=style["color"], alpha=0.15, lw=0)
+                ax.fill_between(epochs, mean - std, mean + std, color=style["color"], alpha=0.12, lw=0)
             paper = published.get(key, {}).get(panel)
             if paper:
-                ax.plot(range(len(paper)), paper, color=style["color"], lw=1.0, alpha=0.45, linestyle=":")
+                shown = paper[: int(last_epoch) + 1]
+                ax.plot(range(len(shown)), shown, color=style["color"], lw=1.0, alpha=0.5, linestyle=":",
+                        marker=style["marker"] if per_setting else None, ms=3, mfc="none")
+                paper_marks[style["marker"] if per_setting else ""] = label.rsplit("d=", 1)[-1] if per_setting else ""
         heading, ylabel = PANEL_TITLES.get(panel, (panel, panel))
         ax.set_title(heading)
         ax.set_xlabel("DAgger epoch")
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
         ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
+        ax.set_xlim(-0.3, last_epoch + 0.3)
         if panel == "novice_fraction":
             ax.set_ylim(-0.03, 1.03)
     handles, labels = axes[0][0].get_legend_handles_labels()
-    if published:
-        handles.append(plt.Line2D([], [], color="grey", lw=1.0, alpha=0.6, linestyle=":"))
-        labels.append("paper (published)")
+    for marker, rate in paper_marks.items():
+        handles.append(plt.Line2D([], [], color="grey", lw=1.0, alpha=0.6, linestyle=":", marker=marker or None,
+                                  mfc="none", ms=3))
+        labels.append(f"paper, d={rate} (dotted)" if marker else "paper (published, dotted)")
     right = 1 - legend_width / fig.get_figwidth()
     fig.legend(handles, labels, loc="center left", bbox_to_anchor=(right, 0.5), fontsize=8, frameon=False)
     suffix = f" - mean of {seeds} seed{'s' if seeds != 1 else ''}" + (", band +-1 sd" if seeds > 1 else "")
-    fig.suptitle(f"{figure}: {title}{suffix}" if title else f"{figure}{suffix}", fontsize=11)
+    fig.suptitle(figure_title(figure, title, quick) + suffix, fontsize=11)
     fig.tight_layout(rect=(0, 0, right, 1))
     return fig
 
 
-def plot_results(table: str | Path, out: str | Path, presets: Mapping[str, Mapping] | None = None) -> list[Path]:
-    """Draws every figure in a results table as PNG and PDF under `out`; returns the PNG paths."""
-    from dropdagger.experiments import read_table
+def plot_results(results: str | Path | Sequence[Mapping], out: str | Path,
+                 presets: Mapping[str, Mapping] | None = None) -> list[Path]:
+    """Draws every figure of a results table (a path, or its rows) as PNG and PDF under `out`;
+    returns the PNG paths."""
+    from dropdagger.presets import load_preset, preset_names
+    from dropdagger.tables import read_results
 
-    rows = read_table(Path(table))
+    rows = read_results(Path(results)) if isinstance(results, (str, Path)) else list(results)
     if not rows:
-        raise ValueError(f"{table} holds no results")
+        raise ValueError(f"{results if isinstance(results, (str, Path)) else 'the table'} holds no results")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     written = []
     for figure in sorted({r["figure"] for r in rows}):
         preset = (presets or {}).get(figure)
         if preset is None:
-            from dropdagger.experiments import load_preset, preset_names
-
             preset = load_preset(figure) if figure in preset_names() else {}
-        fig = plot_figure([r for r in rows if r["figure"] == figure], figure, preset.get("panels"), preset.get("title", ""))
+        fig = plot_figure([r for r in rows if r["figure"] == figure], figure, preset.get("panels"), preset.get("title", ""),
+                          quick=bool(preset.get("quick_size")))
         for ext in ("png", "pdf"):
             fig.savefig(out / f"{figure}.{ext}", dpi=130)
         plt.close(fig)

@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from dropdagger.experiments import read_table
-from dropdagger.plotting import by_setting, curve_key, paper_curves, rate_label
+from dropdagger.plotting import line_of, lines, paper_curves, rate_label
+from dropdagger.tables import read_results
 
 
 def summarise(rows: Sequence[Mapping]) -> dict[str, list[dict]]:
@@ -28,15 +28,13 @@ def summarise(rows: Sequence[Mapping]) -> dict[str, list[dict]]:
     published = paper_curves()
     for figure in sorted({r["figure"] for r in rows}):
         fig_rows = [r for r in rows if r["figure"] == figure]
-        setting_lines = by_setting(fig_rows)
-        lines: dict[str, dict[float, list[Mapping]]] = defaultdict(lambda: defaultdict(list))
-        keys = {}
+        info = lines(fig_rows)
+        by_line: dict[str, dict[float, list[Mapping]]] = defaultdict(lambda: defaultdict(list))
         for row in fig_rows:
-            _, label, key = curve_key(row, setting_lines)
-            lines[label][row["seed"]].append(row)
-            keys[label] = key
+            by_line[line_of(row)][row["seed"]].append(row)
         summaries = []
-        for label, seeds in lines.items():
+        for line, seeds in by_line.items():
+            _, label, key = info[line]
             per_seed = []
             for seed_rows in seeds.values():
                 seed_rows = sorted(seed_rows, key=lambda r: r["epoch"])
@@ -47,7 +45,7 @@ def summarise(rows: Sequence[Mapping]) -> dict[str, list[dict]]:
                 per_seed.append((safety.mean(), safety.min(), learning.mean(), learning[-1], share.mean(), crashes,
                                  len(seed_rows)))
             stats = np.array(per_seed)
-            paper = published.get(figure, {}).get(keys[label], {})
+            paper = published.get(figure, {}).get(key, {})
             gaps = {}
             for metric in ("safety", "learning"):
                 by_epoch = defaultdict(list)
@@ -121,9 +119,11 @@ def _cell(value: float | None, sd: float | None = None, digits: int = 2) -> str:
     return f"{text} ± {sd:.{digits}f}" if sd is not None and sd > 0 else text
 
 
-def markdown(table: str | Path) -> str:
-    """The report's tables as Markdown."""
-    rows = read_table(Path(table))
+def markdown(results: str | Path | Sequence[Mapping]) -> str:
+    """The report's tables as Markdown, from a results table (a path, or its rows)."""
+    rows = read_results(Path(results)) if isinstance(results, (str, Path)) else list(results)
+    if not rows:
+        raise ValueError("the results table holds no rows")
     summaries = summarise(rows)
     grids, all_rates = sensitivity(rows), learned_rates(rows)
     parts = []
@@ -148,8 +148,8 @@ def markdown(table: str | Path) -> str:
             )
         seeds = sorted({s["seeds"] for s in lines})
         epochs = sorted({s["epochs"] for s in lines})
-        parts.append(f"\n{'/'.join(map(str, seeds))} seeds, {'/'.join(map(str, epochs))} DAgger epochs; "
-                     "± is the standard deviation over seeds.")
+        parts.append(f"\n{'/'.join(map(str, seeds))} seed{'s' if seeds != [1] else ''}, "
+                     f"{'/'.join(map(str, epochs))} DAgger epochs; ± is the standard deviation over seeds.")
         gap = {m: [s[f"gap_{m}"] for s in lines if s[f"gap_{m}"] is not None] for m in ("safety", "learning")}
         if gap["safety"] or gap["learning"]:
             parts.append("Distance to the published curves, |measured mean - published| averaged over lines and "

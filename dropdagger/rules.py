@@ -14,9 +14,11 @@ new rule takes a few lines::
 
     register(CloseEnough)
 
-Rules that need the novice's action distribution set `n_samples`; rules that act with
-something other than the novice's deterministic action override `novice_action`; rules that
-learn (SafeDAgger's classifier) override `fit`, called after each novice training.
+Rules that read the novice's MC-dropout samples derive from `SamplingRule` (its field `n` is
+the sample count); rules that act with something other than the novice's deterministic action
+override `novice_action`; rules that learn (SafeDAgger's classifier) override `fit`, called
+after each novice training, and say which share of the data they keep for it
+(`holdout_share`).
 """
 
 from __future__ import annotations
@@ -29,7 +31,9 @@ from typing import ClassVar
 import numpy as np
 import torch
 
+from dropdagger import checks
 from dropdagger.novice import Novice
+from dropdagger.novice.model import MAX_SAMPLES
 
 
 @dataclasses.dataclass(frozen=True)
@@ -106,15 +110,13 @@ def distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return CONTINUOUS.distance(a, b)
 
 
-def _check(name: str, value: object, ok: Callable[[float], bool], expected: str, integer: bool = False) -> None:
-    """Refuses a hyperparameter that is not a number (an integer where asked) satisfying `ok`."""
-    kinds = (int, np.integer) if integer else (int, float, np.integer, np.floating)
-    if isinstance(value, bool) or not isinstance(value, kinds) or not ok(value):
-        raise ValueError(f"{name} must be {expected}, got {value!r}")
+def _check(name: str, value: object, ok: Callable[[float], bool], expected: str) -> None:
+    """Refuses a hyperparameter that is not a finite number satisfying `ok`."""
+    checks.real(name, value, ok, expected)
 
 
 def _check_tau(tau: float, name: str = "tau") -> None:
-    _check(name, tau, lambda v: np.isfinite(v) and v >= 0, "a finite number >= 0")
+    _check(name, tau, lambda v: v >= 0, "a finite number >= 0")
 
 
 @dataclasses.dataclass
@@ -141,6 +143,10 @@ class DecisionRule(abc.ABC):
         space: ActionSpace = CONTINUOUS,
     ) -> None:
         """Learns from the aggregated data after the novice is trained (most rules: nothing)."""
+
+    def holdout_share(self) -> float:
+        """The share of each epoch's labelled states kept from the novice for `fit` (default 0)."""
+        return 0.0
 
     def decide(self, q: Query) -> Decision:
         acts = np.asarray(self.novice_acts(q), dtype=bool)
@@ -214,35 +220,51 @@ class SafeDAggerStar(DecisionRule):
         return q.space.distance(q.novice_action, q.expert_action) <= self.tau
 
 
-class _SamplingRule(DecisionRule):
-    """A rule that reads `n` MC-dropout samples and acts, where the novice acts, with their
-    summary (the mean; for discrete actions the majority)."""
+ACTS_WITH = ("mean", "deterministic")
 
-    n: int
+
+@dataclasses.dataclass
+class SamplingRule(DecisionRule):
+    """Base of the rules that read `n` MC-dropout samples of the novice's action per state.
+
+    Where the novice acts, it acts with the samples' summary (their mean; for discrete
+    actions the majority), as the paper's DropoutDAgger does, or with `acts_with =
+    "deterministic"` its deterministic action (dropout off).
+    """
+
+    n: int = dataclasses.field(default=50, kw_only=True)
+    """N, the number of MC-dropout samples per state."""
+    acts_with: str = dataclasses.field(default="mean", kw_only=True)
+    """"mean" of the samples (the paper's text) or "deterministic" (dropout off)."""
+
+    def __post_init__(self) -> None:
+        checks.integer("n (N)", self.n, self.min_samples, MAX_SAMPLES)
+        if self.acts_with not in ACTS_WITH:
+            raise ValueError(f"acts_with must be one of {list(ACTS_WITH)}, got {self.acts_with!r}")
+
+    min_samples: ClassVar[int] = 1
 
     @property
     def n_samples(self) -> int:  # type: ignore[override]
         return self.n
 
     def novice_action(self, q: Query) -> np.ndarray:
-        return q.space.center(q.samples)
+        return q.space.center(q.samples) if self.acts_with == "mean" else q.novice_action
 
 
 @dataclasses.dataclass
-class DropoutDAgger(_SamplingRule):
+class DropoutDAgger(SamplingRule):
     """The novice's mean action acts iff a fraction >= p of its N MC-dropout samples lies
     within tau of the expert's action (the paper's rule)."""
 
     id: ClassVar[str] = "dropout_dagger"
     tau: float = 0.3
     p: float = 0.6
-    n: int = 50
-    """N, the number of MC-dropout samples."""
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         _check_tau(self.tau)
         _check("p", self.p, lambda v: 0.0 <= v <= 1.0, "in [0, 1]")
-        _check("n (N)", self.n, lambda v: v >= 1, "an integer >= 1", integer=True)
 
     @staticmethod
     def p_hat(samples: np.ndarray, expert_action: np.ndarray, tau: float, space: ActionSpace = CONTINUOUS) -> np.ndarray:
@@ -254,20 +276,20 @@ class DropoutDAgger(_SamplingRule):
 
 
 @dataclasses.dataclass
-class EnsembleDAgger(_SamplingRule):
+class EnsembleDAgger(SamplingRule):
     """The novice's mean action acts iff it is within tau of the expert's and the novice's
     predictive spread (L2 norm of the per-dimension std of its samples) is <= chi
     (Menda, Driggs-Campbell and Kochenderfer, 2019)."""
 
     id: ClassVar[str] = "ensemble_dagger"
+    min_samples: ClassVar[int] = 2
     tau: float = 0.3
     chi: float = 0.1
-    n: int = 50
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         _check_tau(self.tau)
         _check_tau(self.chi, "chi")
-        _check("n (N)", self.n, lambda v: v >= 2, "an integer >= 2", integer=True)
 
     def novice_acts(self, q: Query) -> np.ndarray:
         center = q.space.center(q.samples)
@@ -297,9 +319,12 @@ class SafeDAgger(DecisionRule):
         _check_tau(self.tau)
         _check("threshold", self.threshold, lambda v: 0.0 <= v <= 1.0, "in [0, 1]")
         _check("holdout", self.holdout, lambda v: 0.0 < v < 1.0, "in (0, 1)")
-        _check("epochs", self.epochs, lambda v: v >= 1, "an integer >= 1", integer=True)
+        checks.integer("epochs", self.epochs, 1, 100_000)
         self._classifier: torch.nn.Module | None = None
         self._mean = self._std = None
+
+    def holdout_share(self) -> float:
+        return self.holdout
 
     def safe_probability(self, observations: np.ndarray) -> np.ndarray:
         """Predicted probability that the novice stays within tau, (B,)."""
@@ -327,10 +352,9 @@ class SafeDAgger(DecisionRule):
         self._mean = x.mean(0)
         self._std = x.std(0, unbiased=False).clamp(min=1e-6)
         x = (x - self._mean) / self._std
-        torch.manual_seed(int(seed))
-        net = torch.nn.Sequential(
-            torch.nn.Linear(x.shape[1], 64), torch.nn.ReLU(), torch.nn.Linear(64, 64), torch.nn.ReLU(), torch.nn.Linear(64, 1)
-        )
+        with torch.random.fork_rng(devices=[]):  # the user's global generator is left alone
+            torch.manual_seed(int(seed))
+            net = _classifier(x.shape[1])
         optimiser = torch.optim.Adam(net.parameters(), lr=1e-3, weight_decay=1e-5)
         for _ in range(self.epochs):
             order = torch.randperm(len(x), generator=generator)
@@ -352,11 +376,15 @@ class SafeDAgger(DecisionRule):
         if not state:
             self._classifier = None
             return
-        net = torch.nn.Sequential(
-            torch.nn.Linear(state["in"], 64), torch.nn.ReLU(), torch.nn.Linear(64, 64), torch.nn.ReLU(), torch.nn.Linear(64, 1)
-        )
+        net = _classifier(state["in"])
         net.load_state_dict(state["net"])
         self._classifier, self._mean, self._std = net.eval(), state["mean"], state["std"]
+
+
+def _classifier(inputs: int) -> torch.nn.Module:
+    """SafeDAgger's deviation classifier: an MLP (64, 64) with one logit."""
+    return torch.nn.Sequential(torch.nn.Linear(inputs, 64), torch.nn.ReLU(), torch.nn.Linear(64, 64), torch.nn.ReLU(),
+                               torch.nn.Linear(64, 1))
 
 
 RULES: dict[str, type[DecisionRule]] = {}
@@ -372,8 +400,6 @@ def register(cls: type[DecisionRule]) -> type[DecisionRule]:
 
 for _cls in (BehaviorCloning, ExpertLabelsOnly, VanillaDAgger, SafeDAggerStar, DropoutDAgger, EnsembleDAgger, SafeDAgger):
     register(_cls)
-
-PAPER_RULES = ("dropout_dagger", "vanilla_dagger", "safe_dagger_star", "behavior_cloning", "expert_labels_only")
 
 
 def make_rule(rule_id: str, **params: object) -> DecisionRule:

@@ -6,8 +6,10 @@ Loaded like `dm_control.suite` domains::
     env = tasks.load("dubins_room", "exit", task_kwargs={"random": 0})
     env = tasks.load("half_cheetah", "run_noisy")
 
-Each task's `Task` names whose view each observation key is in ``expert_keys`` and
-``novice_keys`` (see the domain modules' docstrings).
+Every task is an `ImitationTask` (tasks/base.py): it declares whose view each observation
+key is (``expert_keys``, ``novice_keys``), a discrete task's ``action_values``, its
+``frame_skip`` and what counts as a crash. A module named ``tasks`` of your own (``tasks.py``
+beside your code) would shadow this package: dropdagger then stops with a message naming it.
 """
 
 from __future__ import annotations
@@ -22,19 +24,26 @@ import numpy as np  # noqa: E402
 from dm_control.rl import control  # noqa: E402
 
 from tasks import dubins_room, half_cheetah  # noqa: E402
+from tasks.base import ImitationTask  # noqa: E402
 
-_DOMAINS = {
-    name: module
-    for name, module in list(locals().items())
-    if inspect.ismodule(module) and hasattr(module, "SUITE")
-}
+_DOMAINS = {"dubins_room": dubins_room, "half_cheetah": half_cheetah}
 
 ALL_TASKS: tuple[tuple[str, str], ...] = tuple(
     (domain, task) for domain in sorted(_DOMAINS) for task in _DOMAINS[domain].SUITE
 )
+"""Every (domain, task) pair, as dm_control.suite.ALL_TASKS."""
 TASKS_BY_DOMAIN: dict[str, tuple[str, ...]] = {
     domain: tuple(_DOMAINS[domain].SUITE) for domain in sorted(_DOMAINS)
 }
+"""Task names by domain, as dm_control.suite.TASKS_BY_DOMAIN."""
+PAPER: tuple[tuple[str, str], ...] = tuple(
+    (domain, task) for domain in sorted(_DOMAINS) for task in _DOMAINS[domain].SUITE.tagged("paper")
+)
+"""The tasks of the paper's figures (tag "paper"), as dm_control.suite.BENCHMARKING."""
+BEYOND: tuple[tuple[str, str], ...] = tuple(
+    (domain, task) for domain in sorted(_DOMAINS) for task in _DOMAINS[domain].SUITE.tagged("beyond")
+)
+"""The tasks beyond the paper (tag "beyond"), as dm_control.suite.EXTRA."""
 
 
 def load(
@@ -42,11 +51,20 @@ def load(
     task_name: str,
     task_kwargs: dict | None = None,
     environment_kwargs: dict | None = None,
+    visualize_reward: bool = False,
 ) -> control.Environment:
     """Returns the `control.Environment` for `domain_name`/`task_name`.
 
-    `task_kwargs` go to the task's factory (``random`` seeds it, as in dm_control);
-    `environment_kwargs` go to `control.Environment`.
+    Args:
+      domain_name: "dubins_room" or "half_cheetah".
+      task_name: a task of the domain (see `TASKS_BY_DOMAIN`).
+      task_kwargs: go to the task's factory; ``random`` seeds it, as in dm_control.
+      environment_kwargs: go to `control.Environment` (e.g. ``flat_observation``).
+      visualize_reward: accepted for `dm_control.suite.load`'s signature; these tasks colour
+        nothing by reward, so it has no effect.
+
+    Raises:
+      ValueError: for an unknown domain, task or parameter, or a bad value.
     """
     if domain_name not in _DOMAINS:
         raise ValueError(
@@ -57,6 +75,8 @@ def load(
         raise ValueError(
             f"unknown task {task_name!r} in domain {domain_name!r}; valid tasks: {sorted(suite)}"
         )
+    if not isinstance(visualize_reward, bool):
+        raise ValueError(f"visualize_reward must be true or false, got {visualize_reward!r}")
     task_kwargs = dict(task_kwargs or {})
     seed = task_kwargs.get("random")
     if not (seed is None or isinstance(seed, np.random.RandomState)
@@ -66,22 +86,24 @@ def load(
     if environment_kwargs is not None:
         task_kwargs["environment_kwargs"] = environment_kwargs
     factory = suite[task_name]
-    valid = set(inspect.signature(factory).parameters)
-    unknown = sorted(set(task_kwargs) - valid)
-    if unknown:
-        raise ValueError(
-            f"unknown task_kwargs {unknown} for {domain_name}/{task_name}; valid: {sorted(valid)}"
-        )
+    parameters = inspect.signature(factory).parameters
+    if not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters.values()):  # else it checks them
+        unknown = sorted(set(task_kwargs) - set(parameters))
+        if unknown:
+            raise ValueError(
+                f"unknown task_kwargs {unknown} for {domain_name}/{task_name}; valid: {sorted(parameters)}"
+            )
     return factory(**task_kwargs)
 
 
 def parse_task(name: str) -> tuple[str, str]:
     """Splits ``"domain/task"`` and checks it names a registered task."""
-    domain, sep, task = name.partition("/")
+    domain, sep, task = str(name).partition("/")
     if not sep or (domain, task) not in ALL_TASKS:
         valid = ", ".join(f"{d}/{t}" for d, t in ALL_TASKS)
         raise ValueError(f"unknown task {name!r}; valid tasks: {valid}")
     return domain, task
 
 
-__all__ = ["ALL_TASKS", "TASKS_BY_DOMAIN", "dubins_room", "half_cheetah", "load", "parse_task"]
+__all__ = ["ALL_TASKS", "BEYOND", "PAPER", "TASKS_BY_DOMAIN", "ImitationTask", "dubins_room", "half_cheetah", "load",
+           "parse_task"]

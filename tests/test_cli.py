@@ -34,7 +34,7 @@ def test_run_quick_writes_results(tmp_path: Path) -> None:
     (["run", "--task", "dubins_room/exit", "--rule", "dropout_dagger", "--dropout", "1"], "dropout"),
     (["run", "--task", "dubins_room/exit", "--rule", "dropout_dagger", "--n-samples", "0"], "n"),
     (["run", "--task", "dubins_room/exit", "--rule", "vanilla_dagger", "--decay", "0"], "lambda"),
-    (["run", "--task", "dubins_room/exit", "--rule", "behavior_cloning", "--tau", "0.3"], "does not apply"),
+    (["run", "--task", "dubins_room/exit", "--rule", "behavior_cloning", "--tau", "0.3"], "has no hyperparameters ['tau']"),
     (["run", "--task", "dubins_room/exit", "--rule", "behavior_cloning", "--task-kwarg", "sigma_2=-1"], "sigma_2"),
     (["run", "--task", "dubins_room/exit", "--rule", "behavior_cloning", "--seed", "-1"], "--seed"),
     (["reproduce", "fig7"], "valid"),
@@ -44,13 +44,13 @@ def test_run_quick_writes_results(tmp_path: Path) -> None:
     (["run", "--task", "dubins_room/exit", "--rule", "behavior_cloning", "--task-kwarg", "random=3"], "--seed"),
     (["run", "--task", "half_cheetah/run", "--rule", "behavior_cloning", "--task-kwarg", "frame_skip=3"],
      "frame_skip in [1, 5]"),
-    (["reproduce", "fig5", "--set", "novice.foo=1"], "unknown [novice] settings ['foo']"),
+    (["reproduce", "fig5", "--set", "novice.foo=1"], "unknown novice settings ['foo']"),
     (["reproduce", "fig5", "--set", "foo=1"], "unknown setting"),
     (["reproduce", "fig5", "--seeds", "1", "1"], "distinct"),
     (["train-expert", "dubins_room"], "valid"),
 ])
 def test_bad_input_is_refused(tmp_path: Path, args: list[str], message: str) -> None:
-    result = _cli(*args, "--out", str(tmp_path / "out")) if args[0] != "train-expert" else _cli(*args, "--no-export")
+    result = _cli(*args, "--out", str(tmp_path / "out"))
     assert result.returncode != 0
     assert message in result.stderr
     assert not (tmp_path / "out" / "runs").exists()

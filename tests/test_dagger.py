@@ -15,7 +15,7 @@ import pytest
 import torch
 
 import tasks
-from dropdagger import dagger, experts, rules
+from dropdagger import dagger, experts, rollout, rules
 from dropdagger.dagger import DaggerConfig, RunSpec
 from dropdagger.novice import NoviceConfig
 
@@ -23,8 +23,12 @@ TINY = DaggerConfig(epochs=3, episodes=4, eval_episodes=3, novice=NoviceConfig(t
 TASK = "dubins_room/exit"
 
 
+IDENTITY = ("rule", "tau", "p", "dropout", "seed")
+
+
 def _strip(records: list[dict]) -> list[dict]:
-    return [{k: v for k, v in r.items() if not k.startswith("time_") and k != "train_group_size"} for r in records]
+    """The metrics of records (no timings, no identity columns)."""
+    return [{k: v for k, v in r.items() if not k.startswith("time_") and k not in IDENTITY} for r in records]
 
 
 @pytest.fixture(scope="module")
@@ -89,7 +93,7 @@ def test_resume_after_kill_gives_the_same_results(tmp_path: Path, expert) -> Non
     reference = dagger.run(TASK, expert, rules.DropoutDAgger(), config, seed=5, out=tmp_path / "reference")
     out = tmp_path / "killed"
     script = textwrap.dedent(f"""
-        from dropdagger import dagger, experts, rules
+        from dropdagger import dagger, experts, rollout, rules
         from dropdagger.dagger import DaggerConfig
         from dropdagger.novice import NoviceConfig
         config = DaggerConfig(epochs=5, episodes=4, eval_episodes=2, novice=NoviceConfig(train_epochs=30))
@@ -138,20 +142,16 @@ def test_unknown_task_is_refused(expert) -> None:
 
 def test_rollouts_are_lockstep_batches(expert) -> None:
     calls = []
-    batch = dagger.EnvBatch(dagger.env_factory(TASK), 3)
+    batch = rollout.EnvBatch(rollout.env_factory(TASK), 3)
 
-    class ExpertDrives(dagger.Controller):
+    class Counting(rollout.ExpertController):
         def __call__(self, novice_obs, expert_obs, episodes):
             calls.append(len(novice_obs))
-            actions = expert.batch(expert_obs)
-            n = len(actions)
-            return actions, np.zeros(n, bool), np.ones(n, bool), actions
+            return super().__call__(novice_obs, expert_obs, episodes)
 
-    controller = ExpertDrives()
-
-    rollouts = dagger.run_episodes(batch, [1, 2, 3, 4, 5], controller)
-    assert max(calls) == 3 and sum(calls) == rollouts.steps
-    assert (rollouts.returns == 1.0).all()
+    rollouts = rollout.run_episodes(batch, [1, 2, 3, 4, 5], Counting(expert))
+    assert max(calls) == 3 and sum(calls) == rollouts.steps == rollouts.lengths.sum()
+    assert (rollouts.returns == 1.0).all() and not rollouts.crashed.any()
     assert len(rollouts.observations) == rollouts.steps
 
 

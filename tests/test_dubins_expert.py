@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import tasks
-from dropdagger import dubins_paths
+from dropdagger.experts import dubins_paths
 from dropdagger.experts.dubins import DubinsExpert, drive
 from tasks.dubins_room import RoomConfig
 

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from dropdagger import dubins_paths as dp
+from dropdagger.experts import dubins_paths as dp
 
 R = 10.0
 _MIRROR = str.maketrans("LR", "RL")

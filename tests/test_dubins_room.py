@@ -135,7 +135,7 @@ def test_a_step_ends_on_the_exact_arc(omega: float) -> None:
                 y - r * (math.cos(heading + turn) - math.cos(heading)),
             )
         np.testing.assert_allclose(physics.pose()[:2], expected, atol=1e-9)
-        assert physics.pose()[2] == pytest.approx(dubins_room._wrap(heading + turn), abs=1e-12)
+        assert physics.pose()[2] == pytest.approx(dubins_room.wrap_angle(heading + turn), abs=1e-12)
         body = physics._body
         np.testing.assert_allclose([*body.position, body.angle], physics.pose(), atol=1e-12)
 

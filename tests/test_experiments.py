@@ -7,7 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from dropdagger import experiments
+from dropdagger import experiments  # noqa: F401
+from dropdagger.tables import RESULT_COLUMNS
 from dropdagger.experiments import apply_overrides, load_preset, plan_units, reproduce, resolve, shrink
 
 SMALL = ["dagger.epochs=2", "dagger.episodes=2", "dagger.eval_episodes=2", "novice.train_epochs=2"]
@@ -18,7 +19,7 @@ def test_presets_resolve_to_the_papers_settings() -> None:
     assert len(fig3) == 15 and {e.rule for e in fig3} == {
         "dropout_dagger", "vanilla_dagger", "safe_dagger_star", "behavior_cloning", "expert_labels_only"}
     dropout = next(e for e in fig3 if e.rule == "dropout_dagger")
-    assert dropout.rule_params == {"tau": 0.3, "p": 0.6, "n": 50}
+    assert dropout.rule_params == {"tau": 0.3, "p": 0.6, "n": 50, "acts_with": "mean"}
     assert dropout.config["novice"]["dropout"] == 0.05 and dropout.config["novice"]["train_epochs"] == 100
     assert dropout.config["epochs"] == 10 and dropout.config["episodes"] == 50
     fig6 = resolve(load_preset("fig6"), [0])
@@ -57,8 +58,8 @@ def test_quick_shrinks_and_overrides_apply() -> None:
     ("novice.dropout=1.2", "dropout"),
     ("nosection.x=1", "no section"),
     ("epochs", "key=value"),
-    ("dagger.foo=1", r"unknown \[dagger\] settings \['foo'\]"),
-    ("novice.foo=1", r"unknown \[novice\] settings"),
+    ("dagger.foo=1", r"unknown DAgger settings \['foo'\]"),
+    ("novice.foo=1", r"unknown novice settings \['foo'\]"),
     ("foo=1", "unknown setting"),
 ])
 def test_bad_settings_are_refused_before_any_work(override: str, match: str) -> None:
@@ -91,7 +92,7 @@ def test_reproduce_writes_the_tidy_table_and_figures(tmp_path: Path) -> None:
     table = reproduce(["fig5"], [0, 1], tmp_path, overrides=SMALL, progress=False)
     rows = _table(table)
     assert len(rows) == 5 * 2 * 2
-    assert set(experiments.COLUMNS) <= set(rows[0])
+    assert set(RESULT_COLUMNS) <= set(rows[0])
     assert {r["figure"] for r in rows} == {"fig5"}
     assert (tmp_path / "figures" / "fig5.png").stat().st_size > 10_000
     assert (tmp_path / "figures" / "fig5.pdf").exists()

@@ -1,4 +1,5 @@
-"""The tutorial helpers: quick mode, output folders, and the drawings the notebooks use."""
+"""The notebooks' support (notebooks/_support.py: quick mode, output folders, analyses) and
+the library's drawings they use (dropdagger.drawing)."""
 
 from __future__ import annotations
 
@@ -11,7 +12,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from dropdagger import rules, tutorial  # noqa: E402
+import _support as tutorial  # noqa: E402  (notebooks/ is on the path: see conftest.py)
+from dropdagger import rules  # noqa: E402
 from dropdagger.dagger import DaggerConfig  # noqa: E402
 from dropdagger.novice import Novice, NoviceConfig  # noqa: E402
 
@@ -48,10 +50,8 @@ def test_output_dir(tmp_path: Path) -> None:
         tutorial.output_dir("../elsewhere", quick=False, root=tmp_path)
 
 
-def test_repo_root_finds_the_checkout() -> None:
-    here = Path(__file__).resolve().parent
-    root = tutorial.repo_root(here)
-    assert root is not None and (root / "dropdagger" / "tutorial.py").exists()
+def test_outputs_go_to_the_notebooks_checkout() -> None:
+    assert (tutorial.CHECKOUT / "notebooks" / "_support.py").exists()
 
 
 def test_interact_falls_back_to_one_static_call(monkeypatch) -> None:
@@ -77,7 +77,9 @@ def test_p_hat_curve_and_tau_ball_agree_with_the_rule() -> None:
     assert curve[2] == pytest.approx(exact)
     fig, ax = plt.subplots()
     assert tutorial.plot_tau_ball(ax, samples, expert, 0.4, p=0.6) == pytest.approx(exact)
-    assert "expert acts" in ax.get_title() if exact < 0.6 else "novice acts" in ax.get_title()
+    assert exact < 0.6 and "expert acts" in ax.get_title()
+    assert tutorial.plot_tau_ball(ax, samples, expert, 0.4, p=exact) == pytest.approx(exact)
+    assert "novice acts" in ax.get_title()
     with pytest.raises(ValueError, match=r"\(N, 2\)"):
         tutorial.plot_tau_ball(ax, samples[:, :1], expert, 0.4)
 
@@ -146,10 +148,14 @@ def test_as_rows_feeds_plot_figure() -> None:
     rows = tutorial.as_rows(records)
     assert rows[0]["rule"] == "dropout_dagger" and rows[0]["tau"] == 0.2 and rows[0]["dropout"] == 0.1
     assert rows[1]["seed"] == 3 and rows[1]["figure"] == "custom"
-    plotting.plot_figure(rows, "custom")
+    fig = plotting.plot_figure(rows, "custom")
+    safety = fig.axes[0]
+    (line,) = [ln for ln in safety.get_lines() if ln.get_label() == "DropoutDAgger"]
+    np.testing.assert_allclose(line.get_ydata(), [r["safety_return"] for r in records])
+    assert [t.get_text() for t in fig.legends[0].get_texts()] == ["DropoutDAgger"]
 
 
-def test_decision_stability_and_novice_policy() -> None:
+def test_decision_stability() -> None:
     rng = np.random.default_rng(0)
     obs = rng.normal(size=(64, 3)).astype(np.float32)
     novice = Novice(3, 2, NoviceConfig(train_epochs=3, dropout=0.1), seed=0)
@@ -159,9 +165,8 @@ def test_decision_stability_and_novice_policy() -> None:
                                          reference_n=200)
     assert result["p_hat_std"].shape == result["flip_rate"].shape == result["flip_margin"].shape == (3,)
     assert np.all((0 <= result["flip_rate"]) & (result["flip_rate"] <= 1)) and result["p_ref"].shape == (16,)
-    act = tutorial.novice_policy(novice, ["a", "b"])
-    action = act({"b": obs[0, 2:], "a": obs[0, :2]})
-    np.testing.assert_allclose(action, novice.act(obs[:1])[0])
+    # More samples, steadier decisions: p_hat's spread shrinks about as 1 / sqrt(N).
+    assert result["p_hat_std"][0] > result["p_hat_std"][2] and result["flip_rate"][0] >= result["flip_rate"][2]
 
 
 def test_filmstrip_and_video(tmp_path: Path) -> None:

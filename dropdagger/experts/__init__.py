@@ -27,7 +27,7 @@ def load(domain_name: str, env: object | None = None, **options: object) -> Expe
 
         if env is None:
             return DubinsExpert(**options)
-        if hasattr(getattr(env, "task", None), "action_values"):  # exit_discrete
+        if getattr(env.task, "action_values", None) is not None:  # exit_discrete declares its actions' values
             return DiscreteDubinsExpert.for_task(env, **options)
         return DubinsExpert.for_task(env, **options)
     if domain_name == "half_cheetah":

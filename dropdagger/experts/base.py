@@ -38,6 +38,21 @@ class Expert(abc.ABC):
         checked = self._check(observations, batched=True)
         return self._act(checked)
 
+    def propose(self, observations: Mapping[str, np.ndarray],
+                episodes: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Returns (the actions the expert takes, the labels it gives) for a batch.
+
+        The two differ only for an expert that acts with noise but labels with its mean; by
+        default both are `batch`'s actions.
+        """
+        actions = self.batch(observations, episodes)
+        return actions, actions
+
+    def identity(self) -> dict:
+        """What tells this expert apart in a run's identity: its class and settings (experts
+        with weights add their checksum)."""
+        return {"expert": type(self).__name__}
+
     def begin_episodes(self, episodes: np.ndarray, observations: Mapping[str, np.ndarray]) -> None:
         """Tells the expert that episodes `episodes` (ids) start at `observations` (stacked).
 

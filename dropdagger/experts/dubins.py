@@ -46,7 +46,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dropdagger import dubins_paths
+from dropdagger.experts import dubins_paths
 from dropdagger.experts.base import Expert
 from tasks.dubins_room import RoomConfig
 
@@ -470,29 +470,19 @@ class DiscreteDubinsExpert(Expert):
 def drive(
     expert: Expert, envs: list, start_poses: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Runs one episode per env with `expert` driving, all in lockstep (one batch per step).
+    """Runs one episode per env with `expert` driving, all in lockstep (`rollout.run_episodes`).
 
     Each env is reset (its own seed picks the start); `start_poses` (N, 3), if given, then
-    places the cars. Episodes are announced to the expert as the loop does (ids 0..N-1), so a
-    plan-following expert follows its plans. Returns each episode's total reward (N,) and
-    number of steps (N,).
+    places the cars. Returns each episode's total reward (N,) and number of steps (N,).
     """
-    first = [env.reset() for env in envs]
-    if start_poses is not None:
-        for env, pose in zip(envs, np.asarray(start_poses, dtype=np.float64)):
-            env.physics.set_pose(*pose)
-    poses = np.stack([env.physics.pose() for env in envs])
-    returns, steps = np.zeros(len(envs)), np.zeros(len(envs), dtype=int)
-    running = np.array([not ts.last() for ts in first])
-    expert.begin_episodes(np.flatnonzero(running), {"pose": poses[running]})
-    while running.any():
-        live = np.flatnonzero(running)
-        actions = expert.batch({"pose": poses[live]}, live)
-        for i, action in zip(live, actions):
-            ts = envs[i].step(action)
-            returns[i] += ts.reward
-            steps[i] += 1
-            poses[i] = ts.observation["pose"]
-            running[i] = not ts.last()
-        expert.end_episodes(live[~running[live]])
-    return returns, steps
+    import dm_env
+
+    from dropdagger.rollout import EnvBatch, ExpertController, run_episodes
+
+    def place(env, episode: int) -> dm_env.TimeStep:
+        env.physics.set_pose(*np.asarray(start_poses, dtype=np.float64)[episode])
+        return dm_env.restart(env.task.get_observation(env.physics))
+
+    batch = EnvBatch.of(envs, place if start_poses is not None else None)
+    result = run_episodes(batch, [None] * len(envs), ExpertController(expert))
+    return result.returns, result.lengths

@@ -21,16 +21,13 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from tasks.room import wrap_angle  # noqa: F401  (re-exported: paths and the task wrap angles alike)
+
 WORDS: tuple[str, ...] = ("LSL", "RSR", "LSR", "RSL", "RLR", "LRL")
 _TURN_SIGN = {"L": 1.0, "S": 0.0, "R": -1.0}
 TWO_PI = 2.0 * np.pi
 # Turn angles this close to a full circle are a rounding error of a zero turn, not a loop.
 _ANGLE_SNAP = 1e-9
-
-
-def wrap_angle(angle: np.ndarray | float) -> np.ndarray | float:
-    """Wraps angles to [-pi, pi)."""
-    return (np.asarray(angle) + np.pi) % TWO_PI - np.pi
 
 
 def word_signs(word: str) -> np.ndarray:

@@ -1,0 +1,235 @@
+"""Experiment presets: TOML files (the paper's figures and the experiments beyond it) that
+resolve into fully specified, validated runs.
+
+A preset names the task and its parameters, the DAgger, novice and expert settings, and the
+list of rule settings to compare; its [quick] section shrinks it to a smoke test. Settings a
+preset leaves out take the defaults of `DaggerConfig` and `NoviceConfig`; `dropdagger run`
+builds a one-run preset (`single_run`) and goes through the same `resolve`.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import hashlib
+import json
+import re
+import sys
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+from dropdagger import checks
+from dropdagger.dagger import DaggerConfig
+from dropdagger.novice import NoviceConfig
+from dropdagger.rules import make_rule
+
+PRESET_DIR = Path(__file__).resolve().parent / "presets"
+FIGURES = ("fig3", "fig4", "fig5", "fig6")
+SECTIONS = {"task_kwargs", "dagger", "novice", "expert", "quick"}
+PLAIN = {"figure", "title", "task", "panels"}
+QUICK = {"epochs": 3, "episodes": 5, "eval_episodes": 5, "train_epochs": 5}
+"""The [quick] size of a preset that names none (and of `dropdagger run --quick`)."""
+NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+
+
+def preset_names() -> list[str]:
+    """The presets shipped with the package: the paper's figures, then the experiments beyond."""
+    return list(FIGURES) + sorted(p.stem for p in PRESET_DIR.glob("*.toml") if p.stem not in FIGURES)
+
+
+def load_preset(name_or_path: str | Path) -> dict:
+    """A preset by name (fig3..fig6, or an experiment beyond the paper) or path to a TOML file.
+
+    Raises:
+      ValueError: for an unknown name, a missing file, or invalid TOML (naming the file).
+    """
+    name = str(name_or_path)
+    path = PRESET_DIR / f"{name}.toml" if name in preset_names() else Path(name)
+    if path.suffix != ".toml" or not path.is_file():
+        raise ValueError(f"unknown figure {name!r}; valid: {preset_names()}, 'all' (the paper's figures), "
+                         "'beyond' (the rest), or a preset .toml file")
+    with path.open("rb") as f:
+        try:
+            return tomllib.load(f)
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+            raise ValueError(f"preset {path} is not valid TOML: {err}") from err
+
+
+def parse_value(raw: str) -> object:
+    """A command-line value read as TOML (numbers, booleans, lists, strings); else the text."""
+    try:
+        return tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        return raw
+
+
+def parse_assignments(items: Iterable[str], option: str) -> list[tuple[str, object]]:
+    """``key=value`` strings as (key, parsed value) pairs.
+
+    Raises:
+      ValueError: for an item without "=", naming the option.
+    """
+    pairs = []
+    for item in items or ():
+        key, sep, raw = str(item).partition("=")
+        if not sep or not key:
+            raise ValueError(f"{option} expects key=value, got {item!r}")
+        pairs.append((key.strip(), parse_value(raw)))
+    return pairs
+
+
+def apply_overrides(preset: Mapping, overrides: Sequence[str]) -> dict:
+    """Applies ``section.key=value`` settings to a copy of `preset` (``runs`` entries can't be set)."""
+    preset = copy.deepcopy(dict(preset))
+    for key, value in parse_assignments(overrides, "--set"):
+        parts = key.split(".")
+        if len(parts) == 1:
+            if key not in PLAIN:
+                raise ValueError(f"--set {key}: unknown setting; top-level settings: {sorted(PLAIN)}, or section.key "
+                                 f"for a section of {sorted(SECTIONS)}")
+            preset[key] = value
+            continue
+        if len(parts) != 2 or parts[0] not in SECTIONS:
+            raise ValueError(f"--set {key}: no section {parts[0]!r}; sections: {sorted(SECTIONS)}")
+        preset.setdefault(parts[0], {})[parts[1]] = value
+    return preset
+
+
+def shrink(preset: Mapping) -> dict:
+    """A copy of `preset` with its [quick] section (or `QUICK`) applied: smoke-sized runs."""
+    preset = copy.deepcopy(dict(preset))
+    quick = dict(preset.pop("quick", QUICK))
+    if "train_epochs" in quick:
+        preset.setdefault("novice", {})["train_epochs"] = quick.pop("train_epochs")
+    preset.setdefault("dagger", {}).update(quick)
+    preset["quick_size"] = True
+    return preset
+
+
+def single_run(task: str, rule: str, rule_params: Mapping, dagger: Mapping = (), novice: Mapping = (),
+               task_kwargs: Mapping = (), expert: Mapping = ()) -> dict:
+    """The one-run preset `dropdagger run` resolves: only the settings given, the rest default."""
+    return {"figure": "run", "task": task, "task_kwargs": dict(task_kwargs), "dagger": dict(dagger),
+            "novice": dict(novice), "expert": dict(expert), "runs": [{"rule": rule, **dict(rule_params)}]}
+
+
+@dataclasses.dataclass(frozen=True)
+class RunEntry:
+    """One rule setting of a figure, fully resolved (plain data, sent to workers)."""
+
+    figure: str
+    task: str
+    task_kwargs: dict
+    rule: str
+    rule_params: dict
+    config: dict
+    seed: int
+    expert: dict = dataclasses.field(default_factory=dict)
+    """The expert's settings (`experts.load` options), e.g. the Dubins expert's replan_distance."""
+
+    def config_hash(self) -> str:
+        ident = {"task": self.task, "task_kwargs": self.task_kwargs, "rule": self.rule,
+                 "rule_params": self.rule_params, "config": self.config}
+        if self.expert:
+            ident["expert"] = self.expert
+        return hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()[:10]
+
+    def dropout_label(self) -> float | str:
+        """The novice's dropout rate, or "concrete" where it is learned."""
+        return NoviceConfig.from_dict(self.config["novice"]).rate_label
+
+    def setting(self) -> str:
+        """The rule setting's readable name (rule, hyperparameters, dropout rate)."""
+        params = "_".join(f"{k}{v}" for k, v in sorted(self.rule_params.items()))
+        d = self.dropout_label()
+        return f"{self.rule}{'_' + params if params else ''}_{'concrete' if d == 'concrete' else f'd{d}'}"
+
+    def key(self) -> str:
+        """The setting with its configuration's hash: what tells lines apart in tables."""
+        return f"{self.setting()}-{self.config_hash()}"
+
+    def directory(self, out: Path) -> Path:
+        return Path(out) / "runs" / self.task.replace("/", "-") / self.key() / f"seed{self.seed}"
+
+
+def valid_seed(seed: object) -> bool:
+    """Whether `seed` can seed a run: an integer in [0, 2**63) (the loop derives every stream from it)."""
+    return checks.is_integer(seed) and 0 <= seed < 2**63
+
+
+def _table(preset: Mapping, section: str) -> dict:
+    value = preset.get(section, {})
+    if not isinstance(value, Mapping):
+        raise ValueError(f"[{section}] must be a table of settings, got {value!r}")
+    return dict(value)
+
+
+def check_preset(preset: Mapping) -> None:
+    """Refuses a preset with unknown keys or malformed values, naming them."""
+    if not isinstance(preset, Mapping):
+        raise ValueError(f"a preset must be a table, got {preset!r}")
+    unknown = sorted(set(preset) - PLAIN - SECTIONS - {"runs", "quick_size"})
+    if unknown:
+        raise ValueError(f"unknown preset settings {unknown}; valid: {sorted(PLAIN | SECTIONS | {'runs'})}")
+    figure = preset.get("figure", "custom")
+    if not isinstance(figure, str) or not NAME.match(figure):
+        raise ValueError(f"figure must be a plain name (letters, digits, '_', '.', '-'), got {figure!r}: "
+                         "it names the figure's files under --out")
+    if "task" not in preset:
+        raise ValueError(f"preset {figure!r} names no task; give task = \"DOMAIN/TASK\" (e.g. \"dubins_room/exit\")")
+    if not isinstance(preset["task"], str):
+        raise ValueError(f"task must be a \"DOMAIN/TASK\" name, got {preset['task']!r}")
+    panels = preset.get("panels", [])
+    if not isinstance(panels, list) or not all(isinstance(p, str) for p in panels):
+        raise ValueError(f"panels must be a list of panel names, got {panels!r}")
+    runs = preset.get("runs", [])
+    if not isinstance(runs, list) or not all(isinstance(r, Mapping) for r in runs):
+        raise ValueError(f"runs must be a list of [[runs]] tables, got {runs!r}")
+    if not runs:
+        raise ValueError(f"preset {figure!r} lists no [[runs]]")
+    for run in runs:
+        if "rule" not in run:
+            raise ValueError(f"every [[runs]] entry needs a rule; got {dict(run)}")
+
+
+def resolve(preset: Mapping, seeds: Iterable[int], quick: bool = False) -> list[RunEntry]:
+    """Expands a preset into validated runs (bad names or values raise before any work)."""
+    from dropdagger.rollout import env_factory
+
+    check_preset(preset)
+    if quick:
+        preset = shrink(preset)
+    figure, task = preset.get("figure", "custom"), preset["task"]
+    task_kwargs = _table(preset, "task_kwargs")
+    env_factory(task, task_kwargs)  # refuses unknown tasks or bad task parameters now
+    dagger, novice, expert = _table(preset, "dagger"), _table(preset, "novice"), _table(preset, "expert")
+    novice_fields = {f.name for f in dataclasses.fields(NoviceConfig)}
+    seeds = list(seeds)
+    if not seeds:
+        raise ValueError("give at least one seed")
+    for seed in seeds:
+        if not valid_seed(seed):
+            raise ValueError(f"seeds must be integers in [0, 2**63), got {seed!r}")
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"seeds must be distinct, got {seeds}")
+    entries = []
+    for run in preset["runs"]:
+        run = dict(run)
+        rule = run.pop("rule")
+        # Novice settings may differ per run (fig6's dropout rate, Concrete Dropout).
+        nov = {**novice, **{k: run.pop(k) for k in list(run) if k in novice_fields}}
+        params = make_rule(rule, **run).params()  # validates; unset hyperparameters take their defaults
+        config = DaggerConfig.from_dict({**dagger, "novice": nov, "task_kwargs": task_kwargs})
+        for seed in seeds:
+            entries.append(RunEntry(figure, task, task_kwargs, rule, params, config.to_dict(), seed, expert))
+    return entries
+
+
+__all__ = ["FIGURES", "PRESET_DIR", "QUICK", "RunEntry", "apply_overrides", "check_preset", "load_preset",
+           "parse_assignments", "parse_value", "preset_names", "resolve", "shrink", "single_run",
+           "valid_seed"]

@@ -1,0 +1,385 @@
+"""Episodes in lockstep: the one episode loop of the package, and who acts in it.
+
+`run_episodes` steps a pool of environments together, one controller call per step for all
+live episodes: the combined system of the DAgger loop (`CombinedController`: expert and
+novice propose, the rule decides), the novice alone (`NoviceController`), or an expert alone
+(`ExpertController`, for demos and the expert's own evaluation). A task's `ImitationTask`
+declarations (tasks/base.py) say which observation keys each side sees, the values of a
+discrete action space, and what counts as a crash.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import time
+from collections.abc import Callable, Mapping, Sequence
+
+import dm_env
+import numpy as np
+from dm_control.suite import base
+from dm_env import specs
+
+from dropdagger.experts.base import Expert
+from dropdagger.novice import Novice
+from dropdagger.rules import CONTINUOUS, ActionSpace, DecisionRule, DiscreteActions, Query
+from dropdagger.taskpkg import ImitationTask, tasks
+
+EnvFactory = Callable[[int], dm_env.Environment]
+EVAL_POLICIES = ("deterministic", "sample", "mean")
+MEAN_SAMPLES = 50  # MC-dropout samples averaged by the "mean" evaluation policy (DropoutDAgger's N)
+
+
+def env_factory(task: str | EnvFactory, task_kwargs: Mapping | None = None) -> EnvFactory:
+    """Returns a seed -> environment function for a registered "domain/task" name or a factory.
+
+    Raises:
+      ValueError: for an unknown task, bad task parameters, or a ``random`` parameter (the
+        loop seeds every episode itself).
+    """
+    if callable(task):
+        return task
+    domain, name = tasks.parse_task(task)
+    kwargs = dict(task_kwargs or {})
+    if "random" in kwargs:
+        raise ValueError(f"task_kwargs['random'] = {kwargs['random']!r} would be ignored: the loop seeds every "
+                         "episode from the run's seed; set the seed instead (`seed=`, `--seed`, `--seeds`)")
+    tasks.load(domain, name, task_kwargs=kwargs)  # refuse bad parameters before any work
+    return lambda seed: tasks.load(domain, name, task_kwargs={**kwargs, "random": seed})
+
+
+@dataclasses.dataclass(frozen=True)
+class View:
+    """How the loop sees an environment: the novice's and the expert's observation keys,
+    the action space, and the task (for its crash test)."""
+
+    novice_keys: tuple[str, ...]
+    expert_keys: tuple[str, ...]
+    obs_size: int
+    space: ActionSpace
+    act_size: int
+    """Continuous: the action's size; discrete: the number of actions (the novice's logits)."""
+    label_size: int
+    """Continuous: the action's size; discrete: 1 (labels are indices)."""
+
+    @classmethod
+    def of(cls, env: dm_env.Environment) -> View:
+        """The view of `env`, from its task's declarations if it is an `ImitationTask`."""
+        task = getattr(env, "task", None)
+        spec = env.observation_spec()
+        declared = isinstance(task, ImitationTask)
+        novice_keys = task.novice_keys if declared else tuple(spec)
+        expert_keys = task.expert_keys if declared else tuple(spec)
+        missing = sorted(set(novice_keys + expert_keys) - set(spec))
+        if missing:
+            raise ValueError(f"the task declares observation keys {missing} that its observation_spec "
+                             f"lacks (it has {sorted(spec)}); with flat_observation, use the task's own keys")
+        obs_size = int(sum(np.prod(spec[k].shape, dtype=int) for k in novice_keys))
+        action_spec = env.action_spec()
+        if isinstance(action_spec, specs.DiscreteArray):
+            values = task.action_values if declared and task.action_values is not None else np.arange(
+                action_spec.num_values)
+            if len(values) != action_spec.num_values:
+                raise ValueError(f"the task declares {len(values)} action values for {action_spec.num_values} actions")
+            return cls(novice_keys, expert_keys, obs_size, DiscreteActions(tuple(float(v) for v in values)),
+                       int(action_spec.num_values), 1)
+        size = int(np.prod(action_spec.shape, dtype=int))
+        return cls(novice_keys, expert_keys, obs_size, CONTINUOUS, size, size)
+
+
+def crashed(env: dm_env.Environment) -> bool:
+    """Whether `env`'s finished episode counts as a crash, as its task declares (else never)."""
+    task = getattr(env, "task", None)
+    return bool(task.crashed(env.physics)) if isinstance(task, ImitationTask) else False
+
+
+class EnvBatch:
+    """A fixed pool of environments stepped in lockstep; episodes are reseeded, not rebuilt.
+
+    `initialize(env, episode)`, if given, runs after each reset and returns the episode's
+    first time step (e.g. to place the car at a chosen pose).
+    """
+
+    def __init__(self, make_env: EnvFactory | None, size: int = 0, envs: Sequence[dm_env.Environment] = (),
+                 initialize: Callable[[dm_env.Environment, int], dm_env.TimeStep] | None = None) -> None:
+        self.make_env = make_env
+        self.envs = list(envs) or [make_env(i) for i in range(size)]
+        if not self.envs:
+            raise ValueError("an EnvBatch needs at least one environment")
+        self.view = View.of(self.envs[0])
+        self.initialize = initialize
+
+    @classmethod
+    def of(cls, envs: Sequence[dm_env.Environment],
+           initialize: Callable[[dm_env.Environment, int], dm_env.TimeStep] | None = None) -> EnvBatch:
+        """A batch of given environments (episodes with seed None keep each one's own stream)."""
+        return cls(None, envs=envs, initialize=initialize)
+
+    def reset(self, slot: int, seed: int | None, episode: int = 0) -> dm_env.TimeStep:
+        """Starts episode `episode` in `slot` from `seed` (dm_control tasks: reseeded in place)."""
+        env = self.envs[slot]
+        task = getattr(env, "task", None)
+        if seed is None:
+            pass
+        elif isinstance(task, base.Task):
+            task.random.seed(seed)
+        elif self.make_env is not None:
+            env = self.envs[slot] = self.make_env(seed)
+        else:
+            raise ValueError("a seed was given for an environment that can neither be reseeded nor rebuilt")
+        timestep = env.reset()
+        return self.initialize(env, episode) if self.initialize is not None else timestep
+
+    def split(self, observations: Sequence[Mapping]) -> tuple[np.ndarray, dict]:
+        """Stacks observations into the novice's flat view and the expert's dict view."""
+        view = self.view
+        novice = np.stack(
+            [np.concatenate([np.ravel(o[k]) for k in view.novice_keys]) for o in observations]
+        ).astype(np.float32)
+        expert = {k: np.stack([o[k] for o in observations]) for k in view.expert_keys}
+        return novice, expert
+
+
+@dataclasses.dataclass
+class Step:
+    """A controller's answer for the live episodes: the actions taken, who took them, where
+    the expert was queried, and its labels (None where no expert was asked)."""
+
+    actions: np.ndarray
+    novice_acted: np.ndarray
+    expert_queried: np.ndarray
+    labels: np.ndarray | None = None
+
+
+class Controller:
+    """Who acts in a phase of episodes: called once per lockstep step with the live episodes."""
+
+    expert_seconds: float = 0.0
+    """Time spent in the expert so far (labelling, as the wall-time split reports it)."""
+
+    def begin(self, episodes: np.ndarray, expert_obs: dict) -> None:
+        """Episodes `episodes` (ids) start at these expert observations."""
+
+    def end(self, episodes: np.ndarray) -> None:
+        """Episodes `episodes` ended."""
+
+    def __call__(self, novice_obs: np.ndarray, expert_obs: dict, episodes: np.ndarray) -> Step:
+        raise NotImplementedError
+
+
+class _ExpertQueries(Controller):
+    """A controller that queries an expert: announces episodes to it and times it."""
+
+    def __init__(self, expert: Expert) -> None:
+        self.expert = expert
+        self.expert_seconds = 0.0
+
+    def begin(self, episodes: np.ndarray, expert_obs: dict) -> None:
+        self.expert.begin_episodes(episodes, expert_obs)
+
+    def end(self, episodes: np.ndarray) -> None:
+        self.expert.end_episodes(episodes)
+
+    def propose(self, expert_obs: dict, episodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        tic = time.perf_counter()
+        actions, labels = self.expert.propose(expert_obs, episodes)
+        self.expert_seconds += time.perf_counter() - tic
+        return actions, labels
+
+
+class ExpertController(_ExpertQueries):
+    """The expert alone (a demo, the expert's evaluation, the loop's BehaviorCloning limit)."""
+
+    def __call__(self, novice_obs: np.ndarray, expert_obs: dict, episodes: np.ndarray) -> Step:
+        actions, labels = self.propose(expert_obs, episodes)
+        n = len(actions)
+        return Step(actions, np.zeros(n, dtype=bool), np.ones(n, dtype=bool), labels)
+
+
+class CombinedController(_ExpertQueries):
+    """The combined system: expert and novice propose, the rule decides."""
+
+    def __init__(self, expert: Expert, novice: Novice, rule: DecisionRule, epoch: int, rng: np.random.Generator,
+                 space: ActionSpace = CONTINUOUS) -> None:
+        super().__init__(expert)
+        self.novice, self.rule, self.epoch, self.rng, self.space = novice, rule, epoch, rng, space
+
+    def __call__(self, novice_obs: np.ndarray, expert_obs: dict, episodes: np.ndarray) -> Step:
+        actions, labels = self.propose(expert_obs, episodes)
+        n = self.rule.n_samples
+        query = Query(
+            epoch=self.epoch,
+            novice_observation=novice_obs,
+            novice_action=self.novice.act(novice_obs),
+            expert_action=actions,
+            samples=self.novice.sample(novice_obs, n) if n > 0 else None,
+            rng=self.rng,
+            space=self.space,
+        )
+        decision = self.rule.decide(query)
+        return Step(decision.action, decision.novice_acted, decision.expert_queried, labels)
+
+
+class NoviceController(Controller):
+    """The novice alone (learning performance): its deterministic action (dropout off), one
+    MC-dropout sample ("sample"), or the summary of `MEAN_SAMPLES` samples ("mean")."""
+
+    def __init__(self, novice: Novice, policy: str = "deterministic", space: ActionSpace = CONTINUOUS) -> None:
+        if policy not in EVAL_POLICIES:
+            raise ValueError(f"policy must be one of {list(EVAL_POLICIES)}, got {policy!r}")
+        self.novice, self.policy, self.space = novice, policy, space
+
+    def __call__(self, novice_obs: np.ndarray, expert_obs: dict, episodes: np.ndarray) -> Step:
+        n = len(novice_obs)
+        if self.policy == "deterministic":
+            actions = self.novice.act(novice_obs)
+        elif self.policy == "sample":
+            actions = self.novice.sample(novice_obs, 1)[0]
+        else:
+            actions = self.space.center(self.novice.sample(novice_obs, MEAN_SAMPLES))
+        return Step(actions, np.ones(n, dtype=bool), np.zeros(n, dtype=bool))
+
+
+@dataclasses.dataclass
+class Rollouts:
+    """What a phase of episodes produced."""
+
+    returns: np.ndarray
+    crashed: np.ndarray
+    steps: int
+    novice_steps: int
+    expert_queries: int
+    observations: np.ndarray
+    """The novice's view of every state where the expert was queried, (N, obs_size)."""
+    labels: np.ndarray
+    """The expert's labels of those states, (N, label_size)."""
+    seconds_expert: float = 0.0
+    trajectories: list | None = None
+    """Per episode, the (expert observation, novice acted) of each step, when asked for."""
+    lengths: np.ndarray | None = None
+    """Steps per episode."""
+
+
+def run_episodes(
+    batch: EnvBatch,
+    seeds: Sequence[int | None],
+    controller: Controller,
+    keep_trajectories: bool = False,
+    on_episode: Callable[[int, int], None] | None = None,
+    on_step: Callable[[int, dm_env.Environment, dm_env.TimeStep], None] | None = None,
+) -> Rollouts:
+    """Runs one episode per seed, up to `len(batch.envs)` at a time in lockstep.
+
+    Args:
+      batch: the environments.
+      seeds: one episode seed each (episode i is numbered i for stateful experts).
+      controller: called once per step with the live episodes.
+      keep_trajectories: keep each step's expert observation and who acted.
+      on_episode: called as `on_episode(done, total)` when episodes end (progress bars).
+      on_step: called as `on_step(episode, env, timestep)` for every time step, the first
+        included (e.g. to render frames).
+
+    Returns:
+      The episodes' returns, crashes, counts, and the labelled states.
+    """
+    n = len(seeds)
+    returns, crashes, lengths = np.zeros(n), np.zeros(n, dtype=bool), np.zeros(n, dtype=int)
+    steps = novice_steps = queries = 0
+    obs_out, label_out = [], []
+    trajectories: list | None = [[] for _ in range(n)] if keep_trajectories else None
+    live: dict[int, tuple[int, dm_env.TimeStep]] = {}
+    next_episode, finished = 0, 0
+    expert_before = controller.expert_seconds
+    while live or next_episode < n:
+        started = []
+        for slot in range(len(batch.envs)):
+            if slot not in live and next_episode < n:
+                seed = seeds[next_episode]
+                live[slot] = (next_episode, batch.reset(slot, None if seed is None else int(seed), next_episode))
+                started.append(slot)
+                if on_step is not None:
+                    on_step(next_episode, batch.envs[slot], live[slot][1])
+                next_episode += 1
+        if started:
+            controller.begin(np.array([live[s][0] for s in started]),
+                             batch.split([live[s][1].observation for s in started])[1])
+        order = sorted(live)
+        novice_obs, expert_obs = batch.split([live[s][1].observation for s in order])
+        episode_ids = np.array([live[s][0] for s in order])
+        step = controller(novice_obs, expert_obs, episode_ids)
+        if step.labels is not None and step.expert_queried.any():
+            obs_out.append(novice_obs[step.expert_queried])
+            labels = np.asarray(step.labels, dtype=np.float32).reshape(len(order), -1)
+            label_out.append(labels[step.expert_queried])
+        steps += len(order)
+        novice_steps += int(step.novice_acted.sum())
+        queries += int(step.expert_queried.sum())
+        for row, slot in enumerate(order):
+            episode, _ = live[slot]
+            env = batch.envs[slot]
+            timestep = env.step(step.actions[row])
+            returns[episode] += timestep.reward or 0.0
+            lengths[episode] += 1
+            if on_step is not None:
+                on_step(episode, env, timestep)
+            if keep_trajectories:
+                trajectories[episode].append(({k: v[row] for k, v in expert_obs.items()}, bool(step.novice_acted[row])))
+            if timestep.last():
+                crashes[episode] = crashed(env)
+                del live[slot]
+                controller.end(np.array([episode]))
+                finished += 1
+                if on_episode is not None:
+                    on_episode(finished, n)
+            else:
+                live[slot] = (episode, timestep)
+    view = batch.view
+    return Rollouts(
+        returns=returns,
+        crashed=crashes,
+        steps=steps,
+        novice_steps=novice_steps,
+        expert_queries=queries,
+        observations=np.concatenate(obs_out) if obs_out else np.zeros((0, view.obs_size), np.float32),
+        labels=np.concatenate(label_out) if label_out else np.zeros((0, view.label_size), np.float32),
+        seconds_expert=controller.expert_seconds - expert_before,
+        trajectories=trajectories,
+        lengths=lengths,
+    )
+
+
+def episode_seeds(seed: int, epoch: int, phase: int, count: int) -> np.ndarray:
+    """Episode seeds for (run seed, epoch, phase): shared by every rule, so all see the same starts."""
+    return np.random.SeedSequence([seed, epoch, phase]).generate_state(count)
+
+
+def stream(seed: int, epoch: int, name: str) -> int:
+    """A named random stream of (run seed, epoch): a 32-bit seed."""
+    tag = int.from_bytes(hashlib.sha256(name.encode()).digest()[:4], "little")
+    return int(np.random.SeedSequence([seed, epoch, tag]).generate_state(1)[0])
+
+
+def rollout(
+    task: str | EnvFactory,
+    expert: Expert,
+    novice: Novice | None,
+    rule: DecisionRule | None,
+    episodes: int,
+    seed: int = 0,
+    epoch: int = 0,
+    task_kwargs: Mapping | None = None,
+    policy: str = "deterministic",
+) -> Rollouts:
+    """Episodes of the combined system under `rule`, of the novice alone (`rule=None`), or of
+    the expert alone (`novice=None`), keeping each step's expert observation and who acted
+    (``Rollouts.trajectories``). The starts are the loop's for (seed, epoch)."""
+    batch = EnvBatch(env_factory(task, task_kwargs), min(episodes, 64))
+    if novice is None:
+        controller: Controller = ExpertController(expert)
+    elif rule is None:
+        controller = NoviceController(novice, policy, batch.view.space)
+    else:
+        rng = np.random.default_rng(stream(seed, epoch, "rule"))
+        controller = CombinedController(expert, novice, rule, epoch, rng, batch.view.space)
+    phase = 1 if rule is None and novice is not None else 0
+    return run_episodes(batch, episode_seeds(seed, epoch, phase, episodes), controller, keep_trajectories=True)

@@ -1,0 +1,178 @@
+"""A run's folder on disk: its identity, checkpoint and results table, kept consistent.
+
+    config.json       the run's identity (task, rule and its settings, DAgger and novice
+                      settings, seed, expert with its weights' checksum) and the version
+    checkpoint.pt     the state after the last finished DAgger epoch (torch, weights only)
+    checkpoint.sha256 the checkpoint's checksum and the identity's hash
+    results.csv       one row per finished epoch, regenerated from the checkpoint
+    .lock             held while a process writes the folder
+
+Every file is written to a temporary name in the folder and renamed into place, so a crash
+leaves the previous version. A checkpoint is used only if its checksum matches and it belongs
+to the same identity; results.csv is rewritten from the checkpoint whenever the folder is
+opened, so a deleted or truncated table is repaired.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import io
+import json
+import os
+import tempfile
+from collections.abc import Iterator, Mapping, Sequence
+from pathlib import Path
+
+import torch
+
+from dropdagger.tables import csv_text
+
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - not POSIX: no locking
+    fcntl = None
+
+
+class RunFolderError(ValueError):
+    """A run folder that cannot be used: locked by another process, unwritable, or holding
+    files of another configuration or a damaged checkpoint."""
+
+
+def identity_hash(identity: Mapping) -> str:
+    """A short stable hash of a run's identity (JSON with sorted keys)."""
+    return hashlib.sha256(json.dumps(identity, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def atomic_write(path: Path, data: bytes) -> None:
+    """Writes `data` to `path` through a unique temporary file in the same folder and a rename."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def prepare_folder(out: Path) -> Path:
+    """Creates `out` (and parents) and checks that it is a writable folder.
+
+    Raises:
+      RunFolderError: where `out` is a file, or cannot be created or written.
+    """
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise RunFolderError(f"output folder {out} is a file; choose a folder (--out)")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=out, prefix=".write-test.")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as err:
+        raise RunFolderError(f"cannot write to output folder {out}: {err.strerror or err}") from err
+    return out
+
+
+class RunFolder:
+    """One run's folder, locked while open (use as a context manager)."""
+
+    def __init__(self, out: str | Path, identity: Mapping) -> None:
+        self.out = Path(out)
+        self.identity = json.loads(json.dumps(identity, default=str))
+        self.hash = identity_hash(self.identity)
+        self._lock = None
+
+    @property
+    def checkpoint(self) -> Path:
+        return self.out / "checkpoint.pt"
+
+    def __enter__(self) -> RunFolder:
+        prepare_folder(self.out)
+        self._lock = open(self.out / ".lock", "a+")
+        if fcntl is not None:
+            try:
+                fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError as err:
+                self._lock.close()
+                self._lock = None
+                raise RunFolderError(f"{self.out} is being written by another process; wait for it to finish or "
+                                     "choose another output folder") from err
+        self._check_identity()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._lock is not None:
+            self._lock.close()  # releases the lock
+            self._lock = None
+
+    def _check_identity(self) -> None:
+        config = self.out / "config.json"
+        if config.exists():
+            try:
+                saved = json.loads(config.read_text())
+            except (json.JSONDecodeError, UnicodeDecodeError) as err:
+                raise RunFolderError(f"{config} is not valid JSON ({err}); delete the folder {self.out} to rerun") from err
+            if not isinstance(saved, dict) or {k: saved.get(k) for k in self.identity} != self.identity:
+                raise RunFolderError(
+                    f"{self.out} holds results of another configuration ({config}); refusing to mix them with "
+                    f"this one: choose another output folder")
+        else:
+            from dropdagger import __version__
+
+            body = {**self.identity, "identity_hash": self.hash, "version": __version__}
+            atomic_write(config, (json.dumps(body, indent=2) + "\n").encode())
+
+    def load(self) -> dict | None:
+        """The saved state, verified, or None where nothing was saved yet.
+
+        Raises:
+          RunFolderError: for a checkpoint that fails its checksum, cannot be read, or
+            belongs to another configuration.
+        """
+        if not self.checkpoint.exists():
+            return None
+        sidecar = self.out / "checkpoint.sha256"
+        data = self.checkpoint.read_bytes()
+        try:
+            record = json.loads(sidecar.read_text())
+        except (OSError, json.JSONDecodeError, UnicodeDecodeError) as err:
+            raise RunFolderError(f"{sidecar} is missing or unreadable, so {self.checkpoint} cannot be verified; "
+                                 f"delete {self.checkpoint} to recompute the run") from err
+        if record.get("sha256") != hashlib.sha256(data).hexdigest():
+            raise RunFolderError(f"{self.checkpoint} is damaged (its checksum does not match {sidecar}); "
+                                 f"delete it to recompute the run")
+        if record.get("identity_hash") != self.hash:
+            raise RunFolderError(f"{self.checkpoint} belongs to another configuration; delete it to recompute the run")
+        try:
+            state = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
+        except Exception as err:  # noqa: BLE001 - torch raises many kinds for a bad file
+            raise RunFolderError(f"cannot read {self.checkpoint}: {err}; delete it to recompute the run") from err
+        if not isinstance(state, dict) or state.get("identity_hash") != self.hash:
+            raise RunFolderError(f"{self.checkpoint} belongs to another configuration; delete it to recompute the run")
+        return state
+
+    def save(self, state: dict, rows: Sequence[Mapping], columns: Sequence[str] = ()) -> None:
+        """Saves the state (checkpoint, then its checksum), then the results table."""
+        buffer = io.BytesIO()
+        torch.save({**state, "identity_hash": self.hash}, buffer)
+        data = buffer.getvalue()
+        atomic_write(self.checkpoint, data)
+        sidecar = {"sha256": hashlib.sha256(data).hexdigest(), "identity_hash": self.hash}
+        atomic_write(self.out / "checkpoint.sha256", (json.dumps(sidecar) + "\n").encode())
+        self.write_table(rows, columns)
+
+    def write_table(self, rows: Sequence[Mapping], columns: Sequence[str] = ()) -> None:
+        atomic_write(self.out / "results.csv", csv_text(rows, columns).encode())
+
+
+@contextlib.contextmanager
+def open_runs(folders: Sequence[RunFolder]) -> Iterator[Sequence[RunFolder]]:
+    """Opens (and locks) several run folders, closing every one on the way out."""
+    with contextlib.ExitStack() as stack:
+        yield [stack.enter_context(folder) for folder in folders]

@@ -1,0 +1,247 @@
+"""Support for the tutorial notebooks (not part of the installed library): the quick-mode
+switch, output folders, widgets, videos, and small analyses of result tables.
+
+The notebooks run at the paper's size by default and at a smoke-test size when
+``DROPDAGGER_QUICK=1`` is set (the test suite sets it)::
+
+    import _support as tutorial
+    tutorial.setup()                       # one torch thread, prints the mode
+    EPISODES = tutorial.size(8, 50)        # 8 in quick mode, the paper's 50 otherwise
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering, whatever the notebook imports first
+
+import inspect  # noqa: E402
+import tempfile  # noqa: E402
+from collections.abc import Callable, Mapping, Sequence  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any, TypeVar  # noqa: E402
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.axes import Axes  # noqa: E402
+
+from dropdagger import plotting  # noqa: E402
+from dropdagger.drawing import (EXPERT_COLOR, NOVICE_COLOR, draw_lidar, draw_room, filmstrip,  # noqa: E402,F401
+                                novice_share, p_hat_curve, plot_tau_ball, plot_trajectories, write_video)
+from dropdagger.novice import Novice  # noqa: E402
+from dropdagger.rules import DropoutDAgger  # noqa: E402
+
+T = TypeVar("T")
+_FALSE = ("", "0", "false", "no", "off")
+CHECKOUT = Path(__file__).resolve().parent.parent
+"""The checkout these notebooks live in (their outputs go under its results/)."""
+
+
+# --- quick mode -----------------------------------------------------------------------------
+def quick_from_env(environ: Mapping[str, str] | None = None) -> bool:
+    """Whether ``DROPDAGGER_QUICK`` asks for quick mode (any value but "", 0, false, no, off)."""
+    value = (os.environ if environ is None else environ).get("DROPDAGGER_QUICK", "")
+    return value.strip().lower() not in _FALSE
+
+
+QUICK: bool = quick_from_env()
+"""Quick (smoke-test) mode, read from ``DROPDAGGER_QUICK`` at import; assign to change it."""
+
+
+def size(quick_value: T, full_value: T) -> T:
+    """`quick_value` in quick mode, else `full_value` (the paper's setting)."""
+    return quick_value if QUICK else full_value
+
+
+def setup(threads: int | None = 1) -> None:
+    """Limits torch to `threads` CPU threads (the novice's small MLPs run fastest on one,
+    especially on a busy machine; None leaves torch's default) and prints the mode."""
+    import torch
+
+    if threads is not None:
+        torch.set_num_threads(int(threads))
+    mode = "QUICK (smoke-test sizes, DROPDAGGER_QUICK is set)" if QUICK else "FULL (the paper's sizes)"
+    print(f"dropdagger tutorial: {mode}; torch threads: {torch.get_num_threads()}")
+
+
+def output_dir(name: str, quick: bool | None = None, root: str | Path | None = None) -> Path:
+    """Where a notebook writes its runs, videos and tables.
+
+    In quick mode a fresh temporary folder (nothing is left in the checkout, and a quick run
+    never resumes an older one); otherwise ``results/notebooks/<name>`` in the checkout
+    (git-ignored; a full-size run that is interrupted resumes from its checkpoints there).
+    `root` overrides the checkout.
+    """
+    if not name or Path(name).name != name:
+        raise ValueError(f"name must be a plain folder name, got {name!r}")
+    if QUICK if quick is None else quick:
+        return Path(tempfile.mkdtemp(prefix=f"dropdagger-{name}-"))
+    out = Path(root if root is not None else CHECKOUT) / "results" / "notebooks" / name
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def interact(function: Callable[..., Any], **options: Sequence[Any]) -> None:
+    """Sliders over `options` (name -> values) with ipywidgets; in quick mode, or without
+    ipywidgets installed, one static call with `function`'s defaults (so it runs headless).
+    A default that is not among a parameter's values is replaced by its first value."""
+    defaults = {}
+    for name, values in options.items():
+        values = list(values)
+        if not values:
+            raise ValueError(f"option {name!r} needs at least one value")
+        default = inspect.signature(function).parameters[name].default
+        defaults[name] = default if default in values else values[0]
+    if not QUICK:
+        try:
+            import ipywidgets
+
+            sliders = {name: ipywidgets.SelectionSlider(options=list(values), value=defaults[name],
+                                                        description=name, continuous_update=False)
+                       for name, values in options.items()}
+            ipywidgets.interact(function, **sliders)
+            return
+        except ImportError:
+            pass
+    function(**defaults)
+
+
+def show_video(path: str | Path, width: int = 480) -> Any:
+    """An embedded, looping HTML5 video of `path` for a notebook (IPython.display.Video)."""
+    from IPython.display import Video
+
+    return Video(str(path), embed=True, width=width, html_attributes="controls loop autoplay muted")
+
+
+def decision_stability(novice: Novice, observations: np.ndarray, expert_actions: np.ndarray, tau: float,
+                       p: float, ns: Sequence[int], repeats: int = 10, reference_n: int = 2000) -> dict[str, np.ndarray]:
+    """How much DropoutDAgger's decision depends on the draw of N samples, for each N in `ns`.
+
+    For every state, the decision is made `repeats` times with fresh samples; returned are,
+    per N: ``p_hat_std`` (std of p_hat over repeats, averaged over states), ``flip_rate``
+    (the share of decisions that differ from the decision with `reference_n` samples, a
+    stand-in for the exact one) and ``flip_margin`` (the |p_ref - p| below which 90% of the
+    flipped decisions' states lie; 0 where none flipped). Also ``n`` and ``p_ref`` (p_hat per
+    state at `reference_n`).
+    """
+    observations = np.asarray(observations, dtype=np.float32)
+    expert_actions = np.asarray(expert_actions, dtype=float)
+    p_ref = DropoutDAgger.p_hat(novice.sample(observations, reference_n), expert_actions, tau)
+    reference = p_ref >= p
+    stds, flips, margins = [], [], []
+    for n in ns:
+        samples = novice.sample(observations, int(n) * repeats)  # (n * repeats, B, A)
+        samples = samples.reshape(repeats, int(n), *samples.shape[1:])
+        p_hat = np.stack([DropoutDAgger.p_hat(s, expert_actions, tau) for s in samples])  # (repeats, B)
+        flipped = (p_hat >= p) != reference[None]
+        stds.append(p_hat.std(0).mean())
+        flips.append(flipped.mean())
+        gaps = np.broadcast_to(np.abs(p_ref - p), flipped.shape)[flipped]
+        margins.append(float(np.quantile(gaps, 0.9)) if len(gaps) else 0.0)
+    return {"n": np.asarray(ns), "p_hat_std": np.asarray(stds), "flip_rate": np.asarray(flips),
+            "flip_margin": np.asarray(margins), "p_ref": p_ref}
+
+
+# --- result tables ----------------------------------------------------------------------------
+def summarize(rows: Sequence[Mapping], metrics: Sequence[str] = ("safety_return", "learning_return", "novice_fraction"),
+              epoch: int | None = None) -> str:
+    """A text table of each line's (rule setting's) metrics at one DAgger epoch (default: the
+    last), the mean over seeds (+- sd with several seeds), from result rows
+    (`experiments.read_table`)."""
+    if not rows:
+        raise ValueError("summarize needs result rows")
+    info = plotting.lines(rows)
+    stats = {metric: plotting.aggregate(rows, metric) for metric in metrics}
+    labels = list(stats[metrics[0]])
+    width = max(len(info[label][1]) for label in labels) + 2
+    head = "".join(f"{m:>24s}" for m in metrics)
+    seeds = min(stats[metrics[0]][label][3] for label in labels)
+    which = ("last epoch" if epoch is None else f"epoch {epoch}") + (f", mean +- sd of {seeds} seeds" if seeds > 1 else "")
+    lines = [f"{'(' + which + ')':{width}s}{head}"]
+    for label in labels:
+        cells = []
+        for metric in metrics:
+            epochs, mean, std, n = stats[metric][label]
+            i = len(epochs) - 1 if epoch is None else int(np.flatnonzero(epochs == epoch)[0])
+            cells.append(f"{mean[i]:.3g} +- {std[i]:.2g}" if n > 1 else f"{mean[i]:.3g}")
+        lines.append(f"{info[label][1]:{width}s}" + "".join(f"{c:>24s}" for c in cells))
+    return "\n".join(lines)
+
+
+def as_rows(records: Sequence[Mapping], figure: str = "custom") -> list[dict]:
+    """The records `dagger.run` returns (which carry their rule, tau, p, dropout and seed) as
+    rows of a results table, for `plotting.plot_figure`, `summarize` and `plot_final`."""
+    return [{"figure": figure, **record} for record in records]
+
+
+def setting_means(rows: Sequence[Mapping], metric: str = "novice_fraction",
+                  first_epoch: int = 1) -> dict[tuple[float, float, float], float]:
+    """DropoutDAgger's `metric` per (tau, p, d), averaged over epochs >= `first_epoch` and seeds."""
+    values: dict[tuple[float, float, float], list[float]] = {}
+    for row in rows:
+        if row["rule"] == "dropout_dagger" and float(row["epoch"]) >= first_epoch:
+            key = (float(row["tau"]), float(row["p"]), float(row["dropout"]))
+            values.setdefault(key, []).append(float(row[metric]))
+    if not values:
+        raise ValueError(f"no DropoutDAgger rows from epoch {first_epoch} on")
+    return {key: float(np.mean(v)) for key, v in sorted(values.items())}
+
+
+def plot_by_setting(rows: Sequence[Mapping], metric: str = "novice_fraction", ax: Axes | None = None,
+                    first_epoch: int = 1) -> Axes:
+    """DropoutDAgger's `metric` averaged over epochs >= `first_epoch` (and seeds), one bar per
+    (tau, p) and dropout d: which settings hand the novice more control (fig6 rows)."""
+    ax = ax if ax is not None else plt.subplots(figsize=(6, 3.2))[1]
+    means = setting_means(rows, metric, first_epoch)
+    keys = sorted({(tau, p) for tau, p, _ in means})
+    dropouts = sorted({d for *_, d in means})
+    width = 0.8 / len(dropouts)
+    for j, d in enumerate(dropouts):
+        heights = [means.get((tau, p, d), np.nan) for tau, p in keys]
+        ax.bar(np.arange(len(keys)) + (j - (len(dropouts) - 1) / 2) * width, heights, width, label=f"d={d:g}",
+               color=plt.get_cmap("tab10").colors[j], alpha=0.85)
+    ax.set_xticks(range(len(keys)), [f"tau={t:g}\np={p:g}" for t, p in keys], fontsize=8)
+    panel = "novice_fraction" if metric == "novice_fraction" else metric.split("_")[0]
+    ax.set_ylabel(plotting.PANEL_TITLES.get(panel, (metric, metric))[1])
+    ax.set_title(f"{metric}, mean over DAgger epochs >= {first_epoch}", fontsize=9)
+    _legend_above_bars(ax)
+    ax.grid(alpha=0.3, axis="y")
+    return ax
+
+
+def _legend_above_bars(ax: Axes) -> None:
+    """A one-row legend in headroom added above the tallest bar."""
+    low, high = ax.get_ylim()
+    ax.set_ylim(low, high + 0.22 * (high - low))
+    ax.legend(fontsize=8, loc="upper left", ncol=4, frameon=False)
+
+
+def plot_final(groups: Mapping[str, Sequence[Mapping]], metric: str = "learning_return", ax: Axes | None = None) -> Axes:
+    """One bar per line (rule setting) and group (e.g. clean / noisy observations): `metric` at
+    each group's last DAgger epoch, mean over seeds, error bar +-1 sd over seeds."""
+    ax = ax if ax is not None else plt.subplots(figsize=(7, 3.2))[1]
+    names = {}
+    for rows in groups.values():
+        names.update({line: label for line, (_, label, _) in plotting.lines(rows).items()})
+    stats = {name: {names[line]: v for line, v in plotting.aggregate(rows, metric).items()}
+             for name, rows in groups.items()}
+    labels: list[str] = []
+    for per_line in stats.values():
+        labels += [label for label in per_line if label not in labels]
+    if not labels:
+        raise ValueError("plot_final needs result rows")
+    width = 0.8 / len(groups)
+    several = any(n > 1 for per_line in stats.values() for *_, n in per_line.values())
+    for j, (name, per_line) in enumerate(stats.items()):
+        means = [per_line[label][1][-1] if label in per_line else np.nan for label in labels]
+        stds = [per_line[label][2][-1] if label in per_line else 0.0 for label in labels]
+        ax.bar(np.arange(len(labels)) + (j - (len(groups) - 1) / 2) * width, means, width,
+               yerr=stds if several else None, capsize=3, label=name, color=plt.get_cmap("tab10").colors[j], alpha=0.85)
+    ax.set_xticks(range(len(labels)), labels, fontsize=8, rotation=15)
+    panel = "novice_fraction" if metric == "novice_fraction" else metric.split("_")[0]
+    ax.set_ylabel(plotting.PANEL_TITLES.get(panel, (metric, metric))[1])
+    ax.set_title(f"{metric} at the last DAgger epoch", fontsize=9)
+    ax.axhline(0, color="0.3", lw=0.8)
+    _legend_above_bars(ax)
+    ax.grid(alpha=0.3, axis="y")
+    return ax
