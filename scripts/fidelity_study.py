@@ -1,0 +1,177 @@
+"""What shapes the learning curves: each hypothesis a variant of the paper's presets, run at a
+reduced size on 3 seeds, ranked by its distance to the published curves and the checks of
+the paper's claims that hold (dropdagger.claims).
+
+    python scripts/fidelity_study.py                    # run (or read) every hypothesis, write the table
+    python scripts/fidelity_study.py --only D0 D10      # some of them
+    python scripts/fidelity_study.py --table-only       # the table from what has run
+    python scripts/fidelity_study.py --list             # the hypotheses
+
+Runs go to results/study/<id>/ (finished runs are read, not recomputed); the table to
+docs/results/study/table.md and table.csv. Reduced size: 6 DAgger epochs of 25 combined and 25
+novice-alone episodes (the published curves are compared over the same epochs 0-5).
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from dropdagger import claims, experiments, presets  # noqa: E402
+from dropdagger.tables import read_results, write_csv  # noqa: E402
+
+SEEDS = (0, 1, 2)
+REDUCED = ["dagger.epochs=6", "dagger.episodes=25", "dagger.eval_episodes=25"]
+DUBINS = ["task_kwargs.sigma_2=1.0"]  # the study's Dubins baseline noise (Table II's 10 is D1)
+
+# id, what it tests, figures, --set overrides, changes to some [[runs]] entries {rule: {param: value}}
+HYPOTHESES: list[tuple[str, str, tuple[str, ...], list[str], dict]] = [
+    ("D0", "Dubins baseline: sigma_2 = 1, 100 passes from scratch, expert re-plans every step", ("fig5",), DUBINS, {}),
+    ("D1", "sigma_2 = 10 (Table II)", ("fig5",), ["task_kwargs.sigma_2=10.0"], {}),
+    ("D2", "sigma_2 = 0.5", ("fig5",), ["task_kwargs.sigma_2=0.5"], {}),
+    ("D3", "sigma_2 = 2", ("fig5",), ["task_kwargs.sigma_2=2.0"], {}),
+    ("D4", "sigma_2 = 0.3", ("fig5",), ["task_kwargs.sigma_2=0.3"], {}),
+    ("D5", "Table II's sigmas read as variances (std sqrt(10) = 3.16 each)", ("fig5",),
+     ["task_kwargs.sigma_1=3.1623", "task_kwargs.sigma_2=3.1623"], {}),
+    ("D6", "100 minibatch updates per training, from scratch", ("fig5",), DUBINS + ["novice.train_steps=100"], {}),
+    ("D7", "100 minibatch updates per training, warm start", ("fig5",),
+     DUBINS + ["novice.train_steps=100", "novice.warm_start=true"], {}),
+    ("D8", "1 pass per training, warm start", ("fig5",), DUBINS + ["novice.train_epochs=1", "novice.warm_start=true"], {}),
+    ("D9", "10 passes per training, from scratch", ("fig5",), DUBINS + ["novice.train_epochs=10"], {}),
+    ("D10", "expert follows its plan, re-plans beyond 2 m", ("fig5",), DUBINS + ["expert.replan_distance=2.0"], {}),
+    ("D11", "expert follows its plan, re-plans beyond 5 m", ("fig5",), DUBINS + ["expert.replan_distance=5.0"], {}),
+    ("D12", "expert follows its initial plan (never re-plans off it)", ("fig5",),
+     DUBINS + ["expert.replan_distance=inf"], {}),
+    ("D13", "DropoutDAgger's novice acts with its deterministic action, not the samples' mean", ("fig5",), DUBINS,
+     {"dropout_dagger": {"acts_with": "deterministic"}}),
+    ("D14", "DropoutDAgger with N = 10 samples", ("fig5",), DUBINS, {"dropout_dagger": {"n": 10}}),
+    ("D15", "the novice evaluated with dropout on (one MC sample per step)", ("fig5",),
+     DUBINS + ["dagger.eval_policy=\"sample\""], {}),
+    ("H0", "HalfCheetah baseline: frame skip 5, rllab task, deterministic expert, 100 passes from scratch",
+     ("fig3",), [], {}),
+    ("H2", "100 minibatch updates per training, from scratch", ("fig3",), ["novice.train_steps=100"], {}),
+    ("H3", "100 minibatch updates per training, warm start", ("fig3",),
+     ["novice.train_steps=100", "novice.warm_start=true"], {}),
+    ("H4", "1 pass per training, warm start", ("fig3",), ["novice.train_epochs=1", "novice.warm_start=true"], {}),
+    ("H5", "5 passes per training, from scratch", ("fig3",), ["novice.train_epochs=5"], {}),
+    ("H8", "the novice evaluated with dropout on (one MC sample per step)", ("fig3",),
+     ["dagger.eval_policy=\"sample\""], {}),
+]
+
+
+def presets_of(figures: tuple[str, ...], overrides: list[str], run_changes: dict) -> list[dict]:
+    """The hypothesis's presets: the paper's figures with its changes, at the reduced size."""
+    out = []
+    for figure in figures:
+        preset = presets.apply_overrides(presets.load_preset(figure), REDUCED + overrides)
+        preset = copy.deepcopy(preset)
+        for run in preset["runs"]:
+            run.update(run_changes.get(run["rule"], {}))
+        out.append(preset)
+    return out
+
+
+def command(hid: str) -> str:
+    return f"python scripts/fidelity_study.py --only {hid}"
+
+
+def distances(rows: list[dict]) -> dict[str, dict[str, float]]:
+    """Per figure: |measured mean - published| over lines and common epochs, for safety and
+    learning, in units of the paper's expert return on HalfCheetah (its BehaviorCloning
+    safety, about 400) and in returns on the Dubins room."""
+    mine, paper = claims.means_of(rows), claims.published_means()
+    out = {}
+    for figure, lines in mine.items():
+        scale = float(np.mean(paper[figure]["behavior_cloning"]["safety"])) if figure in ("fig3", "fig4") else 1.0
+        gaps = {"safety": [], "learning": []}
+        for key, curves in lines.items():
+            for metric, values in curves.items():
+                published = paper.get(figure, {}).get(key, {}).get(metric)
+                if published is not None:
+                    n = min(len(values), len(published))
+                    gaps[metric].append(np.abs(values[:n] - np.asarray(published[:n])).mean() / scale)
+        out[figure] = {m: float(np.mean(v)) if v else math.nan for m, v in gaps.items()}
+    return out
+
+
+def summary(hid: str, note: str, out: Path) -> list[dict]:
+    rows = read_results(out / "results.csv")
+    checks = claims.evaluate(claims.means_of(rows))
+    table = []
+    for figure, gap in distances(rows).items():
+        mine = [c for c in checks if c.figure == figure]
+        table.append({
+            "id": hid, "hypothesis": note, "figure": figure,
+            "distance_safety": round(gap["safety"], 3), "distance_learning": round(gap["learning"], 3),
+            "checks_held": f"{sum(c.holds is True for c in mine)}/{sum(c.holds is not None for c in mine)}",
+            "held": " ".join(c.id for c in mine if c.holds),
+            "command": command(hid),
+        })
+    return table
+
+
+def markdown(table: list[dict]) -> str:
+    lines = ["| id | hypothesis | figure | distance: safety | distance: learning | checks held | which |",
+             "|---|---|---|---|---|---|---|"]
+    for r in sorted(table, key=lambda r: (r["figure"], r["distance_learning"])):
+        lines.append(f"| {r['id']} | {r['hypothesis']} | {r['figure']} | {r['distance_safety']:.3f} | "
+                     f"{r['distance_learning']:.3f} | {r['checks_held']} | {r['held'] or '-'} |")
+    lines.append("")
+    lines.append("Distance: |measured mean - published| over the figure's lines and DAgger epochs 0-5, in units "
+                 "of the paper's expert return (about 400) on HalfCheetah and in returns on the Dubins room; rows "
+                 "sorted by the learning distance within each figure. Each row: "
+                 "`python scripts/fidelity_study.py --only ID`.")
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--only", nargs="+", help="hypothesis ids")
+    parser.add_argument("--table-only", action="store_true", help="write the table from finished runs")
+    parser.add_argument("--list", action="store_true", help="list the hypotheses")
+    parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--out", default=str(ROOT / "results" / "study"))
+    parser.add_argument("--docs", default=str(ROOT / "docs" / "results" / "study"))
+    args = parser.parse_args()
+    chosen = [h for h in HYPOTHESES if not args.only or h[0] in args.only]
+    if args.list:
+        for hid, note, figures, overrides, changes in chosen:
+            print(f"{hid:4s} {','.join(figures):5s} {note}  {' '.join(overrides)} {changes or ''}")
+        return
+    table = []
+    for hid, note, figures, overrides, changes in chosen:
+        out = Path(args.out) / hid
+        if not args.table_only:
+            tic = time.perf_counter()
+            experiments.reproduce(presets_of(figures, overrides, changes), SEEDS, out, workers=args.workers,
+                                  progress=False)
+            print(f"{hid}: {time.perf_counter() - tic:.0f} s", flush=True)
+        if (out / "results.csv").exists():
+            table += summary(hid, note, out)
+    docs = Path(args.docs)
+    docs.mkdir(parents=True, exist_ok=True)
+    if args.only and (docs / "table.csv").exists():  # keep the other hypotheses' rows
+        kept = [r for r in read_results_any(docs / "table.csv") if r["id"] not in {h[0] for h in chosen}]
+        table = kept + table
+    write_csv(docs / "table.csv", table)
+    (docs / "table.md").write_text(markdown(table))
+    print(markdown(table))
+
+
+def read_results_any(path: Path) -> list[dict]:
+    from dropdagger.tables import read_csv
+
+    return read_csv(path)
+
+
+if __name__ == "__main__":
+    main()
