@@ -163,13 +163,15 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Trains a HalfCheetah expert. Resuming reads checkpoint.zip, vecnormalize.pkl and "
                                    "replay_buffer.pkl from --out with pickle: resume only from folders you wrote.")
     p.add_argument("domain", help="half_cheetah")
-    p.add_argument("--algorithm", choices=["trpo", "sac", "ars"], default="trpo", help="the RL algorithm")
+    p.add_argument("--algorithm", choices=["trpo", "sac", "ars"], default="trpo",
+                   help="trpo (sb3-contrib, the paper's), sac (stable-baselines3) or ars (sb3-contrib)")
     p.add_argument("--seed", type=int, default=0, help="training seed")
     p.add_argument("--steps", dest="total_steps", type=int, help="environment steps (library default 10M)")
     p.add_argument("--learning-rate", type=float)
     p.add_argument("--gamma", type=float, help="discount in (0, 1]")
     p.add_argument("--episode-seconds", type=float, help="training episode length (task time_limit)")
-    p.add_argument("--frame-skip", type=int, help="physics steps per control step (task frame_skip)")
+    p.add_argument("--frame-skip", type=int, help="physics steps per control step (task frame_skip, library default 5)")
+    p.add_argument("--final-eval-episodes", type=int, help="episodes of the final evaluation (library default 50)")
     p.add_argument("--convention", choices=["rllab", "gym"], help="the task's convention (observation, reward, reset)")
     p.add_argument("--n-envs", type=int, help="TRPO: environments stepped together")
     p.add_argument("--batch-steps", type=int, help="TRPO: steps per iteration")

@@ -129,6 +129,11 @@ class RunSpec:
         if not (isinstance(self.task, str) or callable(self.task)):
             raise ValueError(f"task must be a 'domain/task' name or a function seed -> environment, got {self.task!r}")
 
+    def rows(self, records: Sequence[Mapping]) -> list[dict]:
+        """The run's records as rows of a results table: its rule, tau, p, dropout and seed first."""
+        ident = identity_columns(self.rule.id, self.rule.params(), self.config.novice, self.seed)
+        return [{**ident, **record} for record in records]
+
     def identity(self) -> dict:
         """What a run's results depend on (its folder refuses anything else)."""
         return {"task": task_identity(self.task, self.task_name), "rule": self.rule.id,
@@ -175,9 +180,7 @@ class _Run:
         return self.epoch >= self.spec.config.epochs
 
     def rows(self) -> list[dict]:
-        spec = self.spec
-        ident = identity_columns(spec.rule.id, spec.rule.params(), spec.config.novice, spec.seed)
-        return [{**ident, **record} for record in self.records]
+        return self.spec.rows(self.records)
 
     def save(self) -> None:
         if self.folder is None:
@@ -344,9 +347,7 @@ def run(
       metrics (safety_return, learning_return, novice_fraction, crashes, ...).
     """
     spec = RunSpec(task, expert, rule, config, seed, Path(out) if out is not None else None, task_name=task_name)
-    records = run_group([spec], progress=progress)[0]
-    ident = identity_columns(rule.id, rule.params(), config.novice, seed)
-    return [{**ident, **record} for record in records]
+    return spec.rows(run_group([spec], progress=progress)[0])
 
 
 def load_run(out: str | Path) -> dict:

@@ -3,16 +3,17 @@
 Three algorithms: sb3-contrib's TRPO (the paper's algorithm, with its Table I settings:
 batches of 25 000 steps, GAE lambda 0.97, KL step 0.01), stable-baselines3's SAC, and
 sb3-contrib's ARS (augmented random search, which ranks the deterministic policy's own
-100-step returns). A run
-checkpoints so an interrupted training resumes, evaluates the deterministic policy
-periodically on the clean 100-step task, writes the learning curve, and exports the best
-evaluated policy as the package's expert weights (`dropdagger/data/half_cheetah_expert.pt`).
+100-step returns). A run checkpoints so an interrupted training resumes, evaluates the
+deterministic policy periodically on the clean 100-step task, writes the learning curve, and
+exports the best evaluated policy (with the Gaussian's log std, for TRPO) to
+`<out>/expert.pt`; only ``export="shipped"`` replaces the package's expert for the setting.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import time
 from pathlib import Path
 
@@ -20,9 +21,35 @@ import numpy as np
 import torch
 
 import tasks
-from dropdagger.experts.half_cheetah import MLPPolicy, save_policy, weights_path
+from dropdagger.experts.half_cheetah import (
+    DATA_DIR, HalfCheetahExpert, MLPPolicy, policy_from_payload, policy_payload, save_policy, weights_path,
+)
+from tasks.half_cheetah import CONVENTIONS, FRAME_SKIP
 
 ALGORITHMS = ("trpo", "sac", "ars")
+EVAL_SEED = 20_000
+"""First seed of the final 50-episode evaluation (episode i uses EVAL_SEED + i)."""
+MAX_SEED = 4_000_000
+"""Environment i of a run is seeded with seed * 1000 + i, which must stay below 2**32."""
+
+
+def _is_int(value: object) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+
+
+def _check_int(name: str, value: object, low: int, high: int | None = None) -> None:
+    if not _is_int(value) or value < low or (high is not None and value >= high):
+        expected = f"an integer >= {low}" if high is None else f"an integer in [{low}, {high})"
+        raise ValueError(f"{name} must be {expected}, got {value!r}")
+
+
+def _check_number(name: str, value: object, low: float, high: float = math.inf,
+                  low_open: bool = True, high_open: bool = False) -> None:
+    ok = (isinstance(value, (int, float, np.number)) and not isinstance(value, bool) and math.isfinite(value)
+          and (value > low if low_open else value >= low) and (value < high if high_open else value <= high))
+    if not ok:
+        interval = f"{'(' if low_open else '['}{low}, {high}{')' if high_open or high == math.inf else ']'}"
+        raise ValueError(f"{name} must be a finite number in {interval}, got {value!r}")
 
 
 @dataclasses.dataclass
@@ -39,10 +66,14 @@ class TrainConfig:
     episode_seconds: float | None = None
     """Training episodes' length (the task's `time_limit`; default 100 control steps);
     evaluation always uses 100 steps."""
-    frame_skip: int = 1
-    """Physics steps per control step (the task's `frame_skip`; 5 is gym's HalfCheetah timing)."""
+    frame_skip: int = FRAME_SKIP
+    """Physics steps per control step (the task's `frame_skip`; 5, the task's default, is gym's timing)."""
+    convention: str = "rllab"
+    """The task's observation/reward/reset convention: "rllab" or "gym"."""
     eval_every: int = 100_000
     eval_episodes: int = 10
+    final_eval_episodes: int = 50
+    """Episodes of the final evaluation kept in the weights' record (seeds 20000...)."""
     checkpoint_every: int = 500_000
     threads: int = 1
     """Torch threads; one is fastest for these small networks on this machine."""
@@ -71,23 +102,68 @@ class TrainConfig:
     ars_learning_rate: float = 0.02
 
     def __post_init__(self) -> None:
+        """Refuses settings that would fail deep inside stable-baselines3, or train nonsense."""
         if self.algorithm not in ALGORITHMS:
             raise ValueError(f"algorithm must be one of {list(ALGORITHMS)}, got {self.algorithm!r}")
+        if self.convention not in CONVENTIONS:
+            raise ValueError(f"convention must be one of {list(CONVENTIONS)}, got {self.convention!r}")
+        _check_int("seed", self.seed, 0, MAX_SEED)
+        for name in ("total_steps", "frame_skip", "eval_every", "eval_episodes", "final_eval_episodes",
+                     "checkpoint_every", "threads", "n_envs", "batch_size", "train_freq", "n_delta", "n_top"):
+            _check_int(name, getattr(self, name), 1)
+        _check_int("batch_steps", self.batch_steps, self.n_envs)  # at least one step per environment
+        _check_int("learning_starts", self.learning_starts, 0)
+        if self.n_top > self.n_delta:
+            raise ValueError(f"n_top must be at most n_delta ({self.n_delta}), got {self.n_top!r}")
+        for name in ("learning_rate", "target_kl", "delta_std", "ars_learning_rate"):
+            _check_number(name, getattr(self, name), 0.0)
+        _check_number("gamma", self.gamma, 0.0, 1.0)
+        _check_number("tau", self.tau, 0.0, 1.0)
+        _check_number("gae_lambda", self.gae_lambda, 0.0, 1.0, low_open=False)
+        _check_number("log_std_init", self.log_std_init, -math.inf)
+        if self.episode_seconds is not None:
+            _check_number("episode_seconds", self.episode_seconds, 0.0)
+        hidden = tuple(self.critic_hidden) if isinstance(self.critic_hidden, (list, tuple)) else None
+        if not hidden or not all(_is_int(w) and w >= 1 for w in hidden):
+            raise ValueError(f"critic_hidden must be a sequence of integers >= 1, got {self.critic_hidden!r}")
+        for name in ("normalize", "use_sde"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
 
 
-def evaluate(policy: MLPPolicy, episodes: int, seed: int, task: str = "run", frame_skip: int = 1) -> np.ndarray:
-    """Total returns of the deterministic policy over seeded 100-step episodes."""
+def evaluate(policy: MLPPolicy, episodes: int, seed: int, task: str = "run", frame_skip: int = FRAME_SKIP,
+             convention: str = "rllab", stochastic: bool = False) -> np.ndarray:
+    """Total returns over seeded 100-step episodes (episode i: task seed `seed + i`), acting
+    with the policy's mean or, `stochastic`, sampling its Gaussian (sampling seed `seed + i`)."""
+    expert = HalfCheetahExpert(policy, stochastic=stochastic)
     returns = []
     for episode in range(episodes):
-        env = tasks.load("half_cheetah", task, task_kwargs={"random": seed + episode, "frame_skip": frame_skip})
+        kwargs = {"random": seed + episode, "frame_skip": frame_skip, "convention": convention}
+        env = tasks.load("half_cheetah", task, task_kwargs=kwargs)
+        expert.reseed(seed + episode)
         timestep, total = env.reset(), 0.0
         while not timestep.last():
-            with torch.no_grad():
-                obs = torch.as_tensor(timestep.observation["state"], dtype=torch.float32)
-                timestep = env.step(policy(obs[None])[0].double().numpy())
+            timestep = env.step(expert(timestep.observation))
             total += timestep.reward
         returns.append(total)
     return np.asarray(returns)
+
+
+def _summary(returns: np.ndarray) -> dict:
+    return {"mean": float(returns.mean()), "std": float(returns.std()), "min": float(returns.min()),
+            "seeds": f"{EVAL_SEED}..{EVAL_SEED + len(returns) - 1}"}
+
+
+def evaluation_record(policy: MLPPolicy, frame_skip: int, convention: str, episodes: int = 50) -> dict:
+    """The final evaluation kept in a weights file's record: mean actions (`eval_50`) and,
+    for a policy with log_std, sampled actions (`eval_50_sampled`); the keys keep their
+    names whatever `episodes` is (their "seeds" say how many)."""
+    record = {"eval_50": _summary(evaluate(policy, episodes, EVAL_SEED, frame_skip=frame_skip, convention=convention))}
+    if policy.log_std is not None:
+        sampled = evaluate(policy, episodes, EVAL_SEED, frame_skip=frame_skip, convention=convention, stochastic=True)
+        record["eval_50_sampled"] = {**_summary(sampled), "sampling_seeds": record["eval_50"]["seeds"],
+                                     "std_of_actions": np.exp(policy.log_std.double().numpy()).round(4).tolist()}
+    return record
 
 
 def _copy_linears(dst: list[torch.nn.Linear], src: list[torch.nn.Linear]) -> None:
@@ -120,6 +196,9 @@ def export_policy(model, normalizer=None) -> MLPPolicy:
         policy = MLPPolicy(linears[0].in_features, mu.out_features, [m.out_features for m in linears],
                            activation=activation, squash=False, obs_clip=clip)
     _copy_linears([m for m in policy.body if isinstance(m, torch.nn.Linear)] + [policy.mu], linears + [mu])
+    log_std = getattr(model.policy, "log_std", None)  # TRPO/PPO: a state-independent Gaussian's log std
+    if isinstance(log_std, torch.nn.Parameter) and tuple(log_std.shape) == (policy.mu.out_features,):
+        policy.log_std = log_std.detach().clone().float()
     if normalizer is not None:
         rms = normalizer.obs_rms
         policy.obs_mean.copy_(torch.as_tensor(rms.mean, dtype=torch.float32))
@@ -130,7 +209,8 @@ def export_policy(model, normalizer=None) -> MLPPolicy:
 def _gym_env(seed: int, config: TrainConfig):
     from dropdagger.gym_adapter import GymFromDmEnv
 
-    kwargs = {"random": seed, "time_limit": config.episode_seconds, "frame_skip": config.frame_skip}
+    kwargs = {"random": seed, "time_limit": config.episode_seconds, "frame_skip": config.frame_skip,
+              "convention": config.convention}
     return GymFromDmEnv(tasks.load("half_cheetah", "run", task_kwargs=kwargs), "state")
 
 
@@ -181,13 +261,47 @@ def _build(config: TrainConfig, out: Path):
     return model, (venv if config.normalize else None)
 
 
-def train(config: TrainConfig, out: Path, export: Path | None | str = "shipped", progress: bool = True) -> dict:
-    """Runs (or resumes) training in `out`; returns the training record. `export` is where
-    the weights go: by default the package's for the config's frame skip; None: nowhere."""
+def export_path(export: Path | str | None, config: TrainConfig, out: Path) -> Path:
+    """Where `train` writes the weights: None (the default) `<out>/expert.pt`; "shipped" the
+    package's file for the config's convention and frame skip, replacing it; or a path ending
+    in .pt that is not a shipped expert (replacing one takes "shipped")."""
+    if export is None:
+        return Path(out) / "expert.pt"
+    if export == "shipped":
+        return weights_path(config.frame_skip, config.convention)
+    if not isinstance(export, (str, Path)) or Path(export).suffix != ".pt":
+        raise ValueError(f"export must be None (OUT/expert.pt), 'shipped' or a path ending in .pt, got {export!r}")
+    path = Path(export)
+    if path.exists() and path.resolve().parent == DATA_DIR:
+        raise ValueError(f"export {str(export)!r} is a shipped expert; pass export='shipped' to replace the one "
+                         f"for this config ({weights_path(config.frame_skip, config.convention).name}), or "
+                         "choose another path")
+    return path
+
+
+def _load_best(policy: MLPPolicy, path: Path) -> MLPPolicy:
+    """The best evaluated policy saved in `path` (a payload; older runs saved a bare state dict)."""
+    saved = torch.load(path, weights_only=True)
+    if "format" in saved:
+        return policy_from_payload(saved, path)
+    policy.load_state_dict(saved)
+    return policy
+
+
+def train(config: TrainConfig, out: Path, export: Path | str | None = None, progress: bool = True) -> dict:
+    """Runs (or resumes) training in `out`; returns the training record.
+
+    `export` is where the weights go (see `export_path`): by default `<out>/expert.pt`, so
+    that a training never silently replaces the shipped expert; "shipped" replaces it. A run
+    whose step budget is spent only re-evaluates and re-exports.
+    Resuming unpickles `out`'s checkpoint.zip, vecnormalize.pkl and replay_buffer.pkl:
+    resume only from folders you wrote.
+    """
     from stable_baselines3.common.callbacks import BaseCallback
 
-    torch.set_num_threads(config.threads)
     out = Path(out)
+    export = export_path(export, config, out)  # refuse a bad export before training
+    torch.set_num_threads(config.threads)
     out.mkdir(parents=True, exist_ok=True)
     config_path = out / "config.json"
     as_dict = json.loads(json.dumps(dataclasses.asdict(config)))
@@ -227,7 +341,8 @@ def train(config: TrainConfig, out: Path, export: Path | None | str = "shipped",
             if steps // config.eval_every > marks["eval"]:
                 marks["eval"] = steps // config.eval_every
                 policy = export_policy(self.model, normalizer)
-                returns = evaluate(policy, config.eval_episodes, 10_000 + config.seed, frame_skip=config.frame_skip)
+                returns = evaluate(policy, config.eval_episodes, 10_000 + config.seed, frame_skip=config.frame_skip,
+                                   convention=config.convention)
                 wall = time.perf_counter() - started
                 with curve_path.open("a") as f:
                     f.write(f"{steps},{wall:.1f},{returns.mean()},{returns.std()},{returns.min()}\n")
@@ -236,7 +351,7 @@ def train(config: TrainConfig, out: Path, export: Path | None | str = "shipped",
                           f"± {returns.std():5.1f}", flush=True)
                 if returns.mean() > state["best"]:
                     state["best"] = float(returns.mean())
-                    torch.save(policy.state_dict(), out / "best_policy.pt")
+                    torch.save(policy_payload(policy), out / "best_policy.pt")
             if steps // config.checkpoint_every > marks["save"]:
                 marks["save"] = steps // config.checkpoint_every
                 save()
@@ -249,19 +364,14 @@ def train(config: TrainConfig, out: Path, export: Path | None | str = "shipped",
 
     policy = export_policy(model, normalizer)
     if (out / "best_policy.pt").exists():  # the best periodic evaluation, else the final policy
-        policy.load_state_dict(torch.load(out / "best_policy.pt", weights_only=True))
-    returns = evaluate(policy, 50, 20_000, frame_skip=config.frame_skip)
+        policy = _load_best(policy, out / "best_policy.pt")
     record = {
         "algorithm": {"trpo": "TRPO (sb3-contrib)", "sac": "SAC (stable-baselines3)",
                       "ars": "ARS (sb3-contrib)"}[config.algorithm],
         "config": as_dict,
         "train_wall_s": round(state["wall"], 1),
-        "eval_50": {"mean": float(returns.mean()), "std": float(returns.std()), "min": float(returns.min()),
-                    "seeds": "20000..20049"},
+        **evaluation_record(policy, config.frame_skip, config.convention, config.final_eval_episodes),
     }
     (out / "record.json").write_text(json.dumps(record, indent=2) + "\n")
-    if export == "shipped":
-        export = weights_path(config.frame_skip)
-    if export is not None:
-        save_policy(policy, Path(export), record)
+    save_policy(policy, export, record)
     return record

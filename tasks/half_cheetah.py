@@ -1,16 +1,30 @@
-"""HalfCheetah as in rllab (and the DropoutDAgger paper), as a dm_control domain.
+"""HalfCheetah as in the DropoutDAgger paper, as a dm_control domain.
 
-Observation keys:
-  * ``state`` - the expert's view: qpos[1:] (8), qvel (9), centre of mass of the torso
-    subtree (3); 20 floats, always clean.
-  * ``novice_state`` - the novice's view of the same 20 numbers: a clean copy in ``run``,
+The paper names gym's HalfCheetah-v1, which steps the physics 5 times per control step, so
+``frame_skip`` (physics steps of 0.01 s per control step) defaults to 5: a 100-step episode
+is 5 s of simulated time, long enough for the cheetah to reach the paper's speeds.
+``frame_skip=1`` (rllab's timing, 100 steps = 1 s) remains a parameter with its own expert.
+
+Two conventions for observation, reward and reset noise (the model XML is the same):
+
+  * ``convention="rllab"`` (default), rllab's HalfCheetah:
+      - observation: qpos[1:] (8), qvel (9), centre of mass of the torso subtree (3); 20 floats;
+      - reward: forward velocity of the torso subtree's centre of mass minus 0.05 * |a|^2
+        (rllab's ``1e-1 * 0.5 * sum(a^2)``);
+      - reset: qpos + N(0, 0.01^2), qvel + N(0, 0.1^2).
+  * ``convention="gym"``, gym's HalfCheetah-v1 as rllab's TRPO ran it in the reproducibility
+    study the paper cites:
+      - observation: qpos[1:] (8), qvel (9); 17 floats;
+      - reward: (x_after - x_before) / control dt of the root's x position minus 0.1 * |a|^2;
+      - reset: qpos + U(-0.1, 0.1), qvel + 0.1 * N(0, 1).
+
+Observation keys (both conventions):
+  * ``state`` - the expert's view, always clean.
+  * ``novice_state`` - the novice's view of the same numbers: a clean copy in ``run``,
     plus N(0, ``novice_noise``^2) per dimension, drawn afresh each step, in ``run_noisy``.
 
-Reward per step: forward velocity of the torso subtree's centre of mass minus
-0.05 * |a|^2 (rllab's ``1e-1 * 0.5 * sum(a^2)``). One physics step of 0.01 s per control
-step (rllab's frame skip 1; `frame_skip` = 5 gives gym's HalfCheetah timing); episodes last
-100 control steps (1 s by default). Reset noise: qpos + N(0, 0.01^2), qvel + N(0, 0.1^2).
-Actions in [-1, 1]^6; out-of-range actions are clipped, malformed ones raise `ValueError`.
+Episodes last 100 control steps. Actions in [-1, 1]^6; out-of-range actions are clipped
+(the control cost is that of the clipped action), malformed ones raise `ValueError`.
 """
 
 from __future__ import annotations
@@ -21,19 +35,27 @@ import os
 import numpy as np
 from dm_control import mujoco
 from dm_control.rl import control
-from dm_control.suite import base
 from dm_control.utils import containers
 
 from tasks.actions import validate_action
+from tasks.base import Environment, ImitationTask
 
 _MODEL_PATH = os.path.join(os.path.dirname(__file__), "half_cheetah.xml")
 EPISODE_STEPS = 100
 PHYSICS_TIMESTEP = 0.01
+FRAME_SKIP = 5
 CONTROL_COST = 0.05
 QPOS_NOISE = 0.01
 QVEL_NOISE = 0.1
 NOVICE_NOISE = 0.1
 OBSERVATION_SIZE = 20
+# gym's HalfCheetah-v1 (gym/envs/mujoco/half_cheetah.py)
+GYM_CONTROL_COST = 0.1
+GYM_QPOS_NOISE = 0.1
+"""Half-width of the uniform noise on qpos at reset."""
+GYM_QVEL_NOISE = 0.1
+CONVENTIONS = ("rllab", "gym")
+OBSERVATION_SIZES = {"rllab": OBSERVATION_SIZE, "gym": 17}
 
 SUITE = containers.TaggedTasks()
 
@@ -52,46 +74,47 @@ def _make(
     novice_noise: float,
     time_limit: float | None,
     frame_skip: int,
+    convention: str,
     random: object,
     environment_kwargs: dict | None,
 ) -> control.Environment:
-    if isinstance(frame_skip, bool) or not isinstance(frame_skip, (int, np.integer)) or frame_skip < 1:
-        raise ValueError(f"frame_skip must be an integer >= 1, got {frame_skip!r}")
+    task = HalfCheetah(novice_noise=novice_noise, frame_skip=frame_skip, convention=convention, random=random)
     if time_limit is None:
-        time_limit = EPISODE_STEPS * PHYSICS_TIMESTEP * frame_skip
+        time_limit = EPISODE_STEPS * PHYSICS_TIMESTEP * task.frame_skip
     if not _is_number(time_limit) or time_limit <= 0:
         raise ValueError(f"time_limit must be a positive number of seconds, got {time_limit!r}")
     environment_kwargs = dict(environment_kwargs or {})
     if "n_sub_steps" in environment_kwargs:
         raise ValueError("set the physics steps per control step with frame_skip, not environment_kwargs['n_sub_steps']")
     physics = Physics.from_xml_string(*get_model_and_assets())
-    task = HalfCheetah(novice_noise=novice_noise, random=random)
-    task.frame_skip = int(frame_skip)
-    return control.Environment(physics, task, time_limit=time_limit, n_sub_steps=int(frame_skip), **environment_kwargs)
+    return Environment(physics, task, time_limit=time_limit, n_sub_steps=task.frame_skip, **environment_kwargs)
 
 
 @SUITE.add("paper")
 def run(
     time_limit: float | None = None,
-    frame_skip: int = 1,
+    frame_skip: int = FRAME_SKIP,
+    convention: str = "rllab",
     random: object = None,
     environment_kwargs: dict | None = None,
 ) -> control.Environment:
     """The novice sees the expert's clean state (paper Figure 3). `time_limit` defaults to
-    100 control steps; `frame_skip` physics steps of 0.01 s make one control step."""
-    return _make(0.0, time_limit, frame_skip, random, environment_kwargs)
+    100 control steps; `frame_skip` physics steps of 0.01 s make one control step;
+    `convention` is "rllab" or "gym" (see the module docstring)."""
+    return _make(0.0, time_limit, frame_skip, convention, random, environment_kwargs)
 
 
 @SUITE.add("paper")
 def run_noisy(
     novice_noise: float = NOVICE_NOISE,
     time_limit: float | None = None,
-    frame_skip: int = 1,
+    frame_skip: int = FRAME_SKIP,
+    convention: str = "rllab",
     random: object = None,
     environment_kwargs: dict | None = None,
 ) -> control.Environment:
     """The novice sees the state plus Gaussian noise of std `novice_noise` (paper Figure 4)."""
-    return _make(novice_noise, time_limit, frame_skip, random, environment_kwargs)
+    return _make(novice_noise, time_limit, frame_skip, convention, random, environment_kwargs)
 
 
 class Physics(mujoco.Physics):
@@ -115,32 +138,51 @@ class Physics(mujoco.Physics):
         """Centre of mass of the torso subtree (3,)."""
         return self._sensor("torso_subtreecom").copy()
 
+    def root_x(self) -> float:
+        """The root's x position (the slide joint qpos[0]), whose rate is gym's reward."""
+        return float(self.data.qpos[0])
+
     def state_vector(self) -> np.ndarray:
         """rllab's 20-d observation: qpos[1:], qvel, torso subtree centre of mass."""
         return np.concatenate([self.data.qpos[1:], self.data.qvel, self.torso_com()])
 
+    def gym_state_vector(self) -> np.ndarray:
+        """gym's 17-d observation: qpos[1:], qvel."""
+        return np.concatenate([self.data.qpos[1:], self.data.qvel])
 
-class HalfCheetah(base.Task):
-    """Run forward as fast as possible for 100 steps."""
 
-    expert_keys = ("state",)
-    novice_keys = ("novice_state",)
-    frame_skip = 1
-    """Physics steps per control step (set by the task's factory; the expert depends on it)."""
+class HalfCheetah(ImitationTask):
+    """Run forward as fast as possible for 100 steps; the expert reads ``state``, the novice
+    ``novice_state``; no episode counts as a crash."""
 
-    def __init__(self, novice_noise: float = 0.0, random: object = None) -> None:
+    def __init__(
+        self,
+        novice_noise: float = 0.0,
+        frame_skip: int = FRAME_SKIP,
+        convention: str = "rllab",
+        random: object = None,
+    ) -> None:
         if not _is_number(novice_noise) or novice_noise < 0:
             raise ValueError(f"novice_noise must be a finite number >= 0, got {novice_noise!r}")
-        super().__init__(random=random)
+        if convention not in CONVENTIONS:
+            raise ValueError(f"convention must be one of {list(CONVENTIONS)}, got {convention!r}")
+        super().__init__(expert_keys=("state",), novice_keys=("novice_state",), frame_skip=frame_skip, random=random)
         self.novice_noise = float(novice_noise)
+        self.convention = convention
+        """"rllab" or "gym": observation, reward and reset noise (the expert depends on it)."""
+        self.observation_size = OBSERVATION_SIZES[convention]
         self._last_action = np.zeros(6)
+        self._x_before = 0.0
         self._noise_random = np.random.RandomState(0)
 
     def initialize_episode(self, physics: Physics) -> None:
-        physics.data.qpos[:] = physics.model.qpos0 + self.random.normal(
-            0.0, QPOS_NOISE, physics.model.nq
-        )
-        physics.data.qvel[:] = self.random.normal(0.0, QVEL_NOISE, physics.model.nv)
+        nq, nv = physics.model.nq, physics.model.nv
+        if self.convention == "gym":
+            physics.data.qpos[:] = physics.model.qpos0 + self.random.uniform(-GYM_QPOS_NOISE, GYM_QPOS_NOISE, nq)
+            physics.data.qvel[:] = GYM_QVEL_NOISE * self.random.standard_normal(nv)
+        else:
+            physics.data.qpos[:] = physics.model.qpos0 + self.random.normal(0.0, QPOS_NOISE, nq)
+            physics.data.qvel[:] = self.random.normal(0.0, QVEL_NOISE, nv)
         # The novice's noise has its own stream, so `run` and `run_noisy` with one seed have
         # the same physics; only what the novice sees differs.
         self._noise_random = np.random.RandomState(self.random.randint(2**31 - 1))
@@ -154,14 +196,19 @@ class HalfCheetah(base.Task):
 
     def before_step(self, action: object, physics: Physics) -> None:
         self._last_action = validate_action(action, self.action_spec(physics))
+        self._x_before = physics.root_x()
         physics.set_control(self._last_action)
 
     def get_observation(self, physics: Physics) -> collections.OrderedDict:
-        state = physics.state_vector()
+        state = physics.gym_state_vector() if self.convention == "gym" else physics.state_vector()
         novice = state.copy()
         if self.novice_noise > 0:
             novice += self._noise_random.normal(0.0, self.novice_noise, state.shape)
         return collections.OrderedDict(state=state, novice_state=novice)
 
     def get_reward(self, physics: Physics) -> float:
-        return physics.forward_velocity() - CONTROL_COST * float(np.sum(self._last_action**2))
+        control_cost = float(np.sum(self._last_action**2))
+        if self.convention == "gym":
+            control_dt = physics.timestep() * self.frame_skip
+            return (physics.root_x() - self._x_before) / control_dt - GYM_CONTROL_COST * control_cost
+        return physics.forward_velocity() - CONTROL_COST * control_cost

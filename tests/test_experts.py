@@ -1,4 +1,5 @@
-"""The shipped HalfCheetah expert and the experts' registry."""
+"""The shipped HalfCheetah experts (per convention, frame skip and variant), sampling experts,
+and the experts' registry."""
 
 from __future__ import annotations
 
@@ -11,26 +12,45 @@ import torch
 
 import tasks
 from dropdagger import experts
-from dropdagger.experts.half_cheetah import WEIGHTS, HalfCheetahExpert, MLPPolicy, load_policy, save_policy
+from dropdagger.experts.half_cheetah import (
+    WEIGHTS, HalfCheetahExpert, MLPPolicy, load_policy, save_policy, shipped, weights_path,
+)
 
 # Well under the measured mean over 50 episodes (see docs/experts.md and the weights' record).
 RETURN_THRESHOLD = 0.75
 
 
-@pytest.mark.parametrize("frame_skip", [1, 5])
-def test_shipped_expert_runs_well(frame_skip: int) -> None:
-    expert = experts.load("half_cheetah", env=tasks.load("half_cheetah", "run", task_kwargs={"frame_skip": frame_skip}))
-    measured = expert.record["eval_50"]["mean"]
-    assert measured > (150 if frame_skip == 1 else 400)
+def _returns(expert: HalfCheetahExpert, seeds, **task_kwargs) -> list[float]:
     returns = []
-    for seed in range(3):
-        env = tasks.load("half_cheetah", "run", task_kwargs={"random": 100 + seed, "frame_skip": frame_skip})
+    for seed in seeds:
+        env = tasks.load("half_cheetah", "run", task_kwargs={"random": seed, **task_kwargs})
         timestep, total = env.reset(), 0.0
         while not timestep.last():
             timestep = env.step(expert(timestep.observation))
             total += timestep.reward
         returns.append(total)
+    return returns
+
+
+@pytest.mark.parametrize("convention, frame_skip, floor", [("rllab", 1, 150), ("rllab", 5, 400), ("gym", 5, 300)])
+def test_shipped_expert_runs_well(convention: str, frame_skip: int, floor: float) -> None:
+    env = tasks.load("half_cheetah", "run", task_kwargs={"frame_skip": frame_skip, "convention": convention})
+    expert = HalfCheetahExpert.for_task(env)
+    assert expert.observation_shapes == {"state": env.observation_spec()["state"].shape}
+    measured = expert.record["eval_50"]["mean"]
+    assert measured > floor
+    returns = _returns(expert, range(100, 103), frame_skip=frame_skip, convention=convention)
     assert min(returns) > RETURN_THRESHOLD * measured, (returns, measured)
+
+
+def test_stochastic_variant_samples_as_recorded() -> None:
+    expert = HalfCheetahExpert.load(frame_skip=5, variant="stochastic", stochastic=True)
+    sampled = expert.record["eval_50_sampled"]
+    assert expert.policy.log_std is not None and sampled["mean"] > 300
+    np.testing.assert_allclose(np.exp(expert.policy.log_std.numpy()), sampled["std_of_actions"], atol=1e-4)
+    expert.reseed(0)
+    returns = _returns(expert, range(100, 103))
+    assert min(returns) > RETURN_THRESHOLD * sampled["mean"], (returns, sampled)
 
 
 def test_expert_is_deterministic_and_batched() -> None:
@@ -54,7 +74,7 @@ def test_corrupt_or_mismatched_weights_fail_loudly(tmp_path) -> None:
         load_policy(copy)
     wrong = tmp_path / "wrong.pt"
     save_policy(MLPPolicy(7, 2), wrong, {})
-    with pytest.raises(ValueError, match="expected 20 -> 6"):
+    with pytest.raises(ValueError, match=r"expected 20 -> 6 \(rllab convention\) or 17 -> 6 \(gym convention\)"):
         load_policy(wrong)
     with pytest.raises(FileNotFoundError, match="train-expert"):
         load_policy(tmp_path / "missing.pt")
@@ -94,3 +114,103 @@ def test_expert_matches_the_tasks_frame_skip(tmp_path) -> None:
 def test_unknown_domain_lists_the_valid_ones() -> None:
     with pytest.raises(ValueError, match="dubins_room"):
         experts.load("cartpole")
+
+
+def test_registry_follows_the_tasks_convention_and_frame_skip() -> None:
+    for kwargs, size in [({"frame_skip": 1}, 20), ({}, 20), ({"convention": "gym"}, 17)]:
+        env = tasks.load("half_cheetah", "run", task_kwargs=kwargs)
+        expert = HalfCheetahExpert.for_task(env)
+        assert expert.record["config"]["frame_skip"] == env.task.frame_skip
+        assert expert.observation_shapes == {"state": (size,)}
+    assert HalfCheetahExpert.load().record["config"]["frame_skip"] == 5  # no task: the default task's expert
+
+
+def test_experts_load_follows_the_tasks_convention_and_default_frame_skip() -> None:
+    gym = experts.load("half_cheetah", env=tasks.load("half_cheetah", "run", task_kwargs={"convention": "gym"}))
+    assert gym.observation_shapes == {"state": (17,)}
+    assert experts.load("half_cheetah").record["config"]["frame_skip"] == 5
+
+
+def test_expert_names_and_mismatched_conventions() -> None:
+    assert weights_path(5).name == "half_cheetah_expert_fs5.pt" and weights_path(1) == WEIGHTS
+    assert weights_path(5, "gym").name == "half_cheetah_expert_gym_fs5.pt"
+    assert weights_path(5, variant="stochastic").name == "half_cheetah_expert_fs5_stochastic.pt"
+    assert {("rllab", 1, None), ("rllab", 5, None), ("gym", 5, None), ("rllab", 5, "stochastic")} <= set(shipped())
+    with pytest.raises(ValueError, match=r"gym convention at frame_skip=1; experts ship for frame_skip in \[5\]"):
+        HalfCheetahExpert.load(frame_skip=1, convention="gym")
+    with pytest.raises(ValueError, match="trained for the rllab convention .20-d observation., not the gym"):
+        HalfCheetahExpert.load(weights_path(5), frame_skip=5, convention="gym")
+    with pytest.raises(ValueError, match="convention must be one of"):
+        HalfCheetahExpert.load(convention="Gym")
+    with pytest.raises(ValueError, match=r"variant must be .*got 'Stochastic!'"):
+        HalfCheetahExpert.load(variant="Stochastic!")
+    gym = HalfCheetahExpert.load(convention="gym")
+    with pytest.raises(ValueError, match=r"shape \(17,\)"):
+        gym({"state": np.zeros(20)})
+
+
+def _gaussian_policy(log_std: list[float], obs_size: int = 20) -> MLPPolicy:
+    """A TRPO-like policy whose mean is 0 everywhere, so samples show the noise alone."""
+    policy = MLPPolicy(obs_size, 6, (8, 8), activation="tanh", squash=False)
+    with torch.no_grad():
+        policy.mu.weight.zero_()
+        policy.mu.bias.zero_()
+    policy.log_std = torch.log(torch.tensor(log_std))
+    return policy
+
+
+def test_stochastic_expert_is_seeded_and_round_trips(tmp_path) -> None:
+    save_policy(_gaussian_policy([0.3] * 6), tmp_path / "p.pt", {"config": {"frame_skip": 5}})
+    expert = HalfCheetahExpert.load(tmp_path / "p.pt", stochastic=True)
+    torch.testing.assert_close(expert.policy.log_std, torch.log(torch.full((6,), 0.3)))
+    obs = {"state": np.random.default_rng(0).normal(size=(4, 20))}
+    expert.reseed(7)
+    first = np.stack([expert.batch(obs), expert.batch(obs)])
+    expert.reseed(7)
+    np.testing.assert_array_equal(np.stack([expert.batch(obs), expert.batch(obs)]), first)
+    assert not np.array_equal(first[0], first[1])  # fresh noise every query
+    expert.reseed(8)
+    assert not np.array_equal(expert.batch(obs), first[0])
+    mean = HalfCheetahExpert.load(tmp_path / "p.pt")  # the same weights act with the mean by default
+    np.testing.assert_array_equal(mean.batch(obs), np.zeros((4, 6)))
+
+
+def test_sampled_actions_have_the_policys_std_and_are_clipped() -> None:
+    std = [0.05, 0.1, 0.2, 0.3, 0.25, 2.0]
+    expert = HalfCheetahExpert(_gaussian_policy(std), stochastic=True)
+    expert.reseed(0)
+    actions = expert.batch({"state": np.zeros((20_000, 20))})
+    np.testing.assert_allclose(actions[:, :5].std(axis=0), std[:5], rtol=0.03)
+    np.testing.assert_allclose(actions[:, :5].mean(axis=0), 0.0, atol=0.01)
+    assert np.abs(actions).max() == 1.0 and np.mean(np.abs(actions[:, 5]) == 1.0) > 0.5  # std 2: mostly clipped
+
+
+def test_stochastic_needs_log_std() -> None:
+    assert load_policy(weights_path(5))[0].log_std is None  # files from before log_std still load
+    with pytest.raises(ValueError, match="stochastic=True needs weights with the policy's log_std"):
+        HalfCheetahExpert.load(stochastic=True)
+    with pytest.raises(ValueError, match="stochastic must be True or False"):
+        HalfCheetahExpert(_gaussian_policy([0.1] * 6), stochastic="yes")
+
+
+def test_stochastic_expert_acts_with_samples_and_labels_with_the_mean() -> None:
+    expert = HalfCheetahExpert(_gaussian_policy([0.2] * 6), stochastic=True)
+    obs = {"state": np.zeros((500, 20))}
+    expert.reseed(1)
+    actions, labels = expert.propose(obs)
+    np.testing.assert_array_equal(labels, np.zeros((500, 6)))
+    assert actions.std() == pytest.approx(0.2, rel=0.1)
+    expert.reseed(1)
+    np.testing.assert_array_equal(expert.batch(obs), actions)  # one draw per query, as `batch`
+    mean = HalfCheetahExpert(expert.policy)
+    np.testing.assert_array_equal(*mean.propose(obs))  # a mean expert acts as it labels
+
+
+def test_identity_names_the_weights_and_the_mode() -> None:
+    shipped_expert = HalfCheetahExpert.load()
+    assert shipped_expert.identity() == {"expert": "HalfCheetahExpert", "weights": shipped_expert.record["sha256"],
+                                         "stochastic": False}
+    sampling = HalfCheetahExpert.load(variant="stochastic", stochastic=True)
+    assert sampling.identity()["stochastic"] and sampling.identity()["weights"] != shipped_expert.identity()["weights"]
+    a, b = (HalfCheetahExpert(_gaussian_policy([s] * 6)).identity()["weights"] for s in (0.1, 0.2))
+    assert a.startswith("params:") and a != b

@@ -1,4 +1,5 @@
-"""HalfCheetah: the model equals rllab's/gymnasium's, and observation and reward are rllab's."""
+"""HalfCheetah: the model equals rllab's/gymnasium's; observation, reward and reset follow rllab's
+convention by default and gym's HalfCheetah-v1 with ``convention="gym"``; 5 physics steps per control step."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import pytest
 
 import tasks
 from tasks import half_cheetah
+from tasks.base import ImitationTask
 
 
 def test_model_matches_gymnasiums_half_cheetah() -> None:
@@ -106,7 +108,95 @@ def test_noise_changes_only_the_novices_view() -> None:
     ({"novice_noise": "a"}, "novice_noise"),
     ({"frame_skip": 0}, "frame_skip"),
     ({"frame_skip": 2.5}, "frame_skip"),
+    ({"convention": "mujoco"}, r"convention must be one of \['rllab', 'gym'\], got 'mujoco'"),
+    ({"convention": None}, "convention"),
 ])
 def test_bad_parameters(kwargs: dict, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         tasks.load("half_cheetah", "run_noisy", task_kwargs=kwargs)
+
+
+@pytest.mark.parametrize("task", ["run", "run_noisy"])
+def test_frame_skip_defaults_to_gyms_5(task: str) -> None:
+    env = tasks.load("half_cheetah", task, task_kwargs={"random": 0})
+    assert env.task.frame_skip == 5 and env.task.convention == "rllab"
+    timestep, steps = env.reset(), 0
+    while not timestep.last():
+        timestep = env.step(np.zeros(6))
+        steps += 1
+    assert steps == 100 and env.physics.data.time == pytest.approx(5.0)  # 5 physics steps of 0.01 s each
+    slow = tasks.load("half_cheetah", task, task_kwargs={"random": 0, "frame_skip": 1})
+    assert slow.task.frame_skip == 1 and slow.control_timestep() == pytest.approx(0.01)
+
+
+def _gym_env(frame_skip: int = 5, task: str = "run", seed: int = 0):
+    return tasks.load("half_cheetah", task, task_kwargs={"random": seed, "frame_skip": frame_skip, "convention": "gym"})
+
+
+def test_gym_observation_is_qpos_1_on_and_qvel() -> None:
+    env = _gym_env()
+    assert env.task.convention == "gym"
+    assert env.observation_spec()["state"].shape == env.observation_spec()["novice_state"].shape == (17,)
+    timestep = env.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        data = env.physics.data
+        np.testing.assert_array_equal(timestep.observation["state"], np.concatenate([data.qpos[1:], data.qvel]))
+        np.testing.assert_array_equal(timestep.observation["novice_state"], timestep.observation["state"])
+        timestep = env.step(rng.uniform(-1, 1, 6))
+    noisy = _gym_env(task="run_noisy").reset().observation
+    assert noisy["novice_state"].shape == (17,) and not np.array_equal(noisy["novice_state"], noisy["state"])
+
+
+@pytest.mark.parametrize("frame_skip", [1, 5])
+def test_gym_reward_is_root_x_velocity_minus_control_cost(frame_skip: int) -> None:
+    env = _gym_env(frame_skip, seed=3)
+    env.reset()
+    model = mujoco.MjModel.from_xml_path(half_cheetah._MODEL_PATH)
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        # Replay the step on raw MuJoCo: `frame_skip` steps of 0.01 s from the env's state.
+        data.qpos[:], data.qvel[:] = env.physics.data.qpos, env.physics.data.qvel
+        data.qacc_warmstart[:] = env.physics.data.qacc_warmstart
+        action = rng.uniform(-1.5, 1.5, 6)
+        clipped = np.clip(action, -1, 1)
+        x_before = data.qpos[0]
+        data.ctrl[:] = clipped
+        for _ in range(frame_skip):
+            mujoco.mj_step(model, data)
+        expected = (data.qpos[0] - x_before) / (0.01 * frame_skip) - 0.1 * np.sum(clipped**2)
+        timestep = env.step(action)
+        np.testing.assert_allclose(env.physics.data.qpos, data.qpos, atol=1e-9)
+        assert timestep.reward == pytest.approx(expected, abs=1e-6)
+
+
+def test_gym_reset_is_uniform_qpos_and_gaussian_qvel() -> None:
+    env = _gym_env()
+    qpos0 = env.physics.model.qpos0.copy()
+    dq, qvel = [], []
+    for _ in range(300):
+        env.reset()
+        dq.append(env.physics.data.qpos - qpos0)
+        qvel.append(env.physics.data.qvel.copy())
+    dq, qvel = np.array(dq), np.array(qvel)
+    assert np.all(np.abs(dq) <= 0.1) and np.abs(dq).max() > 0.099  # U(-0.1, 0.1): bounded, fills the range
+    assert np.std(dq) == pytest.approx(0.1 / np.sqrt(3), rel=0.05)
+    assert np.std(qvel) == pytest.approx(0.1, rel=0.1) and np.abs(qvel).max() > 0.25  # Gaussian tails
+    assert abs(np.mean(dq)) < 0.005 and abs(np.mean(qvel)) < 0.02
+
+
+def test_gym_convention_is_reproducible_from_the_seed() -> None:
+    """Reset noise and the novice's noise stream both derive from the task's seed."""
+    a, b = _gym_env(task="run_noisy", seed=5), _gym_env(task="run_noisy", seed=5)
+    np.testing.assert_array_equal(a.reset().observation["novice_state"], b.reset().observation["novice_state"])
+
+
+@pytest.mark.parametrize("convention, size", [("rllab", 20), ("gym", 17)])
+def test_task_declares_the_views_the_loop_reads(convention: str, size: int) -> None:
+    env = tasks.load("half_cheetah", "run_noisy", task_kwargs={"convention": convention, "frame_skip": 1})
+    task = env.task
+    assert isinstance(task, ImitationTask) and task.convention == convention and task.frame_skip == 1
+    assert task.expert_keys == ("state",) and task.novice_keys == ("novice_state",)
+    assert task.action_values is None and not task.crashed(env.physics)
+    assert {k: s.shape for k, s in env.observation_spec().items()} == {"state": (size,), "novice_state": (size,)}

@@ -1,7 +1,7 @@
 """Experts by domain: `load("dubins_room")`, `load("half_cheetah")`.
 
-An expert is a deterministic callable on a task's observation dict that reads only the
-expert's view; `expert.batch(observations)` labels a stack of observations at once.
+An expert is a callable on a task's observation dict that reads only the expert's view;
+`expert.batch(observations)` labels a stack of observations at once.
 """
 
 from __future__ import annotations
@@ -33,7 +33,9 @@ def load(domain_name: str, env: object | None = None, **options: object) -> Expe
     if domain_name == "half_cheetah":
         from dropdagger.experts.half_cheetah import HalfCheetahExpert
 
-        return HalfCheetahExpert.load(frame_skip=getattr(getattr(env, "task", None), "frame_skip", 1), **options)
+        if env is None:
+            return HalfCheetahExpert.load(**options)
+        return HalfCheetahExpert.for_task(env, **options)
     raise ValueError(f"unknown domain {domain_name!r}; valid domains: {list(DOMAINS)}")
 
 

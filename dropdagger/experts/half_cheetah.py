@@ -1,16 +1,28 @@
 """The HalfCheetah experts: (64, 64) MLP policies trained by TRPO, shipped as package data.
 
-One expert per control rate: `half_cheetah_expert.pt` for the task's default (one 0.01 s
-physics step per control step) and `half_cheetah_expert_fs5.pt` for ``frame_skip=5`` (gym's
-timing, which the paper's HalfCheetah figures match). Each weights file is checked against
-the SHA-256 and the frame skip recorded beside it and against the network shape it
-declares, so a corrupt or mismatched file fails loudly instead of acting badly.
+One expert per task setting (the task's `convention` and `frame_skip`), named after it in
+`dropdagger/data/`:
+
+  * `half_cheetah_expert_fs5.pt` - rllab convention, ``frame_skip=5`` (the task's default,
+    gym's timing, which the paper's HalfCheetah figures match);
+  * `half_cheetah_expert.pt` - rllab convention, ``frame_skip=1`` (rllab's timing);
+  * `half_cheetah_expert_gym_fs5.pt` - gym convention (17-d observation), ``frame_skip=5``;
+  * `half_cheetah_expert_fs5_stochastic.pt` - variant ``"stochastic"`` of the first: a
+    retraining that also stores the Gaussian policy's learned log-std, so that
+    ``stochastic=True`` can sample actions as the trained policy did.
+
+Each weights file is checked against the SHA-256, frame skip and convention recorded beside
+it and against the network shape it declares, so a corrupt or mismatched file fails loudly
+instead of acting badly. By default an expert acts with the policy's mean; with
+``stochastic=True`` it samples mean + exp(log_std) * N(0, 1), clipped to [-1, 1], from its
+own generator (`reseed`).
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -19,17 +31,40 @@ import torch
 from torch import nn
 
 from dropdagger.experts.base import Expert
+from tasks.half_cheetah import CONVENTIONS, FRAME_SKIP, OBSERVATION_SIZES
 
 DATA_DIR = Path(__file__).resolve().parent.parent / "data"
 WEIGHTS = DATA_DIR / "half_cheetah_expert.pt"
-
-
-def weights_path(frame_skip: int = 1) -> Path:
-    """The shipped weights for the task's `frame_skip`."""
-    return WEIGHTS if frame_skip == 1 else DATA_DIR / f"half_cheetah_expert_fs{frame_skip}.pt"
-
+"""The rllab-convention expert for ``frame_skip=1``."""
 FORMAT = "dropdagger-mlp-policy-v1"
-OBS_SIZE, ACT_SIZE = 20, 6
+ACT_SIZE = 6
+_NAME = re.compile(r"half_cheetah_expert(?:_(?P<gym>gym))?(?:_fs(?P<fs>\d+))?(?:_(?P<variant>[a-z0-9]+))?")
+
+
+def weights_path(frame_skip: int = FRAME_SKIP, convention: str = "rllab", variant: str | None = None) -> Path:
+    """The shipped weights' path for a task setting (the file need not exist)."""
+    if convention not in CONVENTIONS:
+        raise ValueError(f"convention must be one of {list(CONVENTIONS)}, got {convention!r}")
+    if variant is not None and not (isinstance(variant, str) and re.fullmatch(r"[a-z0-9]+", variant)):
+        raise ValueError(f"variant must be None or a lowercase alphanumeric name such as 'stochastic', got {variant!r}")
+    name = "half_cheetah_expert"
+    if convention == "gym":
+        name += "_gym"
+    if frame_skip != 1 or convention == "gym":
+        name += f"_fs{frame_skip}"
+    if variant is not None:
+        name += f"_{variant}"
+    return DATA_DIR / f"{name}.pt"
+
+
+def shipped() -> list[tuple[str, int, str | None]]:
+    """(convention, frame_skip, variant) of every expert in `DATA_DIR`."""
+    found = []
+    for path in DATA_DIR.glob("half_cheetah_expert*.pt"):
+        match = _NAME.fullmatch(path.stem)
+        if match:
+            found.append(("gym" if match["gym"] else "rllab", int(match["fs"] or 1), match["variant"]))
+    return sorted(found, key=lambda t: (t[0], t[1], t[2] or ""))
 
 
 class MLPPolicy(nn.Module):
@@ -39,6 +74,8 @@ class MLPPolicy(nn.Module):
     stable-baselines3's VecNormalize does); hidden layers use ReLU or tanh; the output is
     squashed by tanh (SAC; `mean_clip` bounds the pre-tanh mean, as under gSDE) or clipped
     to [-1, 1] (a Gaussian policy such as TRPO's, whose actions the task clips anyway).
+    `log_std` (optional, not part of the state dict so that older files load) is the
+    Gaussian's state-independent log standard deviation, for sampling experts.
     """
 
     def __init__(
@@ -65,37 +102,72 @@ class MLPPolicy(nn.Module):
         self.hidden = tuple(hidden)
         self.register_buffer("obs_mean", torch.zeros(obs_size))
         self.register_buffer("obs_std", torch.ones(obs_size))
+        self.log_std: torch.Tensor | None = None
+
+    @property
+    def obs_size(self) -> int:
+        return self.body[0].in_features if len(self.body) else self.mu.in_features
 
     def options(self) -> dict:
         return {"mean_clip": self.mean_clip, "activation": self.activation, "squash": self.squash,
                 "obs_clip": self.obs_clip}
 
-    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+    def raw_mean(self, obs: torch.Tensor) -> torch.Tensor:
+        """The Gaussian's mean, before the output's squashing or clipping."""
         x = (obs - self.obs_mean) / self.obs_std
         if self.obs_clip is not None:
             x = x.clamp(-self.obs_clip, self.obs_clip)
         mean = self.mu(self.body(x))
         if self.mean_clip is not None:
             mean = mean.clamp(-self.mean_clip, self.mean_clip)
-        return torch.tanh(mean) if self.squash else mean.clamp(-1.0, 1.0)
+        return mean
+
+    def bound(self, raw: torch.Tensor) -> torch.Tensor:
+        """Maps a raw (pre-squash) action into [-1, 1] as the trained policy did."""
+        return torch.tanh(raw) if self.squash else raw.clamp(-1.0, 1.0)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.bound(self.raw_mean(obs))
 
 
 def sha256(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def save_policy(policy: MLPPolicy, path: Path, metadata: Mapping) -> None:
-    """Writes the weights and a JSON sidecar (checksum, shape, training record)."""
-    path = Path(path)
+def policy_payload(policy: MLPPolicy) -> dict:
+    """Everything needed to rebuild `policy` (the content of a weights file)."""
     payload = {
         "format": FORMAT,
-        "obs_size": policy.body[0].in_features,
+        "obs_size": policy.obs_size,
         "act_size": policy.mu.out_features,
         "hidden": list(policy.hidden),
         "options": policy.options(),
         "state_dict": policy.state_dict(),
     }
-    torch.save(payload, path)
+    if policy.log_std is not None:
+        payload["log_std"] = policy.log_std.detach().clone()
+    return payload
+
+
+def policy_from_payload(payload: Mapping, source: object = "payload") -> MLPPolicy:
+    """Rebuilds a policy from `policy_payload`'s dict (`source` names it in errors)."""
+    if payload.get("format") != FORMAT:
+        raise ValueError(f"expert weights {source} have format {payload.get('format')!r}, expected {FORMAT!r}")
+    policy = MLPPolicy(payload["obs_size"], payload["act_size"], payload["hidden"], **payload.get("options", {}))
+    policy.load_state_dict(payload["state_dict"])
+    if payload.get("log_std") is not None:
+        log_std = torch.as_tensor(payload["log_std"], dtype=torch.float32)
+        if log_std.shape != (policy.mu.out_features,) or not torch.isfinite(log_std).all():
+            raise ValueError(f"expert weights {source} have log_std of shape {tuple(log_std.shape)} (finite values "
+                             f"expected, shape ({policy.mu.out_features},))")
+        policy.log_std = log_std
+    return policy.eval()
+
+
+def save_policy(policy: MLPPolicy, path: Path, metadata: Mapping) -> None:
+    """Writes the weights and a JSON sidecar (checksum, shape, training record)."""
+    path = Path(path)
+    torch.save(policy_payload(policy), path)
     sidecar = {"sha256": sha256(path), "format": FORMAT, **metadata}
     path.with_suffix(".json").write_text(json.dumps(sidecar, indent=2) + "\n")
 
@@ -119,46 +191,124 @@ def load_policy(path: Path = WEIGHTS) -> tuple[MLPPolicy, dict]:
     payload = torch.load(path, map_location="cpu", weights_only=True)
     if payload.get("format") != FORMAT:
         raise ValueError(f"expert weights {path} have format {payload.get('format')!r}, expected {FORMAT!r}")
-    if (payload["obs_size"], payload["act_size"]) != (OBS_SIZE, ACT_SIZE):
+    if payload["obs_size"] not in OBSERVATION_SIZES.values() or payload["act_size"] != ACT_SIZE:
+        expected = " or ".join(f"{size} -> {ACT_SIZE} ({name} convention)" for name, size in OBSERVATION_SIZES.items())
         raise ValueError(
             f"expert weights {path} map {payload['obs_size']} -> {payload['act_size']}, "
-            f"expected {OBS_SIZE} -> {ACT_SIZE} for half_cheetah"
+            f"expected {expected} for half_cheetah"
         )
-    policy = MLPPolicy(payload["obs_size"], payload["act_size"], payload["hidden"], **payload.get("options", {}))
-    policy.load_state_dict(payload["state_dict"])
-    policy.eval()
-    return policy, sidecar
+    return policy_from_payload(payload, path), sidecar
 
 
 class HalfCheetahExpert(Expert):
-    """Labels HalfCheetah states from the clean ``state`` observation."""
+    """Labels HalfCheetah states from the clean ``state`` observation (17 or 20 numbers,
+    per the weights' convention).
+
+    Args:
+      policy: the trained policy.
+      record: its training record (the weights' sidecar).
+      stochastic: act with samples from the Gaussian policy (needs `policy.log_std`) instead
+        of its mean, as the trained policy explored: `batch` and calls return the samples,
+        `propose` returns (samples, mean) so that the loop labels with the mean.
+    """
 
     domain = "half_cheetah"
-    observation_shapes = {"state": (OBS_SIZE,)}
     action_shape = (ACT_SIZE,)
 
-    def __init__(self, policy: MLPPolicy, record: Mapping | None = None) -> None:
+    def __init__(self, policy: MLPPolicy, record: Mapping | None = None, stochastic: bool = False) -> None:
+        if not isinstance(stochastic, bool):
+            raise ValueError(f"stochastic must be True or False, got {stochastic!r}")
+        if stochastic and policy.log_std is None:
+            raise ValueError(
+                "stochastic=True needs weights with the policy's log_std, and these have none (they keep only the "
+                "mean network); load variant='stochastic' or weights exported by `dropdagger train-expert` (TRPO)"
+            )
         self.policy = policy.eval()
         self.record = dict(record or {})
+        self.stochastic = stochastic
+        self.observation_shapes = {"state": (policy.obs_size,)}
+        self._std = None if policy.log_std is None else np.exp(policy.log_std.double().numpy())
+        self._rng = np.random.default_rng(0)
 
     @classmethod
-    def load(cls, path: Path | None = None, frame_skip: int = 1) -> "HalfCheetahExpert":
-        """The shipped expert for `frame_skip` (or the weights at `path`)."""
+    def load(
+        cls,
+        path: Path | None = None,
+        frame_skip: int = FRAME_SKIP,
+        convention: str = "rllab",
+        variant: str | None = None,
+        stochastic: bool = False,
+    ) -> "HalfCheetahExpert":
+        """The shipped expert for the task setting `convention`, `frame_skip` (see
+        `weights_path`; `variant="stochastic"` picks the retraining that stores log_std), or
+        the weights at `path`, which must have been trained for that setting."""
+        if convention not in CONVENTIONS:
+            raise ValueError(f"convention must be one of {list(CONVENTIONS)}, got {convention!r}")
         if path is None:
-            path = weights_path(frame_skip)
+            path = weights_path(frame_skip, convention, variant)
             if not path.exists():
-                shipped = sorted(int(p.stem.rpartition("_fs")[2]) if "_fs" in p.stem else 1
-                                 for p in DATA_DIR.glob("half_cheetah_expert*.pt"))
-                raise ValueError(f"no HalfCheetah expert shipped for frame_skip={frame_skip}; experts ship for "
-                                 f"frame_skip in {shipped} (train one with `dropdagger train-expert half_cheetah "
-                                 f"--frame-skip {frame_skip}`, or pass its weights' path)")
+                skips = sorted({fs for c, fs, v in shipped() if c == convention and v == variant})
+                kind = f"the {convention} convention" + (f", variant {variant!r}" if variant else "")
+                command = f"dropdagger train-expert half_cheetah --frame-skip {frame_skip}" + (
+                    f" --convention {convention}" if convention != "rllab" else "")
+                raise ValueError(f"no HalfCheetah expert shipped for {kind} at frame_skip={frame_skip}; experts ship "
+                                 f"for frame_skip in {skips} (train one with `{command}`, or pass its weights' "
+                                 f"path); shipped (convention, frame_skip, variant): {shipped()}")
+        elif variant is not None:
+            raise ValueError(f"pass either path or variant, not both (got path={str(path)!r}, variant={variant!r})")
         policy, record = load_policy(path)
-        trained = record.get("config", {}).get("frame_skip", 1)
-        if trained != frame_skip:
-            raise ValueError(f"expert weights {path} were trained with frame_skip={trained}, not {frame_skip}")
-        return cls(policy, record)
+        config = record.get("config", {})
+        trained = (config.get("convention", "rllab"), config.get("frame_skip", 1))
+        if trained[1] != frame_skip:
+            raise ValueError(f"expert weights {path} were trained with frame_skip={trained[1]}, not {frame_skip}")
+        if trained[0] != convention or policy.obs_size != OBSERVATION_SIZES[convention]:
+            raise ValueError(f"expert weights {path} were trained for the {trained[0]} convention "
+                             f"({policy.obs_size}-d observation), not the {convention} convention "
+                             f"({OBSERVATION_SIZES[convention]}-d)")
+        return cls(policy, record, stochastic=stochastic)
+
+    @classmethod
+    def for_task(cls, env: object, **options: object) -> "HalfCheetahExpert":
+        """The shipped expert matching `env`'s task (its `frame_skip` and `convention`)."""
+        task = getattr(env, "task", None)
+        if not hasattr(task, "frame_skip"):
+            raise ValueError(f"expected a half_cheetah environment (its task has frame_skip), got {env!r}")
+        return cls.load(frame_skip=task.frame_skip, convention=getattr(task, "convention", "rllab"), **options)
+
+    def reseed(self, seed: int) -> None:
+        """Seeds the sampling (stochastic=True); mean actions ignore it."""
+        self._rng = np.random.default_rng(seed)
+
+    def identity(self) -> dict:
+        """Class, weights (the file's SHA-256, else a digest of the parameters) and mode."""
+        weights = self.record.get("sha256") or "params:" + _digest(self.policy)
+        return {"expert": type(self).__name__, "weights": weights, "stochastic": self.stochastic}
+
+    def propose(self, observations: Mapping[str, np.ndarray],
+                episodes: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(actions taken, labels): a stochastic expert acts with a sample and labels with the mean."""
+        if not self.stochastic:
+            return super().propose(observations, episodes)
+        raw = self._raw_mean(self._check(observations, batched=True))
+        return self._sample(raw), self._mean(raw)
+
+    def _raw_mean(self, observations: Mapping[str, np.ndarray]) -> torch.Tensor:
+        with torch.no_grad():
+            return self.policy.raw_mean(torch.as_tensor(observations["state"], dtype=torch.float32))
+
+    def _mean(self, raw: torch.Tensor) -> np.ndarray:
+        return self.policy.bound(raw).double().numpy()
+
+    def _sample(self, raw: torch.Tensor) -> np.ndarray:
+        noise = self._std * self._rng.standard_normal(tuple(raw.shape))
+        return self.policy.bound(raw.double() + torch.from_numpy(noise)).numpy()
 
     def _act(self, observations: Mapping[str, np.ndarray]) -> np.ndarray:
-        with torch.no_grad():
-            obs = torch.as_tensor(observations["state"], dtype=torch.float32)
-            return self.policy(obs).double().numpy()
+        """The actions taken: the mean, or with stochastic=True a sample around it."""
+        raw = self._raw_mean(observations)
+        return self._sample(raw) if self.stochastic else self._mean(raw)
+
+
+def _digest(policy: MLPPolicy) -> str:
+    tensors = [*policy.state_dict().values()] + ([policy.log_std] if policy.log_std is not None else [])
+    return hashlib.sha256(b"".join(t.detach().numpy().tobytes() for t in tensors)).hexdigest()

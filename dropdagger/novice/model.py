@@ -112,8 +112,12 @@ class Novice:
             raise ValueError(f"n must be an integer in [1, {MAX_SAMPLES}], got {n!r}")
         x = self._inputs(observations)
         keep = self.keep_probabilities()
-        keeps = torch.ones(self.members, len(self.sizes)) if keep is None else keep
         call, self.sample_calls = self.sample_calls, self.sample_calls + 1
+        if keep is None:  # no dropout: each member's deterministic output, computed as `act` does
+            with torch.no_grad():
+                out = stacked_forward(self.params, self.sizes, x.expand(self.members, -1, -1))
+            return out[torch.arange(n) % self.members]
+        keeps = keep
         if trainer_for(self.config) == "native" or (self.config.concrete and native.available()):
             sizes = (self.obs_size, *self.config.hidden, self.act_size)
             out = native.sample(sizes, self.config.batch_size, self.discrete, self.params.numpy(), keeps.numpy(),

@@ -37,10 +37,11 @@ def splitmix64_array(x: np.ndarray) -> np.ndarray:
         return z ^ (z >> np.uint64(31))
 
 
-def stream_seeds(key: int, counters: np.ndarray) -> np.ndarray:
-    """The 32-bit seeds (uint32) of `counters` (uint64 array) in the stream `key`."""
+def stream_seeds(key: int | np.ndarray, counters: np.ndarray) -> np.ndarray:
+    """The 32-bit seeds (uint32) of `counters` (uint64 array) in the stream `key` (or in
+    streams `key`, an array broadcast against `counters`)."""
     with np.errstate(over="ignore"):
-        mixed = np.uint64(key) + splitmix64_array(np.asarray(counters, dtype=np.uint64))
+        mixed = np.asarray(key, dtype=np.uint64) + splitmix64_array(np.asarray(counters, dtype=np.uint64))
     return (splitmix64_array(mixed) & np.uint64(MASK32)).astype(np.uint32)
 
 

@@ -180,11 +180,16 @@ def _fit_native(first, rows: list[Schedule], params: torch.Tensor, threads: int)
     return torch.from_numpy(out)
 
 
-def _dropout_bits(seeds: np.ndarray, count: int, device: torch.device) -> torch.Tensor:
+def _dropout_bits(seeds: torch.Tensor, count: int, device: torch.device) -> torch.Tensor:
     """(k, count) int64 tensor of 32-bit hashes for each row's seed (streams.bits, on `device`)."""
     index = torch.arange(count, device=device, dtype=torch.int64) * streams.GOLDEN32
-    seed = torch.as_tensor(seeds.astype(np.int64), device=device)[:, None]
-    return streams.fmix32_torch((seed + index) & streams.MASK32)
+    return streams.fmix32_torch((seeds.to(torch.int64)[:, None] + index) & streams.MASK32)
+
+
+def _rows_read(row: Schedule, n_pad: int) -> np.ndarray:
+    """The data rows a model's pass positions map to (its bootstrap, or itself), padded to n_pad."""
+    rows = row.boot if row.boot is not None else np.arange(len(row.x), dtype=np.int64)
+    return np.concatenate([rows, np.zeros(n_pad - len(rows), dtype=np.int64)])
 
 
 def _fit_torch(first, rows: list[Schedule], params: torch.Tensor) -> torch.Tensor:
@@ -219,13 +224,16 @@ def _fit_torch(first, rows: list[Schedule], params: torch.Tensor) -> torch.Tenso
     corr2 = (1 / (1 - b2**steps_t)).float().to(device)
     positions = torch.arange(n_pad, device=device)
     rows_index = torch.arange(m, device=device)
+    mask_keys = np.array([r.mask_key for r in rows], dtype=np.uint64)
+    order_keys = np.array([r.order_key for r in rows], dtype=np.uint64)
+    boot = torch.from_numpy(np.stack([_rows_read(r, n_pad) for r in rows])).to(device)
+    layer_slots = np.arange(len(sizes), dtype=np.uint64)[None, :]
     for p in range(max(r.passes for r in rows)):
-        orders = torch.zeros(m, n_pad, dtype=torch.long)
-        for i, r in enumerate(rows):
-            if r.passes > p:
-                perm = streams.pass_order(r.order_key, p, len(r.x))
-                orders[i, : len(perm)] = torch.from_numpy(perm if r.boot is None else r.boot[perm])
-        orders = orders.to(device)
+        # Every model's pass order at once: a stable argsort of its hash keys, padding last.
+        seeds = torch.as_tensor(streams.stream_seeds(order_keys, np.full(m, p)).astype(np.int64), device=device)
+        keys = _dropout_bits(seeds, n_pad, device)
+        keys = torch.where(positions[None, :] < counts[:, None], keys, 2**32)
+        orders = torch.gather(boot, 1, torch.argsort(keys, dim=1, stable=True))
         for j in range(int(per_pass.max())):
             t = p * per_pass + j  # each model's update count so far
             active = (j < per_pass) & (t < totals)
@@ -239,12 +247,12 @@ def _fit_torch(first, rows: list[Schedule], params: torch.Tensor) -> torch.Tenso
             scale = valid / valid.sum(-1, keepdim=True).clamp(min=1)
             noise = None
             if dropout:
-                counters = (t[:k, None].astype(np.uint64) * np.uint64(streams.LAYER_SLOTS)
-                            + np.arange(len(sizes), dtype=np.uint64)[None, :])
-                seeds = np.stack([streams.stream_seeds(r.mask_key, c) for r, c in zip(rows[:k], counters)])
+                counters = t[:k, None].astype(np.uint64) * np.uint64(streams.LAYER_SLOTS) + layer_slots
+                seeds = streams.stream_seeds(mask_keys[:k, None], counters)  # (k, layers)
                 noise = []
                 for layer, (fan_in, _) in enumerate(sizes):
-                    h = _dropout_bits(seeds[:, layer], b * fan_in, device).view(k, b, fan_in)
+                    seed = torch.as_tensor(seeds[:, layer].astype(np.int64), device=device)
+                    h = _dropout_bits(seed, b * fan_in, device).view(k, b, fan_in)
                     if cfg.concrete:
                         noise.append(((h >> 8).float() + 0.5) * 2.0**-24)
                     else:

@@ -1,0 +1,399 @@
+"""The Dubins car's room in pymunk: its parameters, exact kinematics, lidar and its noise,
+the `control.Physics` that steps it, and a top-down rendering (used by `tasks.dubins_room`).
+
+Geometry: the room is [0, room_size]^2, walls are zero-thickness pymunk segments on its
+boundary, with one gap of `exit_width` centred in the top wall (y = room_size). The car is a
+disc of `car_radius` driving at a fixed `speed`; the action is its angular velocity.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import math
+from collections.abc import Iterator
+
+import numpy as np
+import pymunk
+from dm_control.rl import control
+from PIL import Image, ImageDraw
+from pymunk._chipmunk import ffi as _ffi
+from pymunk._chipmunk import lib as _cp
+
+START_FRACTION = 0.6  # the start square's side, as a fraction of the room's
+# Arcs are swept for collisions as chords whose sagitta is at most this many metres.
+SWEEP_TOLERANCE = 1e-4
+
+_WALL_CATEGORY = 0b01
+_CAR_CATEGORY = 0b10
+_WALLS_ONLY = pymunk.ShapeFilter(mask=_WALL_CATEGORY)
+
+
+def positive(name: str, value: float) -> float:
+    """`value` as a float if it is a finite number > 0, else ValueError naming it."""
+    if isinstance(value, bool) or not (isinstance(value, (int, float, np.number)) and np.isfinite(value) and value > 0):
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    return float(value)
+
+
+@dataclasses.dataclass(frozen=True)
+class RoomConfig:
+    """Room, car and lidar parameters, checked once; the expert reads the same object."""
+
+    room_size: float = 100.0
+    exit_width: float = 20.0
+    n_rays: int = 100
+    lidar_range: float = 100.0
+    speed: float = 10.0
+    control_timestep: float = 0.1
+    max_angular_velocity: float = 1.0
+    car_radius: float = 1.0
+
+    def __post_init__(self) -> None:
+        for field in dataclasses.fields(self):
+            if field.name != "n_rays":
+                value = positive(field.name, getattr(self, field.name))
+                object.__setattr__(self, field.name, value)
+        rays = self.n_rays
+        if isinstance(rays, bool) or not isinstance(rays, (int, np.integer)) or rays < 1:
+            raise ValueError(f"n_rays must be an integer >= 1, got {rays!r}")
+        object.__setattr__(self, "n_rays", int(self.n_rays))
+        margin = (1.0 - START_FRACTION) / 2 * self.room_size
+        if self.car_radius >= margin:
+            raise ValueError(
+                f"car_radius must be < {margin} (the start square's distance to the walls), "
+                f"got {self.car_radius!r}"
+            )
+        low, high = 2 * self.car_radius, self.room_size - 2 * self.car_radius
+        if not low < self.exit_width < high:
+            raise ValueError(
+                f"exit_width must be in ({low}, {high}): wider than the car and leaving wall "
+                f"on both sides of the gap, got {self.exit_width!r}"
+            )
+
+    @property
+    def exit_span(self) -> tuple[float, float]:
+        """The gap's x range in the top wall."""
+        half = self.exit_width / 2
+        return self.room_size / 2 - half, self.room_size / 2 + half
+
+    @property
+    def walls(self) -> tuple[tuple[tuple[float, float], tuple[float, float]], ...]:
+        """Wall segments as ((x0, y0), (x1, y1)): bottom, right, left, top left, top right."""
+        size, (gap_low, gap_high) = self.room_size, self.exit_span
+        return (
+            ((0.0, 0.0), (size, 0.0)),
+            ((size, 0.0), (size, size)),
+            ((0.0, 0.0), (0.0, size)),
+            ((0.0, size), (gap_low, size)),
+            ((gap_high, size), (size, size)),
+        )
+
+    @property
+    def turning_radius(self) -> float:
+        """Minimum turning radius, speed / max_angular_velocity."""
+        return self.speed / self.max_angular_velocity
+
+    @property
+    def start_box(self) -> tuple[float, float]:
+        """Range of the start positions' x and y."""
+        margin = (1.0 - START_FRACTION) / 2 * self.room_size
+        return margin, self.room_size - margin
+
+
+def arc_step(pose: np.ndarray, omega: float, speed: float, dt: float) -> np.ndarray:
+    """Exact Dubins kinematics over `dt` at constant angular velocity `omega`.
+
+    The car moves along the chord of its arc: length `speed * dt * sinc(omega * dt / 2)`, in
+    the direction of the mean heading. One formula for arcs and straights, no cancellation at
+    small omega.
+    """
+    x, y, heading = pose
+    dx, dy = _chord(heading, omega, speed, dt)
+    return np.array([x + dx, y + dy, wrap_angle(heading + omega * dt)])
+
+
+def _chord(heading: float, omega: float, speed: float, dt: float) -> tuple[float, float]:
+    half = omega * dt / 2
+    length = speed * dt * (math.sin(half) / half if half != 0.0 else 1.0)
+    return length * math.cos(heading + half), length * math.sin(heading + half)
+
+
+def wrap_angle(angle: float | np.ndarray) -> float | np.ndarray:
+    """An angle (float or array) wrapped into [-pi, pi)."""
+    if isinstance(angle, float):
+        return (angle + math.pi) % (2 * math.pi) - math.pi
+    return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
+
+
+def noisy_lidar(
+    clean: np.ndarray,
+    sigma_1: float,
+    sigma_2: float,
+    lidar_range: float,
+    random: np.random.RandomState,
+) -> np.ndarray:
+    """The paper's lidar noise: clip(z1 + (1 + z2) x, 0, lidar_range), fresh z per ray.
+
+    z1 ~ N(0, sigma_1) is drawn before z2 ~ N(0, sigma_2); a zero sigma draws nothing.
+    `lidar_range` may be inf (no clipping).
+    """
+    clean = np.asarray(clean, dtype=np.float64)
+    z1 = random.normal(0.0, sigma_1, clean.shape) if sigma_1 > 0 else 0.0
+    z2 = random.normal(0.0, sigma_2, clean.shape) if sigma_2 > 0 else 0.0
+    return np.clip(z1 + (1.0 + z2) * clean, 0.0, lidar_range)
+
+
+class Physics(control.Physics):
+    """The room in pymunk: static wall segments and a kinematic disc for the car.
+
+    The pose (x, y, heading) is kept exactly in float64; each step drives the car's body along
+    the exact arc (velocity chord/dt, angular velocity omega, `space.step`), snaps it to the
+    exact end pose, and asks pymunk whether the disc swept along the arc touched a wall. Time
+    is step_count * dt, so a time limit is an exact number of steps.
+    """
+
+    def __init__(self, config: RoomConfig | None = None) -> None:
+        self.config = config or RoomConfig()
+        self._space = pymunk.Space()
+        for a, b in self.config.walls:
+            wall = pymunk.Segment(self._space.static_body, a, b, 0.0)
+            wall.filter = pymunk.ShapeFilter(categories=_WALL_CATEGORY)
+            self._space.add(wall)
+        self._body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        self._car = pymunk.Circle(self._body, self.config.car_radius)
+        self._car.filter = pymunk.ShapeFilter(categories=_CAR_CATEGORY)
+        self._space.add(self._body, self._car)
+        self._ray_angles = 2 * np.pi * np.arange(self.config.n_rays) / self.config.n_rays
+        self._query_info = _ffi.new("cpSegmentQueryInfo *")
+        self.reset()
+        self.after_reset()
+
+    # --- control.Physics ----------------------------------------------------------------
+    def reset(self) -> None:
+        """Centre of the room facing the exit, time 0, no crash, zero control."""
+        self._steps = 0
+        self._omega = 0.0
+        size = self.config.room_size
+        self.set_pose(size / 2, size / 2, math.pi / 2)
+
+    def after_reset(self) -> None:
+        self._sync_body()
+
+    def timestep(self) -> float:
+        return self.config.control_timestep
+
+    def time(self) -> float:
+        return self._steps * self.config.control_timestep
+
+    def set_control(self, control: np.ndarray) -> None:
+        """Sets the angular velocity from a (1,) array, clipped to +-max_angular_velocity."""
+        limit = self.config.max_angular_velocity
+        omega = float(np.asarray(control, dtype=np.float64).reshape(-1)[0])
+        if not math.isfinite(omega):
+            raise ValueError(f"control must be finite, got {omega!r}")
+        self._omega = min(max(omega, -limit), limit)
+
+    def step(self, n_sub_steps: int = 1) -> None:
+        cfg = self.config
+        for _ in range(n_sub_steps):
+            start = self._pose
+            end = arc_step(start, self._omega, cfg.speed, cfg.control_timestep)
+            chord = (end[:2] - start[:2]) / cfg.control_timestep
+            self._body.velocity = (float(chord[0]), float(chord[1]))
+            self._body.angular_velocity = self._omega
+            self._space.step(cfg.control_timestep)
+            self._pose = end
+            self._sync_body()  # removes the integrator's rounding: the exact arc end pose
+            self._steps += 1
+            self._crashed = self._crashed or self._swept_hits_wall(start)
+            self._exited = self._exited or (not self._crashed and self._beyond_exit())
+
+    def get_state(self) -> np.ndarray:
+        """(x, y, heading, step count, crashed, exited): unlike MuJoCo's state, it holds the
+        time (as a step count) and the episode's flags, so `set_state` restores an episode."""
+        return np.array([*self._pose, self._steps, self._crashed, self._exited], dtype=np.float64)
+
+    def set_state(self, state: np.ndarray) -> None:
+        state = np.asarray(state, dtype=np.float64)
+        if state.shape != (6,):
+            raise ValueError(f"state must have shape (6,), got {state.shape}")
+        self.set_pose(*state[:3])
+        self._steps = int(state[3])
+        self._crashed, self._exited = bool(state[4]), bool(state[5])
+
+    # --- what a dm_control user reaches for ----------------------------------------------
+    def copy(self, share_model: bool = False) -> Physics:
+        """An independent physics in the same state (`share_model` is accepted for dm_control's
+        signature; there is no model to share)."""
+        other = Physics(self.config)
+        other.set_state(self.get_state())
+        other._omega = self._omega
+        return other
+
+    @contextlib.contextmanager
+    def reset_context(self) -> Iterator[Physics]:
+        """Resets, lets the caller place the car, then syncs the simulation (as MuJoCo's)."""
+        self.reset()
+        yield self
+        self.after_reset()
+
+    def check_invalid_state(self) -> None:
+        """Raises `control.PhysicsError` if the pose is not finite (it cannot become so otherwise)."""
+        if not np.all(np.isfinite(self._pose)):
+            raise control.PhysicsError(f"the car's pose is not finite: {self._pose.tolist()}")
+
+    @property
+    def named(self) -> NamedView:
+        """Named views of the car's state: ``named.pose["x"]``, ``["y"]``, ``["heading"]``,
+        and ``named.lidar`` (the clean ranges at the pose)."""
+        return NamedView(self)
+
+    # --- the car ------------------------------------------------------------------------
+    def set_pose(self, x: float, y: float, heading: float) -> None:
+        """Places the car (clears the crash/exit flags, keeps the time)."""
+        pose = np.array([x, y, heading], dtype=np.float64)
+        if not np.all(np.isfinite(pose)):
+            raise ValueError(f"pose must be finite, got {pose.tolist()}")
+        pose[2] = wrap_angle(pose[2])
+        self._pose = pose
+        self._crashed = self._exited = False
+        self._sync_body()
+
+    def pose(self) -> np.ndarray:
+        """Exact (x, y, heading), heading in [-pi, pi); a new array."""
+        return self._pose.copy()
+
+    def crashed(self) -> bool:
+        """Whether the car's disc has touched a wall since the last reset/placement."""
+        return self._crashed
+
+    def exited(self) -> bool:
+        """Whether the car's centre has left through the exit (without crashing)."""
+        return self._exited
+
+    def lidar(self) -> np.ndarray:
+        """Clean lidar ranges (n_rays,) at the current pose, by pymunk ray queries.
+
+        Each ray is chipmunk's `cpSpaceSegmentQueryFirst`, the call `Space.segment_query_first`
+        makes, issued directly with one reused result struct: the wrapper's per-call objects
+        cost four times the query. `lidar_reference` casts the same rays through the public
+        `Space.segment_query_first`; tests check that both agree exactly.
+        """
+        cfg = self.config
+        x, y, heading = (float(v) for v in self._pose)
+        angles = self._ray_angles + heading
+        ends_x = (x + cfg.lidar_range * np.cos(angles)).tolist()
+        ends_y = (y + cfg.lidar_range * np.sin(angles)).tolist()
+        query, space, info, origin = _cp.cpSpaceSegmentQueryFirst, self._space._space, self._query_info, (x, y)
+        ranges = np.full(cfg.n_rays, cfg.lidar_range)
+        for i in range(cfg.n_rays):
+            if query(space, origin, (ends_x[i], ends_y[i]), 0.0, _WALLS_ONLY, info):
+                ranges[i] = info.alpha * cfg.lidar_range
+        return ranges
+
+    def lidar_reference(self) -> np.ndarray:
+        """`lidar` through pymunk's public `Space.segment_query_first` (slower, same values)."""
+        cfg = self.config
+        x, y, heading = self._pose
+        origin = (float(x), float(y))
+        ranges = np.full(cfg.n_rays, cfg.lidar_range)
+        for i, angle in enumerate(self._ray_angles + heading):
+            end = (x + cfg.lidar_range * math.cos(angle), y + cfg.lidar_range * math.sin(angle))
+            hit = self._space.segment_query_first(origin, end, 0.0, _WALLS_ONLY)
+            if hit is not None:
+                ranges[i] = hit.alpha * cfg.lidar_range
+        return ranges
+
+    def _sync_body(self) -> None:
+        self._body.position = (float(self._pose[0]), float(self._pose[1]))
+        self._body.angle = float(self._pose[2])
+        self._body.velocity = (0.0, 0.0)
+        self._body.angular_velocity = 0.0
+        self._space.reindex_shapes_for_body(self._body)
+
+    def _swept_hits_wall(self, start: np.ndarray) -> bool:
+        """Whether the disc swept from `start` along the step's arc overlaps a wall.
+
+        pymunk's thick segment query sweeps the disc along each chord; an arc is cut into
+        chords whose sagitta is below SWEEP_TOLERANCE. Touching at exactly car_radius is no hit.
+        """
+        cfg = self.config
+        # An arc of length l turning by a has sagitta <= l * a / 8; cut it into n chords
+        # of sagitta <= l * a / (8 n^2).
+        bulge = cfg.speed * cfg.control_timestep * abs(self._omega) * cfg.control_timestep / 8
+        pieces = max(1, math.ceil(math.sqrt(bulge / SWEEP_TOLERANCE)))
+        dt = cfg.control_timestep / pieces
+        x, y, heading = (float(v) for v in start)
+        for _ in range(pieces):
+            dx, dy = _chord(heading, self._omega, cfg.speed, dt)
+            end = (x + dx, y + dy)
+            hit = self._space.segment_query_first((x, y), end, cfg.car_radius, _WALLS_ONLY)
+            if hit is not None:
+                return True
+            x, y, heading = x + dx, y + dy, heading + self._omega * dt
+        return False
+
+    def _beyond_exit(self) -> bool:
+        x, y, _ = self._pose
+        low, high = self.config.exit_span
+        return y > self.config.room_size and low < x < high
+
+    # --- rendering ----------------------------------------------------------------------
+    def render(self, height: int = 240, width: int = 320, camera_id: int = -1) -> np.ndarray:
+        """Top-down RGB image (height, width, 3) uint8: walls, exit, car, heading, lidar.
+
+        There is one camera, top-down over the whole room: `camera_id` -1 or 0 selects it
+        (dm_control's free camera is -1); the lidar drawn is the clean scan at the pose.
+        """
+        if camera_id not in (-1, 0):
+            raise ValueError(f"camera_id must be -1 or 0 (the top-down view), got {camera_id!r}")
+        if not all(isinstance(n, (int, np.integer)) and not isinstance(n, bool) and n >= 1 for n in (height, width)):
+            raise ValueError(f"height and width must be integers >= 1, got {height!r} x {width!r}")
+        cfg = self.config
+        margin = 0.05 * cfg.room_size
+        scale = min(height, width) / (cfg.room_size + 2 * margin)
+        off_x = (width - scale * cfg.room_size) / 2
+        off_y = (height - scale * cfg.room_size) / 2
+
+        def px(x: float, y: float) -> tuple[float, float]:
+            return off_x + scale * x, height - (off_y + scale * y)
+
+        image = Image.new("RGB", (width, height), (245, 245, 240))
+        draw = ImageDraw.Draw(image)
+        x, y, heading = self._pose
+        for r, angle in zip(self.lidar(), self._ray_angles + heading):
+            end = (x + r * math.cos(angle), y + r * math.sin(angle))
+            draw.line([px(x, y), px(*end)], fill=(250, 170, 160), width=1)
+        wall_width = max(1, round(scale * 1.0))
+        for a, b in cfg.walls:
+            draw.line([px(*a), px(*b)], fill=(40, 40, 40), width=wall_width)
+        low, high = cfg.exit_span
+        gap = [px(low, cfg.room_size), px(high, cfg.room_size)]
+        draw.line(gap, fill=(60, 180, 75), width=wall_width)
+        radius = max(2.0, scale * cfg.car_radius)
+        cx, cy = px(x, y)
+        colour = (200, 30, 30) if self._crashed else (30, 90, 200)
+        draw.ellipse([cx - radius, cy - radius, cx + radius, cy + radius], fill=colour)
+        nose_length = 3 * cfg.car_radius
+        nose = px(x + nose_length * math.cos(heading), y + nose_length * math.sin(heading))
+        draw.line([(cx, cy), nose], fill=(20, 20, 20), width=max(1, round(radius / 2)))
+        return np.asarray(image, dtype=np.uint8)
+
+
+class NamedView:
+    """`Physics.named`: the pose by name and the clean lidar, read when accessed."""
+
+    POSE_NAMES = ("x", "y", "heading")
+
+    def __init__(self, physics: Physics) -> None:
+        self._physics = physics
+
+    @property
+    def pose(self) -> dict[str, float]:
+        return dict(zip(self.POSE_NAMES, map(float, self._physics.pose())))
+
+    @property
+    def lidar(self) -> np.ndarray:
+        return self._physics.lidar()
+
