@@ -58,13 +58,21 @@ HYPOTHESES: list[tuple[str, str, tuple[str, ...], list[str], dict]] = [
      DUBINS + ["dagger.eval_policy=\"sample\""], {}),
     ("H0", "HalfCheetah baseline: frame skip 5, rllab task, deterministic expert, 100 passes from scratch",
      ("fig3",), [], {}),
+    ("H1", "gym's HalfCheetah-v1 as rllab ran it (17 observations, root velocity reward, uniform reset), "
+     "its own TRPO expert", ("fig3",), ["task_kwargs.convention=\"gym\""], {}),
     ("H2", "100 minibatch updates per training, from scratch", ("fig3",), ["novice.train_steps=100"], {}),
     ("H3", "100 minibatch updates per training, warm start", ("fig3",),
      ["novice.train_steps=100", "novice.warm_start=true"], {}),
     ("H4", "1 pass per training, warm start", ("fig3",), ["novice.train_epochs=1", "novice.warm_start=true"], {}),
     ("H5", "5 passes per training, from scratch", ("fig3",), ["novice.train_epochs=5"], {}),
+    ("H6", "a stochastic expert (TRPO's Gaussian, retrained with its log-std) acting and labelling with samples",
+     ("fig3",), ["expert.variant=\"stochastic\"", "expert.stochastic=true", "expert.labels=\"sample\""], {}),
+    ("H7", "the stochastic expert acting with samples, labelling with its mean", ("fig3",),
+     ["expert.variant=\"stochastic\"", "expert.stochastic=true"], {}),
     ("H8", "the novice evaluated with dropout on (one MC sample per step)", ("fig3",),
      ["dagger.eval_policy=\"sample\""], {}),
+    ("H9", "the retrained expert of H6 acting with its mean (the effect of the weights alone)", ("fig3",),
+     ["expert.variant=\"stochastic\""], {}),
 ]
 
 

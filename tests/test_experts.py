@@ -214,3 +214,13 @@ def test_identity_names_the_weights_and_the_mode() -> None:
     assert sampling.identity()["stochastic"] and sampling.identity()["weights"] != shipped_expert.identity()["weights"]
     a, b = (HalfCheetahExpert(_gaussian_policy([s] * 6)).identity()["weights"] for s in (0.1, 0.2))
     assert a.startswith("params:") and a != b
+
+
+def test_a_stochastic_expert_can_label_with_its_samples() -> None:
+    expert = HalfCheetahExpert.load(variant="stochastic", stochastic=True, labels="sample")
+    obs = {"state": np.random.default_rng(0).normal(size=(7, 20))}
+    expert.reseed(1)
+    actions, labels = expert.propose(obs)
+    np.testing.assert_array_equal(actions, labels)
+    with pytest.raises(ValueError, match="labels must be one of"):
+        HalfCheetahExpert.load(variant="stochastic", stochastic=True, labels="median")

@@ -200,6 +200,9 @@ def load_policy(path: Path = WEIGHTS) -> tuple[MLPPolicy, dict]:
     return policy_from_payload(payload, path), sidecar
 
 
+LABELS = ("mean", "sample")
+
+
 class HalfCheetahExpert(Expert):
     """Labels HalfCheetah states from the clean ``state`` observation (17 or 20 numbers,
     per the weights' convention).
@@ -208,16 +211,20 @@ class HalfCheetahExpert(Expert):
       policy: the trained policy.
       record: its training record (the weights' sidecar).
       stochastic: act with samples from the Gaussian policy (needs `policy.log_std`) instead
-        of its mean, as the trained policy explored: `batch` and calls return the samples,
-        `propose` returns (samples, mean) so that the loop labels with the mean.
+        of its mean, as the trained policy explored: `batch` and calls return the samples.
+      labels: what a stochastic expert labels states with: "mean" (its mean action) or
+        "sample" (the sampled action it takes, as rllab's `get_action` returns).
     """
 
     domain = "half_cheetah"
     action_shape = (ACT_SIZE,)
 
-    def __init__(self, policy: MLPPolicy, record: Mapping | None = None, stochastic: bool = False) -> None:
+    def __init__(self, policy: MLPPolicy, record: Mapping | None = None, stochastic: bool = False,
+                 labels: str = "mean") -> None:
         if not isinstance(stochastic, bool):
             raise ValueError(f"stochastic must be True or False, got {stochastic!r}")
+        if labels not in LABELS:
+            raise ValueError(f"labels must be one of {list(LABELS)}, got {labels!r}")
         if stochastic and policy.log_std is None:
             raise ValueError(
                 "stochastic=True needs weights with the policy's log_std, and these have none (they keep only the "
@@ -226,6 +233,7 @@ class HalfCheetahExpert(Expert):
         self.policy = policy.eval()
         self.record = dict(record or {})
         self.stochastic = stochastic
+        self.labels = labels
         self.observation_shapes = {"state": (policy.obs_size,)}
         self._std = None if policy.log_std is None else np.exp(policy.log_std.double().numpy())
         self._rng = np.random.default_rng(0)
@@ -238,6 +246,7 @@ class HalfCheetahExpert(Expert):
         convention: str = "rllab",
         variant: str | None = None,
         stochastic: bool = False,
+        labels: str = "mean",
     ) -> "HalfCheetahExpert":
         """The shipped expert for the task setting `convention`, `frame_skip` (see
         `weights_path`; `variant="stochastic"` picks the retraining that stores log_std), or
@@ -265,7 +274,7 @@ class HalfCheetahExpert(Expert):
             raise ValueError(f"expert weights {path} were trained for the {trained[0]} convention "
                              f"({policy.obs_size}-d observation), not the {convention} convention "
                              f"({OBSERVATION_SIZES[convention]}-d)")
-        return cls(policy, record, stochastic=stochastic)
+        return cls(policy, record, stochastic=stochastic, labels=labels)
 
     @classmethod
     def for_task(cls, env: object, **options: object) -> "HalfCheetahExpert":
@@ -282,15 +291,18 @@ class HalfCheetahExpert(Expert):
     def identity(self) -> dict:
         """Class, weights (the file's SHA-256, else a digest of the parameters) and mode."""
         weights = self.record.get("sha256") or "params:" + _digest(self.policy)
-        return {"expert": type(self).__name__, "weights": weights, "stochastic": self.stochastic}
+        return {"expert": type(self).__name__, "weights": weights, "stochastic": self.stochastic,
+                **({"labels": self.labels} if self.stochastic else {})}
 
     def propose(self, observations: Mapping[str, np.ndarray],
                 episodes: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """(actions taken, labels): a stochastic expert acts with a sample and labels with the mean."""
+        """(actions taken, labels): a stochastic expert acts with a sample and labels with the
+        mean (or with that sample, `labels="sample"`)."""
         if not self.stochastic:
             return super().propose(observations, episodes)
         raw = self._raw_mean(self._check(observations, batched=True))
-        return self._sample(raw), self._mean(raw)
+        sample = self._sample(raw)
+        return sample, (sample if self.labels == "sample" else self._mean(raw))
 
     def _raw_mean(self, observations: Mapping[str, np.ndarray]) -> torch.Tensor:
         with torch.no_grad():
