@@ -290,6 +290,8 @@ def run_group(specs: Sequence[RunSpec], progress: bool = False) -> list[list[dic
     with open_runs([f for f in folders if f is not None]):  # locks every folder before any work
         size = max(max(s.config.episodes, s.config.eval_episodes) for s in specs)
         batch = EnvBatch(make_env, min(size, 64))
+        for spec in specs:
+            _check_expert(spec.expert, batch.view)
         runs = [_Run(spec, batch, folder) for spec, folder in zip(specs, folders)]
         bar = tqdm(total=sum(s.config.epochs for s in specs), initial=sum(r.epoch for r in runs), disable=not progress,
                    desc="DAgger epochs", mininterval=1.0 if _interactive() else 60.0)
@@ -311,6 +313,20 @@ def run_group(specs: Sequence[RunSpec], progress: bool = False) -> list[list[dic
                 bar.update(1)
         bar.close()
     return [r.records for r in runs]
+
+
+def _check_expert(expert: Expert, view) -> None:
+    """Refuses an expert whose actions or observations do not fit the task."""
+    discrete = isinstance(view.space, DiscreteActions)
+    expected = () if discrete else (view.act_size,)
+    if tuple(expert.action_shape) != expected:
+        kind = f"discrete (one index of {view.act_size} actions)" if discrete else f"continuous of shape {expected}"
+        raise ValueError(f"{type(expert).__name__} gives actions of shape {tuple(expert.action_shape)}, but the task's "
+                         f"actions are {kind}; load the expert for this task (experts.load(domain, env=env))")
+    missing = sorted(set(expert.observation_shapes) - set(view.expert_keys))
+    if missing:
+        raise ValueError(f"{type(expert).__name__} reads observation keys {missing} that the task does not show the "
+                         f"expert (it shows {list(view.expert_keys)})")
 
 
 def _interactive() -> bool:

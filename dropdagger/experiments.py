@@ -88,16 +88,18 @@ def plan_units(entries: Sequence[RunEntry], workers: int) -> list[list[RunEntry]
     return units
 
 
-def _die_with_parent() -> None:
+def _die_with_parent(parent: int) -> None:
     """Worker initialiser: the worker gets SIGTERM when its parent dies (Linux), so a killed
-    `reproduce` leaves no orphans racing with a rerun."""
+    `reproduce` leaves no orphans racing with a rerun; a parent already gone ends it now."""
     import ctypes
     import signal
 
     try:
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG
     except (OSError, AttributeError):  # pragma: no cover - not Linux
         pass
+    if os.getppid() != parent:
+        os._exit(1)
 
 
 def executor_for(workers: int, scheduler: str | None) -> tuple[concurrent.futures.Executor | None, Callable[[], None]]:
@@ -122,7 +124,7 @@ def executor_for(workers: int, scheduler: str | None) -> tuple[concurrent.future
         import multiprocessing
 
         pool = concurrent.futures.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
-                                                      initializer=_die_with_parent)
+                                                      initializer=_die_with_parent, initargs=(os.getpid(),))
         return pool, pool.shutdown
     return None, lambda: None
 
@@ -198,14 +200,19 @@ def results_rows(out: str | Path) -> list[dict]:
         if not rows:
             raise ValueError(f"{table} holds no results (only a header)")
         return rows
+    if (out / "checkpoint.pt").exists() and table.exists():  # one run's folder
+        identity = json.loads((out / "config.json").read_text()) if (out / "config.json").exists() else {}
+        return [{"figure": str(identity.get("task", "run")).replace("/", "-"), **row}
+                for row in read_csv(table, REQUIRED[1:])]
     rows = []
     for path in sorted(out.glob("runs/*/*/seed*/results.csv")):
         setting_dir = path.parent.parent
         rows += [{"figure": setting_dir.parent.name, **row, "setting": setting_dir.name}
                  for row in read_csv(path, REQUIRED[1:])]
+    if not rows and table.exists():  # a results table on its own
+        rows = read_table(table)
     if not rows:
-        hint = " (it is one run's folder: pass the folder above runs/)" if (out / "checkpoint.pt").exists() else ""
-        raise ValueError(f"{table} does not exist and {out} holds no runs{hint}; run `dropdagger reproduce ... --out "
+        raise ValueError(f"{out} holds no results: neither {table} nor runs/; run `dropdagger reproduce ... --out "
                          f"{out}` or `dropdagger run ... --out {out}` first")
     return rows
 

@@ -131,6 +131,11 @@ def aggregate(rows: Sequence[Mapping], metric: str) -> dict[str, tuple[np.ndarra
     for line, per_epoch in by_line.items():
         epochs = np.array(sorted(per_epoch))
         values = [per_epoch[e] for e in epochs]
+        counts = {len(v) for v in values}
+        if len(counts) > 1:
+            short = [int(e) for e, v in zip(epochs, values) if len(v) < max(counts)]
+            raise ValueError(f"line {line}: epochs {short} have fewer seeds than the others ({metric}); a row is "
+                             "missing from the table (an unfinished or damaged run), so its means would mix seeds")
         out[line] = (epochs, np.array([np.mean(v) for v in values]), np.array([np.std(v) for v in values]),
                      min(len(v) for v in values))
     return out

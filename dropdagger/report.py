@@ -35,13 +35,17 @@ def summarise(rows: Sequence[Mapping]) -> dict[str, list[dict]]:
         summaries = []
         for line, seeds in by_line.items():
             _, label, key = info[line]
+            epochs = {len(seed_rows) for seed_rows in seeds.values()}
+            if len(epochs) > 1:
+                raise ValueError(f"{figure}, line {line}: its seeds have {sorted(epochs)} epochs; a row is missing "
+                                 "from the table (an unfinished or damaged run), so its means would mix epochs")
             per_seed = []
             for seed_rows in seeds.values():
                 seed_rows = sorted(seed_rows, key=lambda r: r["epoch"])
                 safety = np.array([float(r["safety_return"]) for r in seed_rows])
                 learning = np.array([float(r["learning_return"]) for r in seed_rows])
                 share = np.array([float(r["novice_fraction"]) for r in seed_rows])
-                crashes = sum(float(r["crashes"]) for r in seed_rows)
+                crashes = sum(float(r.get("crashes") or 0) for r in seed_rows)
                 per_seed.append((safety.mean(), safety.min(), learning.mean(), learning[-1], share.mean(), crashes,
                                  len(seed_rows)))
             stats = np.array(per_seed)

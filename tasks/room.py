@@ -21,6 +21,7 @@ from pymunk._chipmunk import ffi as _ffi
 from pymunk._chipmunk import lib as _cp
 
 START_FRACTION = 0.6  # the start square's side, as a fraction of the room's
+MAX_RAYS = 10_000  # a bound on a scan's cost (each ray is one pymunk query)
 # Arcs are swept for collisions as chords whose sagitta is at most this many metres.
 SWEEP_TOLERANCE = 1e-4
 
@@ -55,8 +56,8 @@ class RoomConfig:
                 value = positive(field.name, getattr(self, field.name))
                 object.__setattr__(self, field.name, value)
         rays = self.n_rays
-        if isinstance(rays, bool) or not isinstance(rays, (int, np.integer)) or rays < 1:
-            raise ValueError(f"n_rays must be an integer >= 1, got {rays!r}")
+        if isinstance(rays, bool) or not isinstance(rays, (int, np.integer)) or not 1 <= rays <= MAX_RAYS:
+            raise ValueError(f"n_rays must be an integer in [1, {MAX_RAYS}], got {rays!r}")
         object.__setattr__(self, "n_rays", int(self.n_rays))
         margin = (1.0 - START_FRACTION) / 2 * self.room_size
         if self.car_radius >= margin:

@@ -58,7 +58,7 @@ def test_bad_input_is_refused(tmp_path: Path, args: list[str], message: str) -> 
 
 def test_plot_without_results_is_refused(tmp_path: Path) -> None:
     result = _cli("plot", str(tmp_path))
-    assert result.returncode != 0 and "does not exist" in result.stderr
+    assert result.returncode != 0 and "holds no results" in result.stderr
 
 
 def test_plot_and_report_gather_run_outputs(tmp_path: Path) -> None:

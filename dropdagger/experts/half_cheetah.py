@@ -181,7 +181,12 @@ def load_policy(path: Path = WEIGHTS) -> tuple[MLPPolicy, dict]:
             f"expert weights {path} or their record {sidecar_path} are missing; "
             "reinstall the package or run `dropdagger train-expert half_cheetah`"
         )
-    sidecar = json.loads(sidecar_path.read_text())
+    try:
+        sidecar = json.loads(sidecar_path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ValueError(f"expert record {sidecar_path} is not valid JSON ({err}); reinstall the package") from err
+    if not isinstance(sidecar, dict):
+        raise ValueError(f"expert record {sidecar_path} is not a JSON object; reinstall the package")
     digest = sha256(path)
     if digest != sidecar.get("sha256"):
         raise ValueError(

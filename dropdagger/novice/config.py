@@ -9,6 +9,8 @@ from dropdagger import checks
 
 LOSSES = ("mse", "cross_entropy")
 DEVICES = ("cpu", "cuda")
+MAX_MEMBERS = 1000
+"""The largest ensemble (a bound on memory: members x parameters)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,7 +54,8 @@ class NoviceConfig:
 
     def __post_init__(self) -> None:
         checks.real("dropout", self.dropout, lambda v: 0.0 <= v < 1.0, "a number in [0, 1)")
-        for name in ("ensemble_size", "train_epochs", "batch_size"):
+        checks.integer("ensemble_size", self.ensemble_size, 1, MAX_MEMBERS)
+        for name in ("train_epochs", "batch_size"):
             checks.integer(name, getattr(self, name), 1, 1_000_000)
         if self.train_steps is not None:
             checks.integer("train_steps", self.train_steps, 1)

@@ -1,0 +1,277 @@
+"""Nothing silently wrong, nothing lost: run folders, tables, presets and settings under faults
+and bad input (docs: Results you can trust)."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import random
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from dropdagger import dagger, experiments, experts, plotting, report, rules
+from dropdagger.dagger import DaggerConfig, RunSpec
+from dropdagger.novice import NoviceConfig
+from dropdagger.presets import load_preset, resolve
+from dropdagger.runs import RunFolder, RunFolderError
+from dropdagger.tables import read_csv, read_results, write_csv
+
+TASK = "dubins_room/exit"
+TINY = DaggerConfig(epochs=2, episodes=2, eval_episodes=2, novice=NoviceConfig(train_epochs=1, hidden=(8,)))
+
+
+@pytest.fixture(scope="module")
+def expert():
+    return experts.load("dubins_room")
+
+
+def _metrics(records: list[dict]) -> list[dict]:
+    return [{k: v for k, v in r.items() if not k.startswith("time_")} for r in records]
+
+
+def test_a_deleted_or_truncated_table_is_repaired(tmp_path: Path, expert) -> None:
+    records = dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
+    table = tmp_path / "results.csv"
+    text = table.read_text()
+    table.write_text(text[: len(text) // 2])  # truncated
+    assert _metrics(dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)) == _metrics(records)
+    assert table.read_text() == text
+    table.unlink()
+    dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
+    assert table.read_text() == text
+
+
+def test_a_damaged_checkpoint_is_refused_with_its_name(tmp_path: Path, expert) -> None:
+    dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
+    checkpoint = tmp_path / "checkpoint.pt"
+    data = bytearray(checkpoint.read_bytes())
+    data[len(data) // 2] ^= 0xFF  # one byte overwritten inside
+    checkpoint.write_bytes(bytes(data))
+    with pytest.raises(RunFolderError, match=r"checkpoint.pt is damaged"):
+        dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
+    checkpoint.write_bytes(b"random bytes")
+    with pytest.raises(RunFolderError, match="checkpoint.pt"):
+        dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
+
+
+def test_a_checkpoint_of_another_configuration_is_refused(tmp_path: Path, expert) -> None:
+    a, b = tmp_path / "a", tmp_path / "b"
+    dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=a)
+    dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=1, out=b)
+    for name in ("checkpoint.pt", "checkpoint.sha256"):
+        (b / name).write_bytes((a / name).read_bytes())
+    with pytest.raises(RunFolderError, match="another configuration"):
+        dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=1, out=b)
+
+
+def test_a_corrupt_config_names_its_file(tmp_path: Path, expert) -> None:
+    dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
+    (tmp_path / "config.json").write_text("{not json")
+    with pytest.raises(RunFolderError, match=r"config.json is not valid JSON"):
+        dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
+
+
+def test_a_second_writer_is_refused(tmp_path: Path) -> None:
+    identity = {"run": 1}
+    with RunFolder(tmp_path, identity):
+        with pytest.raises(RunFolderError, match="being written by another process"):
+            with RunFolder(tmp_path, identity):
+                pass
+    with RunFolder(tmp_path, identity):  # released on exit
+        pass
+
+
+def test_an_output_folder_that_is_a_file_is_refused(tmp_path: Path, expert) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    for out in (blocker, blocker / "below"):
+        with pytest.raises(RunFolderError, match="file|cannot write"):
+            dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=out)
+
+
+def test_bad_api_arguments_are_refused_before_any_file_is_written(tmp_path: Path, expert) -> None:
+    for kwargs, match in [({"seed": -1}, "seed"), ({"rule": "dropout_dagger"}, "rule must be a DecisionRule"),
+                          ({"expert": None}, "expert must be an Expert"), ({"config": {"epochs": 2}}, "DaggerConfig")]:
+        arguments = {"task": TASK, "expert": expert, "rule": rules.BehaviorCloning(), "config": TINY, "seed": 0,
+                     "out": tmp_path / "x", **kwargs}
+        with pytest.raises(ValueError, match=match):
+            dagger.run(**arguments)
+        assert not (tmp_path / "x").exists()
+
+
+def test_an_expert_of_another_action_space_is_refused(tmp_path: Path, expert) -> None:
+    with pytest.raises(ValueError, match="actions are discrete"):
+        dagger.run("dubins_room/exit_discrete", expert, rules.BehaviorCloning(), TINY, seed=0)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"betas": (2, 3)}, "betas"), ({"learning_rate": math.inf}, "learning_rate"),
+    ({"weight_decay": math.nan}, "weight_decay"), ({"hidden": (64.7,)}, "hidden"), ({"hidden": "abc"}, "hidden"),
+    ({"ensemble_size": 100_000}, "ensemble_size"), ({"warm_start": 1}, "warm_start"), ({"train_steps": 0}, "train_steps"),
+])
+def test_novice_settings_are_checked(kwargs: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        NoviceConfig(**kwargs)
+
+
+@pytest.mark.parametrize("kwargs, match", [({"epochs": True}, "epochs"), ({"episodes": 2.0}, "episodes"),
+                                           ({"eval_policy": "greedy"}, "eval_policy")])
+def test_dagger_settings_are_checked(kwargs: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        DaggerConfig(**kwargs)
+
+
+@pytest.mark.parametrize("change, match", [
+    ({"figure": "../../escape"}, "plain name"), ({"runs": 5}, "list of"), ({"task": 5}, "DOMAIN/TASK"),
+    ({"novice": {"hidden": "abc"}}, "hidden"), ({"panels": "safety"}, "panels"), ({"colour": 1}, "unknown preset"),
+    ({"dagger": [1]}, r"\[dagger\] must be a table"),
+])
+def test_malformed_presets_are_refused(change: dict, match: str) -> None:
+    preset = {**load_preset("fig5"), **change}
+    with pytest.raises(ValueError, match=match):
+        resolve(preset, [0])
+
+
+def test_memory_bounds() -> None:
+    with pytest.raises(ValueError, match="n"):
+        rules.DropoutDAgger(n=10_000_000)
+    import tasks
+
+    with pytest.raises(ValueError, match="n_rays"):
+        tasks.load("dubins_room", "exit", task_kwargs={"n_rays": 100_000_000})
+
+
+def _rows(seeds=(0, 1), epochs=3, **extra) -> list[dict]:
+    return [{"figure": "fig5", "rule": "behavior_cloning", "tau": "", "p": "", "dropout": 0.05, "seed": s, "epoch": e,
+             "safety_return": 1.0, "learning_return": 0.1 * e, "novice_fraction": 0.0, **extra}
+            for s in seeds for e in range(epochs)]
+
+
+def test_nan_cells_and_missing_rows_are_errors_not_averages(tmp_path: Path) -> None:
+    rows = _rows()
+    rows[2]["learning_return"] = float("nan")
+    path = write_csv(tmp_path / "results.csv", rows)
+    with pytest.raises(ValueError, match=r"line 4: column 'learning_return' is empty or NaN"):
+        read_results(path)
+    rows = _rows()[:-1]  # seed 1 lacks its last epoch
+    with pytest.raises(ValueError, match="a row is missing"):
+        report.markdown(rows)
+    with pytest.raises(ValueError, match="a row is missing"):
+        plotting.plot_figure(rows, "fig5")
+    (tmp_path / "binary.csv").write_bytes(bytes(range(256)))
+    with pytest.raises(ValueError, match="binary.csv"):
+        read_results(tmp_path / "binary.csv")
+    text = (tmp_path / "results.csv").read_text()
+    (tmp_path / "cut.csv").write_text(text[: len(text) - 7])
+    with pytest.raises(ValueError, match="cut.csv"):
+        read_results(tmp_path / "cut.csv")
+
+
+def test_lines_of_two_configurations_stay_apart() -> None:
+    a = _rows(setting="behavior_cloning_d0.05-aaaa")
+    b = [{**r, "setting": "behavior_cloning_d0.05-bbbb", "learning_return": 1.0} for r in _rows()]
+    lines = plotting.lines(a + b)
+    assert len(lines) == 2 and len({label for _, label, _ in lines.values()}) == 2
+    fig = plotting.plot_figure(a + b, "fig5")
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert any("aaaa" in label for label in labels) and any("bbbb" in label for label in labels)
+    assert "1 seeds" not in report.markdown(_rows(seeds=(0,)))
+
+
+def test_two_runs_into_one_folder_keep_both_figures(tmp_path: Path) -> None:
+    small = ["dagger.epochs=1", "dagger.episodes=1", "dagger.eval_episodes=1", "novice.train_epochs=1"]
+    experiments.reproduce(["fig5"], [0], tmp_path, overrides=small, progress=False, plot=False)
+    experiments.reproduce(["discrete_dubins"], [0], tmp_path, overrides=small, progress=False, plot=False)
+    figures = {r["figure"] for r in read_results(tmp_path / "results.csv")}
+    assert figures == {"fig5", "discrete_dubins"}
+    log = json.loads((tmp_path / "reproduce.json").read_text())
+    assert [i["figures"] for i in log["invocations"]] == [["fig5"], ["discrete_dubins"]]
+
+
+def test_task_factories_are_keyed_by_qualified_name(tmp_path: Path, expert) -> None:
+    import tasks
+
+    with pytest.raises(ValueError, match="task_name"):
+        dagger.run(lambda seed: tasks.load("dubins_room", "exit", task_kwargs={"random": seed}), expert,
+                   rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
+    assert dagger.task_identity(_module_factory).endswith("test_reliability:_module_factory")
+    spec = RunSpec(lambda seed: None, expert, rules.BehaviorCloning(), TINY, task_name="mine")
+    assert spec.identity()["task"] == "mine"
+
+
+def _module_factory(seed: int):
+    import tasks
+
+    return tasks.load("dubins_room", "exit", task_kwargs={"random": seed})
+
+
+def test_report_writes_nothing_into_a_run_folder(tmp_path: Path, expert) -> None:
+    dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
+    before = sorted(p.name for p in tmp_path.iterdir())
+    assert "BehaviorCloning" in report.markdown(experiments.results_rows(tmp_path))
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "empty" / "results.csv").write_text("figure,rule,seed,epoch,safety_return,learning_return,"
+                                                    "novice_fraction\n")
+    (tmp_path / "empty" / "reproduce.json").write_text("{}")
+    with pytest.raises(ValueError, match="holds no results"):
+        experiments.results_rows(tmp_path / "empty")
+
+
+@pytest.mark.slow
+def test_four_kills_at_random_times_resume_to_the_same_results(tmp_path: Path, expert) -> None:
+    config = DaggerConfig(epochs=6, episodes=3, eval_episodes=2, novice=NoviceConfig(train_epochs=20))
+    reference = dagger.run(TASK, expert, rules.DropoutDAgger(), config, seed=5)
+    out = tmp_path / "run"
+    script = textwrap.dedent(f"""
+        from dropdagger import dagger, experts, rules
+        from dropdagger.dagger import DaggerConfig
+        from dropdagger.novice import NoviceConfig
+        config = DaggerConfig(epochs=6, episodes=3, eval_episodes=2, novice=NoviceConfig(train_epochs=20))
+        dagger.run({TASK!r}, experts.load("dubins_room"), rules.DropoutDAgger(), config, seed=5, out={str(out)!r})
+    """)
+    rng = random.Random(0)
+    for _ in range(4):
+        process = subprocess.Popen([sys.executable, "-c", script], env={**os.environ, "OMP_NUM_THREADS": "1"})
+        time.sleep(rng.uniform(3.0, 9.0))
+        process.send_signal(signal.SIGKILL)
+        process.wait()
+    resumed = dagger.run(TASK, expert, rules.DropoutDAgger(), config, seed=5, out=out)
+    assert _metrics(resumed) == _metrics(reference)
+    assert len(read_csv(out / "results.csv")) == 6
+
+
+@pytest.mark.slow
+def test_workers_die_with_their_parent(tmp_path: Path) -> None:
+    process = subprocess.Popen([sys.executable, "-m", "dropdagger.cli", "reproduce", "fig5", "--seeds", "0",
+                                "--workers", "2", "--quiet", "--out", str(tmp_path), "--set", "dagger.epochs=50"],
+                               env={**os.environ, "OMP_NUM_THREADS": "1"})
+    deadline = time.time() + 180
+    children: list[int] = []
+    while time.time() < deadline and not (len(children) >= 2 and list(tmp_path.glob("runs/*/*/seed0/config.json"))):
+        time.sleep(1)
+        children = [int(p) for p in subprocess.run(["pgrep", "-P", str(process.pid)], capture_output=True,
+                                                    text=True).stdout.split()
+                    if "resource_tracker" not in Path(f"/proc/{p}/cmdline").read_text()]
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    time.sleep(5)
+    alive = [pid for pid in children if Path(f"/proc/{pid}").exists()
+             and "zombie" not in Path(f"/proc/{pid}/status").read_text().lower()]
+    assert children and not alive
+
+
+def test_checkpoints_load_without_pickled_code(tmp_path: Path, expert) -> None:
+    dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
+    state = torch.load(tmp_path / "checkpoint.pt", weights_only=True)
+    assert state["epoch"] == 2 and isinstance(state["obs"], torch.Tensor)
+    assert np.isfinite(state["obs"].numpy()).all()
