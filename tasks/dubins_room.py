@@ -62,6 +62,7 @@ class DubinsExit(ImitationTask):
         super().__init__(expert_keys=("pose",), novice_keys=("lidar",), action_values=action_values,
                          random=random)
         self.sigma_1, self.sigma_2 = float(sigma_1), float(sigma_2)
+        self._spec = None
         # The lidar noise has its own stream, reseeded at every episode start: observations
         # drawn before a reset (dm_control's observation_spec draws one) leave episodes alone.
         self._noise = np.random.RandomState(0)
@@ -88,7 +89,9 @@ class DubinsExit(ImitationTask):
         )
 
     def before_step(self, action: object, physics: Physics) -> None:
-        physics.set_control(validate_action(action, self.action_spec(physics)))
+        if self._spec is None:  # built once: a spec costs more than the check
+            self._spec = self.action_spec(physics)
+        physics.set_control(validate_action(action, self._spec))
 
     def get_observation(self, physics: Physics) -> collections.OrderedDict:
         lidar = noisy_lidar(physics.lidar(), self.sigma_1, self.sigma_2, physics.config.lidar_range, self._noise)

@@ -166,6 +166,8 @@ class Physics(control.Physics):
         self._car.filter = pymunk.ShapeFilter(categories=_CAR_CATEGORY)
         self._space.add(self._body, self._car)
         self._ray_angles = 2 * np.pi * np.arange(self.config.n_rays) / self.config.n_rays
+        self._walls = [((min(a[0], b[0]), min(a[1], b[1])), (max(a[0], b[0]), max(a[1], b[1])))
+                       for a, b in self.config.walls]
         self._query_info = _ffi.new("cpSegmentQueryInfo *")
         self.reset()
         self.after_reset()
@@ -320,6 +322,10 @@ class Physics(control.Physics):
         chords whose sagitta is below SWEEP_TOLERANCE. Touching at exactly car_radius is no hit.
         """
         cfg = self.config
+        # The disc moves at most speed * dt: a start farther than that (plus its radius) from
+        # every wall cannot touch one, and most steps need no sweep at all.
+        if self._wall_distance(float(start[0]), float(start[1])) > cfg.speed * cfg.control_timestep + cfg.car_radius + 1e-6:
+            return False
         # An arc of length l turning by a has sagitta <= l * a / 8; cut it into n chords
         # of sagitta <= l * a / (8 n^2).
         bulge = cfg.speed * cfg.control_timestep * abs(self._omega) * cfg.control_timestep / 8
@@ -334,6 +340,15 @@ class Physics(control.Physics):
                 return True
             x, y, heading = x + dx, y + dy, heading + self._omega * dt
         return False
+
+    def _wall_distance(self, x: float, y: float) -> float:
+        """Distance from (x, y) to the nearest wall segment (all are axis-aligned)."""
+        nearest = math.inf
+        for (x0, y0), (x1, y1) in self._walls:
+            dx = max(x0 - x, x - x1, 0.0)  # segments are stored with x0 <= x1 and y0 <= y1
+            dy = max(y0 - y, y - y1, 0.0)
+            nearest = min(nearest, math.hypot(dx, dy))
+        return nearest
 
     def _beyond_exit(self) -> bool:
         x, y, _ = self._pose

@@ -355,3 +355,22 @@ def test_discrete_bad_actions_are_refused(action, match: str) -> None:
 def test_discrete_levels_must_be_two_or_more() -> None:
     with pytest.raises(ValueError, match="levels"):
         tasks.load("dubins_room", "exit_discrete", task_kwargs={"levels": 1})
+
+
+def test_skipping_the_sweep_far_from_walls_changes_no_step() -> None:
+    """Steps that start farther from every wall than they can move are not swept; every
+    crash verdict is the full sweep's."""
+    from tasks.room import Physics
+
+    rng = np.random.default_rng(0)
+    fast, full = Physics(), Physics()
+    full._wall_distance = lambda x, y: 0.0  # always sweep
+    for _ in range(3000):
+        pose = (*rng.uniform(-1, 101, 2), rng.uniform(-np.pi, np.pi))
+        omega = rng.uniform(-1, 1)
+        for physics in (fast, full):
+            physics.set_pose(*pose)
+            physics.set_control(np.array([omega]))
+            physics.step()
+        assert fast.crashed() == full.crashed()
+        np.testing.assert_array_equal(fast.pose(), full.pose())
