@@ -19,6 +19,8 @@ nav:
   - Reproduction: reproduction.md
   - Beyond the paper: beyond.md
   - Benchmarks: benchmarks.md
+  - Results you can trust: trust.md
+  - Specification: specification.md
   - Tutorials:
       - The tasks: notebooks/01_tasks.ipynb
       - Uncertainty from dropout: notebooks/02_dropout_uncertainty.ipynb
@@ -30,9 +32,11 @@ nav:
       - tasks: api/tasks.md
       - dropdagger.rules: api/rules.md
       - dropdagger.novice: api/novice.md
-      - dropdagger.dagger: api/dagger.md
+      - "dagger, rollout, runs": api/dagger.md
       - dropdagger.experts: api/experts.md
-      - dropdagger.experiments: api/experiments.md
+      - "presets, experiments, claims": api/experiments.md
+      - "plotting, report, drawing": api/plotting.md
+      - "train_expert, gym_adapter": api/training.md
 plugins:
   - search
   - mkdocs-jupyter:

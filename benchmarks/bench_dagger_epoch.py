@@ -22,7 +22,7 @@ from dropdagger.dagger import DaggerConfig, env_factory
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--tasks", nargs="+", default=["dubins_room/exit", "half_cheetah/run"])
-    parser.add_argument("--frame-skip", type=int, default=1, help="half_cheetah's frame_skip (Figures 3-4 use 5)")
+    parser.add_argument("--frame-skip", type=int, default=5, help="half_cheetah's frame_skip (the default)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     print(f"{'task':20s}{'rollout':>9s}{'label':>8s}{'train':>8s}{'eval':>8s}{'total':>8s}   steps  dataset  s/step(train)")

@@ -3,7 +3,7 @@
     python benchmarks/bench_half_cheetah.py [--steps N]
 
 All three at 100-step episodes with resets included and random actions, in one run:
-  * tasks.load("half_cheetah", "run") (and run_noisy);
+  * tasks.load("half_cheetah", "run") (and run_noisy) at frame_skip=1, one physics step per step as dm_control's;
   * dm_control.suite.load("cheetah", "run") with time_limit = 1 s (100 steps of 0.01 s);
   * raw mujoco.mj_step on the same model (the limit).
 """
@@ -49,9 +49,9 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=20_000)
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
-    ours = min(per_step_dm_env(tasks.load("half_cheetah", "run", task_kwargs={"random": 0}), args.steps)
+    ours = min(per_step_dm_env(tasks.load("half_cheetah", "run", task_kwargs={"random": 0, "frame_skip": 1}), args.steps)
                for _ in range(args.repeats))
-    noisy = min(per_step_dm_env(tasks.load("half_cheetah", "run_noisy", task_kwargs={"random": 0}), args.steps)
+    noisy = min(per_step_dm_env(tasks.load("half_cheetah", "run_noisy", task_kwargs={"random": 0, "frame_skip": 1}), args.steps)
                 for _ in range(args.repeats))
     theirs = min(per_step_dm_env(suite.load("cheetah", "run", task_kwargs={"random": 0, "time_limit": 1.0}),
                                  args.steps) for _ in range(args.repeats))

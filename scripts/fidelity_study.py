@@ -150,7 +150,11 @@ def main() -> None:
     parser.add_argument("--out", default=str(ROOT / "results" / "study"))
     parser.add_argument("--docs", default=str(ROOT / "docs" / "results" / "study"))
     args = parser.parse_args()
-    chosen = [h for h in HYPOTHESES if not args.only or h[0] in args.only]
+    by_id = {h[0]: h for h in HYPOTHESES}
+    unknown = sorted(set(args.only or ()) - set(by_id))
+    if unknown:
+        raise SystemExit(f"unknown hypotheses {unknown}; valid: {list(by_id)}")
+    chosen = [by_id[h] for h in args.only] if args.only else HYPOTHESES  # in the order asked
     if args.list:
         for hid, note, figures, overrides, changes in chosen:
             print(f"{hid:4s} {','.join(figures):5s} {note}  {' '.join(overrides)} {changes or ''}")

@@ -6,7 +6,7 @@ The cross-entropy method searches open-loop action sequences (piecewise constant
 `block` steps) for the highest total return of one seeded episode of `half_cheetah/run`,
 knowing the start state exactly, which no policy does. Its best return estimates the
 ceiling that any policy's return on that start can approach. Used by docs/experts.md: with
-one 0.01 s physics step per control step (the task's default, PAPER.md's reading of rllab),
+one 0.01 s physics step per control step (the task's frame_skip=1, a reading of rllab's timing),
 the ceiling is near 190, far below the paper's expert's 400.
 """
 

@@ -17,16 +17,9 @@ segment, 0 for S, -max for R (the paper's finite-state controller), and the blen
 the step on the next segment's heading where a segment ends inside the step, so the car
 does not overshoot a turn.
 
-Why this scoring, and goals two turning radii beyond the line: at a straight-to-turn switch
-the one-step blend leaves the car a centimetre inside the coming arc, and if that arc ends on
-the goal, the goal is then only reachable by an extra loop (~60 m): scored by total length to
-one goal on the exit line, the expert circled from about 1 start in 100, and its labels
-chattered left-right near the exit. With the goals far out, the last turn onto the goal
-heading happens after the car has left; counting the part beyond the line at a tenth of its
-length breaks the near-ties between paths that all leave within a step of each other. Over
-300 starts this removed every loop and every extra left-right switch; over 10 000 starts
-every episode is as long as its first plan, within a step (`tests/test_dubins_expert.py`,
-`benchmarks/evaluate_dubins_expert.py`).
+Goals lie two turning radii beyond the line, and the part of a path beyond it counts a tenth:
+a path that must end on a goal pose on the line would need an extra loop after a one-step blend
+(docs: Experts explains it, with the measurements).
 Deterministic; labels a whole batch at once.
 
 Following its plan (`replan_distance` > 0): the paper's expert is "a finite-state controller
