@@ -7,7 +7,8 @@ the paper's claims that hold (dropdagger.claims).
     python scripts/fidelity_study.py --table-only       # the table from what has run
     python scripts/fidelity_study.py --list             # the hypotheses
 
-Runs go to results/study/<id>/ (finished runs are read, not recomputed); the table to
+Runs go to results/study/ (all hypotheses in one folder, figures named FIGURE.ID, so a run two
+hypotheses share runs once; finished runs are read, not recomputed); the table to
 docs/results/study/table.md and table.csv. Reduced size: 6 DAgger epochs of 25 combined and 25
 novice-alone episodes (the published curves are compared over the same epochs 0-5).
 """
@@ -76,12 +77,14 @@ HYPOTHESES: list[tuple[str, str, tuple[str, ...], list[str], dict]] = [
 ]
 
 
-def presets_of(figures: tuple[str, ...], overrides: list[str], run_changes: dict) -> list[dict]:
-    """The hypothesis's presets: the paper's figures with its changes, at the reduced size."""
+def presets_of(hid: str, figures: tuple[str, ...], overrides: list[str], run_changes: dict) -> list[dict]:
+    """The hypothesis's presets: the paper's figures with its changes, at the reduced size,
+    named FIGURE.ID (all hypotheses share one output folder, so identical runs are shared)."""
     out = []
     for figure in figures:
         preset = presets.apply_overrides(presets.load_preset(figure), REDUCED + overrides)
         preset = copy.deepcopy(preset)
+        preset["figure"] = f"{figure}.{hid}"
         for run in preset["runs"]:
             run.update(run_changes.get(run["rule"], {}))
         out.append(preset)
@@ -112,7 +115,11 @@ def distances(rows: list[dict]) -> dict[str, dict[str, float]]:
 
 
 def summary(hid: str, note: str, out: Path) -> list[dict]:
-    rows = read_results(out / "results.csv")
+    suffix = f".{hid}"
+    rows = [{**r, "figure": r["figure"][: -len(suffix)]} for r in read_results(out / "results.csv")
+            if str(r["figure"]).endswith(suffix)]
+    if not rows:
+        return []
     checks = claims.evaluate(claims.means_of(rows))
     table = []
     for figure, gap in distances(rows).items():
@@ -160,12 +167,12 @@ def main() -> None:
             print(f"{hid:4s} {','.join(figures):5s} {note}  {' '.join(overrides)} {changes or ''}")
         return
     table = []
+    out = Path(args.out)
     for hid, note, figures, overrides, changes in chosen:
-        out = Path(args.out) / hid
         if not args.table_only:
             tic = time.perf_counter()
-            experiments.reproduce(presets_of(figures, overrides, changes), SEEDS, out, workers=args.workers,
-                                  progress=False)
+            experiments.reproduce(presets_of(hid, figures, overrides, changes), SEEDS, out, workers=args.workers,
+                                  progress=False, plot=False)
             print(f"{hid}: {time.perf_counter() - tic:.0f} s", flush=True)
         if (out / "results.csv").exists():
             table += summary(hid, note, out)
