@@ -26,8 +26,8 @@ from tqdm.auto import tqdm
 from dropdagger import checks
 from dropdagger.experts.base import Expert
 from dropdagger.novice import Novice, NoviceConfig, fit_many, optimiser_key
-from dropdagger.rollout import (EVAL_POLICIES, CombinedController, EnvBatch, EnvFactory, NoviceController, env_factory,
-                                episode_seeds, rollout, run_episodes, stream)
+from dropdagger.rollout import (EVAL_POLICIES, CombinedController, EnvBatch, EnvFactory, ExpertController,
+                                NoviceController, env_factory, episode_seeds, rollout, run_episodes, stream)
 from dropdagger.rules import DecisionRule, DiscreteActions
 from dropdagger.runs import RunFolder, open_runs
 
@@ -228,8 +228,10 @@ class _Run:
             return self.hold_obs, self.hold_labels
         return self.obs, self.labels
 
-    def finish(self, train_seconds: float, trainer: str, on_episode: Callable[[int, int], None] | None = None) -> None:
-        """Rule fitting, novice-alone evaluation, the epoch's record and checkpoint."""
+    def finish(self, train_seconds: float, trainer: str, expert_return: float,
+               on_episode: Callable[[int, int], None] | None = None) -> None:
+        """Rule fitting, novice-alone evaluation, the epoch's record and checkpoint;
+        `expert_return` is the expert's mean return on the same evaluation starts."""
         spec, epoch = self.spec, self.epoch
         tic = time.perf_counter()
         fit_data = (self.hold_obs, self.hold_labels) if len(self.hold_obs) else (self.obs, self.labels)
@@ -246,6 +248,7 @@ class _Run:
             "learning_return": float(evaluation.returns.mean()),
             "learning_return_std": float(evaluation.returns.std()),
             "learning_crashes": int(evaluation.crashed.sum()),
+            "expert_return": expert_return,
             "dataset_size": int(len(self.obs) + len(self.hold_obs)),
             "time_train": train_seconds + fit_seconds,
             "trainer": trainer,
@@ -293,6 +296,7 @@ def run_group(specs: Sequence[RunSpec], progress: bool = False) -> list[list[dic
         for spec in specs:
             _check_expert(spec.expert, batch.view)
         runs = [_Run(spec, batch, folder) for spec, folder in zip(specs, folders)]
+        ceilings: dict[tuple, float] = {}  # the expert's return on each set of evaluation starts
         bar = tqdm(total=sum(s.config.epochs for s in specs), initial=sum(r.epoch for r in runs), disable=not progress,
                    desc="DAgger epochs", mininterval=1.0 if _interactive() else 60.0)
         while not all(run.done for run in runs):
@@ -309,10 +313,23 @@ def run_group(specs: Sequence[RunSpec], progress: bool = False) -> list[list[dic
             bar.set_postfix_str(f"epoch {epoch}: training {len(current)} novice(s)", refresh=False)
             seconds, trainer = _train(current, epoch)
             for run in current:
-                run.finish(seconds, trainer, episodes(run, "novice-alone"))
+                baseline = _expert_return(run, epoch, ceilings)
+                run.finish(seconds, trainer, baseline, episodes(run, "novice-alone"))
                 bar.update(1)
         bar.close()
     return [r.records for r in runs]
+
+
+def _expert_return(run: _Run, epoch: int, cache: dict[tuple, float]) -> float:
+    """The expert's mean return on the run's evaluation starts at `epoch` (computed once per
+    expert and set of starts: every rule of a seed shares them), the ceiling of its learning curve."""
+    spec = run.spec
+    key = (id(spec.expert), spec.seed, epoch, spec.config.eval_episodes)
+    if key not in cache:
+        spec.expert.reseed(stream(spec.seed, epoch, "expert_eval"))
+        starts = episode_seeds(spec.seed, epoch, 1, spec.config.eval_episodes)
+        cache[key] = float(run_episodes(run.batch, starts, ExpertController(spec.expert)).returns.mean())
+    return cache[key]
 
 
 def _check_expert(expert: Expert, view) -> None:

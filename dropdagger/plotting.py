@@ -183,6 +183,9 @@ def plot_figure(rows: Sequence[Mapping], figure: str, panels: Sequence[str] | No
                 ax.plot(range(len(shown)), shown, color=style["color"], lw=1.0, alpha=0.5, linestyle=":",
                         marker=style["marker"] if per_setting else None, ms=3, mfc="none")
                 paper_marks[style["marker"] if per_setting else ""] = label.rsplit("d=", 1)[-1] if per_setting else ""
+        if panel == "learning" and all(r.get("expert_return") not in ("", None) for r in rows):
+            ceiling = aggregate([{**r, "setting": "expert"} for r in rows], "expert_return")["expert"]
+            ax.plot(ceiling[0], ceiling[1], color="0.4", lw=1.0, ls="--", zorder=1, label="expert, same starts")
         heading, ylabel = PANEL_TITLES.get(panel, (panel, panel))
         ax.set_title(heading)
         ax.set_xlabel("DAgger epoch")
@@ -193,6 +196,11 @@ def plot_figure(rows: Sequence[Mapping], figure: str, panels: Sequence[str] | No
         if panel == "novice_fraction":
             ax.set_ylim(-0.03, 1.03)
     handles, labels = axes[0][0].get_legend_handles_labels()
+    for ax in axes[0][1:]:  # entries only some panels have (the expert's ceiling)
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            if label not in labels:
+                handles.append(handle)
+                labels.append(label)
     for marker, rate in paper_marks.items():
         handles.append(plt.Line2D([], [], color="grey", lw=1.0, alpha=0.6, linestyle=":", marker=marker or None,
                                   mfc="none", ms=3))

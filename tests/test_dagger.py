@@ -40,8 +40,10 @@ def test_records_have_what_the_paper_plots(expert) -> None:
     records = dagger.run(TASK, expert, rules.DropoutDAgger(), TINY, seed=0)
     assert [r["epoch"] for r in records] == [0, 1, 2]
     for key in ("safety_return", "learning_return", "safety_return_std", "learning_return_std", "novice_fraction",
-                "crashes", "dataset_size", "expert_queries", "time_rollout", "time_label", "time_train", "time_eval"):
+                "crashes", "dataset_size", "expert_queries", "time_rollout", "time_label", "time_train", "time_eval",
+                "expert_return"):
         assert key in records[0], key
+    assert all(r["expert_return"] == 1.0 for r in records)  # the expert leaves from every evaluation start
     sizes = [r["dataset_size"] for r in records]
     assert sizes == sorted(sizes) and sizes[0] > 0
     assert all(r["expert_queries"] == r["combined_steps"] for r in records)  # the expert labels every state
