@@ -5,17 +5,18 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 OUT ?= results/quick
+# PyPI's torch 2.13.0 for Linux is a CUDA build (several GB); on a machine without a local CPU
+# wheel, `make TORCH_INDEX=https://download.pytorch.org/whl/cpu ...` installs the CPU-only one.
+TORCH_INDEX ?=
 
-export MUJOCO_GL ?= egl
-
-.PHONY: install reproduce demo test test-all docs bench clean
+.PHONY: install reproduce demo test test-all docs bench student-notebooks clean
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	# The CPU build of torch lies on disk; installing it first, pinned, keeps pip from
 	# downloading a CUDA build for the range in pyproject.toml.
-	$(BIN)/python -m pip install --quiet torch==2.13.0
+	$(BIN)/python -m pip install --quiet torch==2.13.0 $(if $(TORCH_INDEX),--index-url $(TORCH_INDEX))
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $@
 
@@ -23,6 +24,7 @@ install: $(BIN)/.installed
 
 reproduce: install
 	$(BIN)/dropdagger reproduce fig5 --quick --out $(OUT)
+	@echo "The picture: $(OUT)/figures/fig5.png"
 
 demo: install
 	$(BIN)/dropdagger demo --out results/demo

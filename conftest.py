@@ -9,6 +9,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent / "notebooks"))
 
 # Notebooks (and anything else that reads it) run at smoke size under the test suite.
 os.environ["DROPDAGGER_QUICK"] = "1"
-os.environ.setdefault("MUJOCO_GL", "egl")
+# MUJOCO_GL is left unset, as on Colab or JupyterHub: the package picks a headless renderer itself.
 # Two test workers share two cores: keep each to one thread.
 os.environ.setdefault("OMP_NUM_THREADS", "1")
