@@ -34,8 +34,11 @@ def _run(args: argparse.Namespace) -> None:
     params = dict(parse_assignments(args.rule_param, "--rule-param"))
     params.update({rule_name: getattr(args, option) for option, rule_name in SHORTCUTS.items()
                    if getattr(args, option) is not None})
+    expert = dict(parse_assignments(args.expert_option, "--expert-option"))
+    if args.expert:
+        expert["load"] = args.expert
     preset = single_run(args.task, args.rule, params, task_kwargs=dict(parse_assignments(args.task_kwarg, "--task-kwarg")),
-                        expert=dict(parse_assignments(args.expert_option, "--expert-option")))
+                        expert=expert)
     if args.quick:
         preset = shrink(preset)
     dagger = _given(args, DAGGER_OPTIONS)
@@ -97,7 +100,8 @@ def _demo(args: argparse.Namespace) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from dropdagger.rules import RULES
+    from dropdagger import rules
+    from dropdagger.taskpkg import tasks
 
     parser = argparse.ArgumentParser(prog="dropdagger", description="Safe interactive imitation learning.",
                                      formatter_class=argparse.ArgumentDefaultsHelpFormatter)
@@ -106,8 +110,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", help="one DAgger run (one task, one rule, one seed)", formatter_class=formatter,
                        description="One DAgger run. Settings not given take the library's defaults (the paper's).")
-    p.add_argument("--task", required=True, help="DOMAIN/TASK, e.g. dubins_room/exit or half_cheetah/run")
-    p.add_argument("--rule", required=True, help=f"rule id: {', '.join(sorted(RULES))}")
+    task_names = ", ".join(f"{d}/{t}" for d, t in tasks.ALL_TASKS)
+    p.add_argument("--task", required=True, help=f"DOMAIN/TASK ({task_names}, installed packages' tasks) or "
+                                                 "MODULE:FACTORY")
+    p.add_argument("--rule", required=True, help=f"rule id ({', '.join(rules.available())}) or MODULE:CLASS")
     p.add_argument("--rule-param", action="append", metavar="KEY=VALUE", help="any rule hyperparameter, e.g. n=100")
     p.add_argument("--tau", type=float, help="ball radius (dropout_dagger, safe_dagger_star, ensemble_dagger, safe_dagger)")
     p.add_argument("--p", type=float, help="probability threshold (dropout_dagger)")
@@ -128,6 +134,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--task-kwarg", action="append", metavar="KEY=VALUE", help="task parameter, e.g. sigma_2=10")
     p.add_argument("--expert-option", action="append", metavar="KEY=VALUE",
                    help="expert setting, e.g. replan_distance=2 (dubins_room)")
+    p.add_argument("--expert", metavar="MODULE:FUNCTION", help="an expert loader of your own (for a 'module:factory' task)")
     p.add_argument("--seed", type=int, default=0, help="every random draw of the run derives from it")
     p.add_argument("--out", default="results/run", help="output folder (runs are kept and resumed there)")
     p.add_argument("--threads", type=int, help="training threads (default: all cores)")

@@ -37,8 +37,9 @@ def expert_for(task: str, task_kwargs: Mapping, options: Mapping = ()):
     from dropdagger.rollout import env_factory
 
     env = env_factory(task, task_kwargs)(0)
+    domain = task.split("/")[0] if "/" in task else task
     try:
-        return experts.load(task.split("/")[0], env=env, **dict(options))
+        return experts.load(domain, env=env, **dict(options))
     except TypeError as err:  # an unknown [expert] setting
         raise ValueError(f"[expert] settings {dict(options)} do not fit the {task} expert: {err}") from err
 

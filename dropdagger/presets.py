@@ -144,17 +144,22 @@ class RunEntry:
         return NoviceConfig.from_dict(self.config["novice"]).rate_label
 
     def setting(self) -> str:
-        """The rule setting's readable name (rule, hyperparameters, dropout rate)."""
+        """The rule setting's readable name (rule, hyperparameters, dropout rate), usable in paths."""
         params = "_".join(f"{k}{v}" for k, v in sorted(self.rule_params.items()))
         d = self.dropout_label()
-        return f"{self.rule}{'_' + params if params else ''}_{'concrete' if d == 'concrete' else f'd{d}'}"
+        return _path_name(f"{self.rule}{'_' + params if params else ''}_{'concrete' if d == 'concrete' else f'd{d}'}")
 
     def key(self) -> str:
         """The setting with its configuration's hash: what tells lines apart in tables."""
         return f"{self.setting()}-{self.config_hash()}"
 
     def directory(self, out: Path) -> Path:
-        return Path(out) / "runs" / self.task.replace("/", "-") / self.key() / f"seed{self.seed}"
+        return Path(out) / "runs" / _path_name(self.task) / self.key() / f"seed{self.seed}"
+
+
+def _path_name(name: str) -> str:
+    """`name` with every character but letters, digits, '_', '.' and '-' made '-' (a folder name)."""
+    return re.sub(r"[^A-Za-z0-9_.-]", "-", name)
 
 
 def valid_seed(seed: object) -> bool:

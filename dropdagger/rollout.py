@@ -20,6 +20,7 @@ import numpy as np
 from dm_control.suite import base
 from dm_env import specs
 
+from dropdagger import plugins
 from dropdagger.experts.base import Expert
 from dropdagger.novice import Novice
 from dropdagger.rules import CONTINUOUS, ActionSpace, DecisionRule, DiscreteActions, Query
@@ -39,11 +40,18 @@ def env_factory(task: str | EnvFactory, task_kwargs: Mapping | None = None) -> E
     """
     if callable(task):
         return task
+    if "random" in dict(task_kwargs or {}):
+        raise ValueError(f"task_kwargs['random'] = {dict(task_kwargs)['random']!r} would be ignored: the loop seeds "
+                         "every episode from the run's seed; set the seed instead (`seed=`, `--seed`, `--seeds`)")
+    if plugins.is_spec(task):  # a task factory of your own, "module:factory", called like a SUITE's
+        factory = plugins.import_object(task, "task")
+        if not callable(factory):
+            raise ValueError(f"task {task!r} is not a callable task factory")
+        kwargs = dict(task_kwargs or {})
+        factory(random=0, **kwargs)  # refuse bad parameters before any work
+        return lambda seed: factory(random=seed, **kwargs)
     domain, name = tasks.parse_task(task)
     kwargs = dict(task_kwargs or {})
-    if "random" in kwargs:
-        raise ValueError(f"task_kwargs['random'] = {kwargs['random']!r} would be ignored: the loop seeds every "
-                         "episode from the run's seed; set the seed instead (`seed=`, `--seed`, `--seeds`)")
     tasks.load(domain, name, task_kwargs=kwargs)  # refuse bad parameters before any work
     return lambda seed: tasks.load(domain, name, task_kwargs={**kwargs, "random": seed})
 

@@ -31,7 +31,7 @@ from typing import ClassVar
 import numpy as np
 import torch
 
-from dropdagger import checks
+from dropdagger import checks, plugins
 from dropdagger.novice import Novice
 from dropdagger.novice.model import MAX_SAMPLES
 
@@ -391,7 +391,10 @@ RULES: dict[str, type[DecisionRule]] = {}
 
 
 def register(cls: type[DecisionRule]) -> type[DecisionRule]:
-    """Adds a rule class to `RULES` under its `id` (usable in configs and on the command line)."""
+    """Adds a rule class to `RULES` under its `id` (usable in configs and on the command line
+    of this process; for worker processes, name it as "module:Class" or by an entry point)."""
+    if not (isinstance(cls, type) and issubclass(cls, DecisionRule)):
+        raise ValueError(f"a rule must be a DecisionRule subclass, got {cls!r}")
     if not cls.id:
         raise ValueError(f"{cls.__name__} needs a non-empty class attribute `id`")
     RULES[cls.id] = cls
@@ -402,11 +405,35 @@ for _cls in (BehaviorCloning, ExpertLabelsOnly, VanillaDAgger, SafeDAggerStar, D
     register(_cls)
 
 
+def available() -> list[str]:
+    """Every rule id: the package's, those registered here, and installed packages' (entry
+    points of the group ``dropdagger.rules``)."""
+    return sorted(set(RULES) | set(plugins.entry_points("dropdagger.rules")))
+
+
+def rule_class(rule_id: str) -> type[DecisionRule]:
+    """The class of a rule id, of an installed package's rule, or of "module:Class".
+
+    Raises:
+      ValueError: for an unknown id, naming the valid ones, or an object that is not a rule.
+    """
+    if rule_id in RULES:
+        return RULES[rule_id]
+    installed = plugins.entry_points("dropdagger.rules")
+    if rule_id in installed:
+        cls = installed[rule_id].load()
+    elif plugins.is_spec(rule_id):
+        cls = plugins.import_object(rule_id, "rule")
+    else:
+        raise ValueError(f"unknown rule {rule_id!r}; valid rules: {available()}, or 'module:Class'")
+    if not (isinstance(cls, type) and issubclass(cls, DecisionRule) and dataclasses.is_dataclass(cls)):
+        raise ValueError(f"rule {rule_id!r} is not a DecisionRule dataclass (got {cls!r})")
+    return cls
+
+
 def make_rule(rule_id: str, **params: object) -> DecisionRule:
-    """Builds a registered rule from its id and hyperparameters (unknown names are refused)."""
-    if rule_id not in RULES:
-        raise ValueError(f"unknown rule {rule_id!r}; valid rules: {sorted(RULES)}")
-    cls = RULES[rule_id]
+    """Builds a rule from its id (or "module:Class") and hyperparameters (unknown names are refused)."""
+    cls = rule_class(rule_id)
     fields = {f.name for f in dataclasses.fields(cls) if not f.name.startswith("_")}
     unknown = sorted(set(params) - fields)
     if unknown:

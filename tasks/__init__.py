@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import inspect
 import os
+from collections.abc import Mapping
 
 # Headless by default: MuJoCo renders offscreen through EGL unless the user chose a backend.
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -26,7 +27,8 @@ from dm_control.rl import control  # noqa: E402
 from tasks import dubins_room, half_cheetah  # noqa: E402
 from tasks.base import ImitationTask  # noqa: E402
 
-_DOMAINS = {"dubins_room": dubins_room, "half_cheetah": half_cheetah}
+_DOMAINS: dict[str, object] = {"dubins_room": dubins_room, "half_cheetah": half_cheetah}
+ENTRY_POINTS = "dropdagger.tasks"  # installed packages' domains: name -> a module with a SUITE
 
 ALL_TASKS: tuple[tuple[str, str], ...] = tuple(
     (domain, task) for domain in sorted(_DOMAINS) for task in _DOMAINS[domain].SUITE
@@ -44,6 +46,44 @@ BEYOND: tuple[tuple[str, str], ...] = tuple(
     (domain, task) for domain in sorted(_DOMAINS) for task in _DOMAINS[domain].SUITE.tagged("beyond")
 )
 """The tasks beyond the paper (tag "beyond"), as dm_control.suite.EXTRA."""
+
+
+def register(domain_name: str, domain: object) -> None:
+    """Adds a domain of your own: a module (or any object) with a ``SUITE`` of task factories,
+    a `dm_control.utils.containers.TaggedTasks` as dm_control's domain modules have.
+
+    Raises:
+      ValueError: for a name that is taken or malformed, or a domain without a SUITE.
+    """
+    global ALL_TASKS, TASKS_BY_DOMAIN
+    if not isinstance(domain_name, str) or not domain_name.isidentifier():
+        raise ValueError(f"a domain name must be an identifier, got {domain_name!r}")
+    if domain_name in ("dubins_room", "half_cheetah"):
+        raise ValueError(f"domain {domain_name!r} is the package's own; choose another name")
+    suite = getattr(domain, "SUITE", None)
+    if not isinstance(suite, Mapping) or not all(callable(f) for f in suite.values()):
+        raise ValueError(f"domain {domain_name!r} needs a SUITE of task factories (a TaggedTasks), got {domain!r}")
+    _DOMAINS[domain_name] = domain
+    ALL_TASKS = tuple((d, t) for d in sorted(_DOMAINS) for t in _DOMAINS[d].SUITE)
+    TASKS_BY_DOMAIN = {d: tuple(_DOMAINS[d].SUITE) for d in sorted(_DOMAINS)}
+
+
+def _installed() -> dict:
+    from importlib import metadata
+
+    return {ep.name: ep for ep in metadata.entry_points(group=ENTRY_POINTS)}
+
+
+def _domain(domain_name: str) -> object:
+    """The domain module of `domain_name`, loading an installed package's on first use."""
+    if domain_name not in _DOMAINS:
+        installed = _installed()
+        if domain_name in installed:
+            register(domain_name, installed[domain_name].load())
+    if domain_name not in _DOMAINS:
+        valid = sorted(set(_DOMAINS) | set(_installed()))
+        raise ValueError(f"unknown domain {domain_name!r}; valid domains: {valid}")
+    return _DOMAINS[domain_name]
 
 
 def load(
@@ -66,11 +106,7 @@ def load(
     Raises:
       ValueError: for an unknown domain, task or parameter, or a bad value.
     """
-    if domain_name not in _DOMAINS:
-        raise ValueError(
-            f"unknown domain {domain_name!r}; valid domains: {sorted(_DOMAINS)}"
-        )
-    suite = _DOMAINS[domain_name].SUITE
+    suite = _domain(domain_name).SUITE
     if task_name not in suite:
         raise ValueError(
             f"unknown task {task_name!r} in domain {domain_name!r}; valid tasks: {sorted(suite)}"
@@ -99,11 +135,12 @@ def load(
 def parse_task(name: str) -> tuple[str, str]:
     """Splits ``"domain/task"`` and checks it names a registered task."""
     domain, sep, task = str(name).partition("/")
-    if not sep or (domain, task) not in ALL_TASKS:
-        valid = ", ".join(f"{d}/{t}" for d, t in ALL_TASKS)
-        raise ValueError(f"unknown task {name!r}; valid tasks: {valid}")
+    known = sep and (domain in _DOMAINS or domain in _installed()) and task in _domain(domain).SUITE
+    if not known:
+        names = [f"{d}/{t}" for d, t in ALL_TASKS] + [f"{d}/..." for d in sorted(set(_installed()) - set(_DOMAINS))]
+        raise ValueError(f"unknown task {name!r}; valid tasks: {', '.join(names)}, or 'module:factory'")
     return domain, task
 
 
 __all__ = ["ALL_TASKS", "BEYOND", "PAPER", "TASKS_BY_DOMAIN", "ImitationTask", "dubins_room", "half_cheetah", "load",
-           "parse_task"]
+           "parse_task", "register"]

@@ -1,0 +1,76 @@
+"""A course's own code from the command line: rules, tasks and experts named "module:attribute",
+registered in Python, or installed with entry points (examples/coursework)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import tasks
+from dropdagger import dagger, experts, rules
+from dropdagger.presets import resolve, single_run
+
+EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "coursework"
+
+
+def _cli(*args: str, pythonpath: Path) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": f"{pythonpath}{os.pathsep}{os.environ.get('PYTHONPATH', '')}",
+           "OMP_NUM_THREADS": "1"}
+    return subprocess.run([sys.executable, "-m", "dropdagger.cli", *args], capture_output=True, text=True, env=env,
+                          timeout=300)
+
+
+QUICK = ("--epochs", "2", "--episodes", "2", "--train-epochs", "2", "--quiet")
+
+
+def test_an_installed_package_is_found_by_its_entry_points(tmp_path: Path) -> None:
+    target = tmp_path / "site"
+    install = subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-build-isolation",
+                              "--target", str(target), str(EXAMPLE)], capture_output=True, text=True, timeout=300)
+    assert install.returncode == 0, install.stderr
+    result = _cli("run", "--task", "hover/stay", "--rule", "close_enough", "--rule-param", "tolerance=0.1", *QUICK,
+                  "--out", str(tmp_path / "out"), pythonpath=target)
+    assert result.returncode == 0, result.stderr
+    assert "epoch 1: safety" in result.stdout
+    table = next((tmp_path / "out").rglob("results.csv")).read_text()
+    assert "close_enough" in table
+    helped = _cli("run", "--help", pythonpath=target)
+    assert "close_enough" in helped.stdout
+    bad = _cli("run", "--task", "hover/stay", "--rule", "nope", pythonpath=target)
+    assert bad.returncode == 2 and "close_enough" in bad.stderr  # installed rules are among the valid ones
+
+
+def test_module_names_work_without_installing(tmp_path: Path) -> None:
+    result = _cli("run", "--task", "coursework.hover:stay", "--rule", "coursework.rules:CloseEnough", "--expert",
+                  "coursework.hover:expert", *QUICK, "--out", str(tmp_path), pythonpath=EXAMPLE)
+    assert result.returncode == 0, result.stderr
+    assert not any(":" in p.name for p in tmp_path.rglob("*"))  # folder names stay portable
+    bad = _cli("run", "--task", "coursework.hover:nothing", "--rule", "behavior_cloning", pythonpath=EXAMPLE)
+    assert bad.returncode == 2 and "has no attribute 'nothing'" in bad.stderr
+
+
+def test_registering_in_python(monkeypatch) -> None:
+    monkeypatch.syspath_prepend(str(EXAMPLE))
+    from coursework import hover
+    from coursework.rules import CloseEnough
+
+    tasks.register("hover_here", hover)
+    experts.register("hover_here", hover.expert)
+    rules.register(CloseEnough)
+    assert ("hover_here", "stay") in tasks.ALL_TASKS
+    (entry,) = resolve(single_run("hover_here/stay", "close_enough", {"tolerance": 0.05},
+                                  dagger={"epochs": 1, "episodes": 1, "eval_episodes": 1},
+                                  novice={"train_epochs": 1}), [0])
+    assert entry.rule_params == {"tolerance": 0.05}
+    env = tasks.load("hover_here", "stay", task_kwargs={"random": 0})
+    records = dagger.run("hover_here/stay", experts.load("hover_here", env=env), CloseEnough(0.05),
+                         dagger.DaggerConfig(epochs=1, episodes=2, eval_episodes=2), seed=0)
+    assert len(records) == 1 and records[0]["rule"] == "close_enough"
+    with pytest.raises(ValueError, match="SUITE"):
+        tasks.register("broken", object())
+    with pytest.raises(ValueError, match="package's own"):
+        tasks.register("dubins_room", hover)
