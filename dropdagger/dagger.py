@@ -25,7 +25,7 @@ from tqdm.auto import tqdm
 
 from dropdagger import checks
 from dropdagger.experts.base import Expert
-from dropdagger.novice import Novice, NoviceConfig, fit_many, optimiser_key
+from dropdagger.novice import NoviceConfig, fit_many, make_novice, novice_from_state, optimiser_key
 from dropdagger.rollout import (EVAL_POLICIES, CombinedController, EnvBatch, EnvFactory, ExpertController,
                                 NoviceController, env_factory, episode_seeds, rollout, run_episodes, stream)
 from dropdagger.rules import DecisionRule, DiscreteActions
@@ -158,7 +158,7 @@ class _Run:
             config = dataclasses.replace(config, loss="cross_entropy")  # a categorical novice
         elif not isinstance(view.space, DiscreteActions) and config.loss == "cross_entropy":
             raise ValueError("loss='cross_entropy' needs a task with discrete actions; this one's are continuous")
-        self.novice = Novice(view.obs_size, view.act_size, config, seed=spec.seed)
+        self.novice = make_novice(view.obs_size, view.act_size, config, seed=spec.seed)
         self.obs = np.zeros((0, view.obs_size), np.float32)
         self.labels = np.zeros((0, view.label_size), np.float32)
         self.hold_obs, self.hold_labels = self.obs.copy(), self.labels.copy()
@@ -400,6 +400,6 @@ def load_run(out: str | Path) -> dict:
     except json.JSONDecodeError as err:
         raise ValueError(f"{config} is not valid JSON: {err}") from err
     state = RunFolder(out, identity).load()
-    novice = Novice.from_state_dict(state["novice"])
+    novice = novice_from_state(state["novice"])
     return {"records": list(state["records"]), "novice": novice, "epoch": int(state["epoch"]),
             "observations": state["obs"].numpy(), "labels": state["labels"].numpy()}

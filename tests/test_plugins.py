@@ -74,3 +74,22 @@ def test_registering_in_python(monkeypatch) -> None:
         tasks.register("broken", object())
     with pytest.raises(ValueError, match="package's own"):
         tasks.register("dubins_room", hover)
+
+
+def test_a_novice_network_of_ones_own(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.syspath_prepend(str(EXAMPLE))
+    from dropdagger.novice import NoviceConfig
+
+    config = dagger.DaggerConfig(epochs=2, episodes=3, eval_episodes=2,
+                                 novice=NoviceConfig(module="coursework.novices:wide_net", train_epochs=3))
+    expert = experts.load("dubins_room")
+    first = dagger.run("dubins_room/exit", expert, rules.DropoutDAgger(), config, seed=0, out=tmp_path)
+    assert [r["trainer"] for r in first] == ["module", "module"]
+    assert 0 < first[1]["novice_fraction"] <= 1  # its dropout samples feed the rule
+    again = dagger.run("dubins_room/exit", expert, rules.DropoutDAgger(), config, seed=0)
+    strip = lambda rows: [{k: v for k, v in r.items() if not k.startswith("time_")} for r in rows]  # noqa: E731
+    assert strip(first) == strip(again)  # reproducible
+    loaded = dagger.load_run(tmp_path)["novice"]
+    assert loaded.act(loaded.obs_mean[None].numpy()).shape == (1, 1)
+    with pytest.raises(ValueError, match="module"):
+        NoviceConfig(module="no_colon")

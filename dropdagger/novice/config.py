@@ -51,6 +51,9 @@ class NoviceConfig:
     """Model precision tau: the rate regulariser is 2 / (tau N) * fan_in * -H(p)."""
     device: str = "cpu"
     """Where training runs: "cpu" (the native kernel, or torch without a C++ compiler) or "cuda"."""
+    module: str | None = None
+    """A torch module of your own as the novice: "package.module:function", called as
+    ``function(obs_size, act_size)`` (its dropout layers give the MC samples); None: the MLP."""
 
     def __post_init__(self) -> None:
         checks.real("dropout", self.dropout, lambda v: 0.0 <= v < 1.0, "a number in [0, 1)")
@@ -76,6 +79,8 @@ class NoviceConfig:
         checks.real("concrete_init", self.concrete_init, lambda v: 0.0 < v < 1.0, "a number in (0, 1)")
         for name in ("concrete_temperature", "concrete_length_scale", "concrete_precision"):
             checks.real(name, getattr(self, name), lambda v: v > 0, "a finite number > 0")
+        if self.module is not None and not (isinstance(self.module, str) and ":" in self.module):
+            raise ValueError(f"module must be 'package.module:function' or None, got {self.module!r}")
         if self.device not in DEVICES:
             raise ValueError(f"device must be one of {list(DEVICES)}, got {self.device!r}")
 
@@ -104,4 +109,4 @@ def optimiser_key(cfg: NoviceConfig) -> tuple:
     """The settings novices must share to train in one batched call (`fit_many`)."""
     return (cfg.hidden, cfg.learning_rate, cfg.betas, cfg.weight_decay, cfg.train_epochs, cfg.train_steps,
             cfg.batch_size, cfg.loss, cfg.concrete, cfg.concrete_temperature, cfg.concrete_length_scale,
-            cfg.concrete_precision, cfg.device)
+            cfg.concrete_precision, cfg.device, cfg.module)

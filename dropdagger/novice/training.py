@@ -51,7 +51,9 @@ class Schedule:
 
 
 def trainer_for(config: NoviceConfig) -> str:
-    """Which trainer `fit_many` uses for novices with `config`: "native" or "torch"."""
+    """Which trainer `fit_many` uses for novices with `config`: "native", "torch" or "module"."""
+    if config.module is not None:
+        return "module"
     if config.concrete or config.device != "cpu" or not native.available():
         return "torch"
     return "native"
@@ -130,6 +132,10 @@ def fit_many(novices: Sequence, datasets: Sequence[tuple[np.ndarray, np.ndarray]
     if not (len(novices) == len(datasets) == len(seeds)) or not novices:
         raise ValueError("fit_many needs one dataset and one seed per novice")
     first = novices[0]
+    if first.config.module is not None:  # novices of your own train one by one
+        for nov, (obs, act), seed in zip(novices, datasets, seeds):
+            trainer = nov.fit(obs, act, seed)
+        return trainer
     for nov in novices[1:]:
         if nov.sizes != first.sizes or optimiser_key(nov.config) != optimiser_key(first.config):
             raise ValueError("fit_many needs novices with the same sizes and optimiser settings")
