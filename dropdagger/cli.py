@@ -95,7 +95,7 @@ def _train_expert(args: argparse.Namespace) -> None:
 def _demo(args: argparse.Namespace) -> None:
     from dropdagger.demo import demo
 
-    for path in demo(Path(args.out), seed=args.seed):
+    for path in demo(Path(args.out), seed=args.seed, video=args.video):
         print(path)
 
 
@@ -199,6 +199,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("demo", help="roll out both tasks with their experts and draw them", formatter_class=formatter)
     p.add_argument("--out", default="results/demo", help="output folder")
     p.add_argument("--seed", type=int, default=0, help="episode seed")
+    p.add_argument("--video", action="store_true", help="also write mp4 animations (a quick DropoutDAgger novice "
+                                                          "in the room, the HalfCheetah expert), who acted on each frame")
     p.set_defaults(func=_demo)
     return parser
 

@@ -30,10 +30,30 @@ def film(env: dm_env.Environment, controller: Controller, frames_every: int = 0,
     return observations, frames, float(result.returns[0])
 
 
-def demo(out: Path, seed: int = 0) -> list[Path]:
-    """Draws a Dubins-room expert episode and a HalfCheetah filmstrip; returns the files."""
+def videos(out: Path, seed: int = 0, fmt: str = "mp4") -> list[Path]:
+    """Animations of both tasks, who acted drawn on each frame: on the Dubins room a novice
+    trained for two quick DAgger epochs under DropoutDAgger (its p_hat gauge beside the
+    threshold p), on HalfCheetah the expert. Returns the files."""
+    from dropdagger import animation, dagger, rules
+    from dropdagger.novice import NoviceConfig
+
+    config = dagger.DaggerConfig(epochs=2, episodes=6, eval_episodes=2, novice=NoviceConfig(train_epochs=20))
+    expert = experts.load("dubins_room")
+    rule = rules.DropoutDAgger()
+    dagger.run("dubins_room/exit", expert, rule, config, seed=seed, out=out / "dubins_run")
+    novice = dagger.load_run(out / "dubins_run")["novice"]
+    room = animation.record("dubins_room/exit", expert, novice, rule, seed=seed, epoch=config.epochs)
+    env = tasks.load("half_cheetah", "run")
+    cheetah = animation.record("half_cheetah/run", experts.load("half_cheetah", env=env), seed=seed)
+    return [animation.animate(out / f"dubins_room.{fmt}", room, fps=10),
+            animation.animate(out / f"half_cheetah.{fmt}", cheetah, fps=int(round(1 / env.control_timestep())))]
+
+
+def demo(out: Path, seed: int = 0, video: bool = False) -> list[Path]:
+    """Draws a Dubins-room expert episode and a HalfCheetah filmstrip (and with `video`, both
+    as animations); returns the files."""
     out.mkdir(parents=True, exist_ok=True)
-    written = []
+    written = videos(out, seed) if video else []
     env = tasks.load("dubins_room", "exit", task_kwargs={"random": seed})
     observations, _, total = film(env, ExpertController(experts.load("dubins_room", env=env)))
     poses = np.array([o["pose"] for o in observations])

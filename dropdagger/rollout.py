@@ -211,6 +211,7 @@ class CombinedController(_ExpertQueries):
                  space: ActionSpace = CONTINUOUS) -> None:
         super().__init__(expert)
         self.novice, self.rule, self.epoch, self.rng, self.space = novice, rule, epoch, rng, space
+        self.last_query: Query | None = None
 
     def __call__(self, novice_obs: np.ndarray, expert_obs: dict, episodes: np.ndarray) -> Step:
         actions, labels = self.propose(expert_obs, episodes)
@@ -225,6 +226,7 @@ class CombinedController(_ExpertQueries):
             space=self.space,
         )
         decision = self.rule.decide(query)
+        self.last_query = query  # what the rule saw at the last step (animations draw its p_hat)
         return Step(decision.action, decision.novice_acted, decision.expert_queried, labels)
 
 

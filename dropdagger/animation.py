@@ -1,0 +1,131 @@
+"""Rollouts as animations: every frame of an episode with who acted drawn on it.
+
+`record` runs one episode of the combined system (expert, novice and rule), of the novice
+alone or of the expert alone, rendering each step with a coloured band (blue: the expert
+acted, orange: the novice), the step and return so far, and, for a rule that samples the
+novice (DropoutDAgger), a gauge of p_hat against its threshold p. `write_video` (in
+`dropdagger.drawing`) saves the frames as mp4 or GIF.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import dm_env
+import numpy as np
+from PIL import Image, ImageDraw
+
+from dropdagger.drawing import write_video
+from dropdagger.experts.base import Expert
+from dropdagger.rollout import (CombinedController, Controller, EnvBatch, EnvFactory, ExpertController,
+                                NoviceController, Step, env_factory, episode_seeds, run_episodes, stream)
+from dropdagger.rules import DecisionRule, DropoutDAgger, SamplingRule
+
+EXPERT_RGB, NOVICE_RGB = (31, 119, 180), (255, 127, 14)
+
+
+class _Recorder(Controller):
+    """Passes every call to `inner`, keeping who acted at the last step and, for a sampling
+    rule with a ball of radius tau, its p_hat."""
+
+    def __init__(self, inner: Controller) -> None:
+        self.inner = inner
+        self.acted, self.p_hat = "expert", None
+
+    @property
+    def expert_seconds(self) -> float:  # type: ignore[override]
+        return self.inner.expert_seconds
+
+    def begin(self, episodes: np.ndarray, expert_obs: dict) -> None:
+        self.inner.begin(episodes, expert_obs)
+
+    def end(self, episodes: np.ndarray) -> None:
+        self.inner.end(episodes)
+
+    def __call__(self, novice_obs: np.ndarray, expert_obs: dict, episodes: np.ndarray) -> Step:
+        step = self.inner(novice_obs, expert_obs, episodes)
+        self.acted = "novice" if bool(step.novice_acted[0]) else "expert"
+        if isinstance(self.inner, CombinedController) and isinstance(self.inner.rule, SamplingRule):
+            query, rule = self.inner.last_query, self.inner.rule
+            if query is not None and hasattr(rule, "tau"):  # DropoutDAgger and the rules like it
+                self.p_hat = float(DropoutDAgger.p_hat(query.samples, query.expert_action, rule.tau, query.space)[0])
+        return step
+
+
+def _annotate(frame: np.ndarray, acted: str, step: int, total: float, p_hat: float | None, p: float | None) -> np.ndarray:
+    """The frame with a band in the colour of who acted, a caption, and the p_hat gauge."""
+    image = Image.fromarray(np.asarray(frame, dtype=np.uint8)).convert("RGB")
+    draw = ImageDraw.Draw(image)
+    width, height = image.size
+    colour = {"expert": EXPERT_RGB, "novice": NOVICE_RGB}.get(acted, (128, 128, 128))
+    band = max(4, height // 30)
+    draw.rectangle([0, 0, width, band], fill=colour)
+    draw.rectangle([0, height - band, width, height], fill=colour)
+    draw.text((6, band + 2), f"{acted} acts  step {step}  return {total:+.1f}", fill=colour)
+    if p_hat is not None:
+        x0, y0, x1 = width - 70, band + 4, width - 8
+        draw.rectangle([x0, y0, x1, y0 + 8], outline=(60, 60, 60))
+        draw.rectangle([x0, y0, x0 + (x1 - x0) * p_hat, y0 + 8], fill=NOVICE_RGB)
+        if p is not None:
+            xp = x0 + (x1 - x0) * p
+            draw.line([xp, y0 - 2, xp, y0 + 10], fill=(0, 0, 0), width=2)
+        draw.text((x0, y0 + 10), f"p_hat {p_hat:.2f}", fill=(40, 40, 40))
+    return np.asarray(image)
+
+
+def record(
+    task: str | EnvFactory,
+    expert: Expert | None,
+    novice=None,
+    rule: DecisionRule | None = None,
+    seed: int = 0,
+    epoch: int = 0,
+    task_kwargs: dict | None = None,
+    size: tuple[int, int] = (240, 320),
+    every: int = 1,
+) -> list[np.ndarray]:
+    """One episode's annotated frames: the combined system (expert, novice and rule), the
+    novice alone (`rule=None`) or the expert alone (`novice=None`), from the loop's start for
+    (seed, epoch); a frame every `every` steps (and the last)."""
+    batch = EnvBatch(env_factory(task, task_kwargs), 1)
+    if novice is None:
+        controller: Controller = ExpertController(expert)
+    elif rule is None:
+        controller = NoviceController(novice, space=batch.view.space)
+    else:
+        rng = np.random.default_rng(stream(seed, epoch, "rule"))
+        controller = CombinedController(expert, novice, rule, epoch, rng, batch.view.space)
+    p = float(rule.p) if isinstance(rule, SamplingRule) and hasattr(rule, "p") else None
+    recorder = _Recorder(controller)
+    frames: list[np.ndarray] = []
+    progress = {"step": 0, "total": 0.0}
+
+    def on_step(episode: int, env: dm_env.Environment, timestep: dm_env.TimeStep) -> None:
+        if not timestep.first():
+            progress["step"] += 1
+            progress["total"] += timestep.reward or 0.0
+        if progress["step"] % every == 0 or timestep.last():
+            frame = env.physics.render(*size, camera_id=0)
+            acted = recorder.acted if novice is not None else "expert"
+            frames.append(_annotate(frame, acted, progress["step"], progress["total"], recorder.p_hat, p))
+
+    if isinstance(controller, CombinedController):
+        novice.reseed(stream(seed, epoch, "samples"))
+    run_episodes(batch, episode_seeds(seed, epoch, 0 if rule is not None else 1, 1), recorder, on_step=on_step)
+    return frames
+
+
+def animate(path: str | Path, frames: Sequence[np.ndarray], fps: int = 10) -> Path:
+    """Writes `frames` as an mp4 (``.mp4``, via imageio-ffmpeg) or an animated GIF (``.gif``)."""
+    path = Path(path)
+    if path.suffix == ".gif":
+        images = [Image.fromarray(np.asarray(f, dtype=np.uint8)) for f in frames]
+        if not images:
+            raise ValueError("animate needs at least one frame")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        images[0].save(path, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
+        return path
+    if path.suffix != ".mp4":
+        raise ValueError(f"animations are .mp4 or .gif files, got {path.name!r}")
+    return write_video(frames, path, fps=fps)

@@ -1,0 +1,50 @@
+"""Rollouts as animations and the demo: frames show who acted; the files play."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dropdagger import animation, demo, experts, rules
+from dropdagger.novice import Novice, NoviceConfig
+
+
+def test_frames_show_who_acted_and_the_files_play(tmp_path: Path) -> None:
+    expert = experts.load("dubins_room")
+    alone = animation.record("dubins_room/exit", expert, seed=1, size=(120, 160))
+    assert len(alone) >= 30 and alone[0].shape == (120, 160, 3)
+    assert tuple(alone[5][1, 80]) == animation.EXPERT_RGB  # the band's colour: the expert acted
+    novice = Novice(100, 1, NoviceConfig(hidden=(8,), dropout=0.1), seed=0)
+    mixed = animation.record("dubins_room/exit", expert, novice, rules.ExpertLabelsOnly(), seed=1, size=(120, 160))
+    assert tuple(mixed[3][1, 80]) == animation.NOVICE_RGB
+    gauge = animation.record("dubins_room/exit", expert, novice, rules.DropoutDAgger(p=0.6), seed=1, size=(120, 160),
+                             every=5)
+    assert len(gauge) >= 2
+    pytest.importorskip("imageio_ffmpeg")
+    import imageio.v2 as imageio
+
+    video = animation.animate(tmp_path / "room.mp4", alone, fps=10)
+    reader = imageio.get_reader(video)
+    assert reader.count_frames() == len(alone) and reader.get_meta_data()["size"] == (160, 120)
+    gif = animation.animate(tmp_path / "room.gif", alone[:10])
+    assert len(imageio.mimread(gif)) == 10
+    with pytest.raises(ValueError, match="mp4 or .gif"):
+        animation.animate(tmp_path / "room.avi", alone)
+
+
+def test_demo_draws_both_tasks(tmp_path: Path) -> None:
+    written = demo.demo(tmp_path, seed=0)
+    assert [p.name for p in written] == ["dubins_room.png", "half_cheetah.png"]
+    assert all(p.stat().st_size > 10_000 for p in written)
+
+
+@pytest.mark.slow
+def test_demo_videos(tmp_path: Path) -> None:
+    written = demo.demo(tmp_path, seed=0, video=True)
+    assert {p.name for p in written} >= {"dubins_room.mp4", "half_cheetah.mp4"}
+    import imageio.v2 as imageio
+
+    assert imageio.get_reader(tmp_path / "half_cheetah.mp4").count_frames() == 101
+    assert np.asarray(imageio.get_reader(tmp_path / "dubins_room.mp4").get_data(0)).ndim == 3
