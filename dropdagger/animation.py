@@ -25,7 +25,7 @@ from dropdagger.rules import DecisionRule, DropoutDAgger, SamplingRule
 EXPERT_RGB, NOVICE_RGB = (31, 119, 180), (255, 127, 14)
 
 
-class _Recorder(Controller):
+class Recorder(Controller):
     """Passes every call to `inner`, keeping who acted at the last step and, for a sampling
     rule with a ball of radius tau, its p_hat."""
 
@@ -53,7 +53,7 @@ class _Recorder(Controller):
         return step
 
 
-def _annotate(frame: np.ndarray, acted: str, step: int, total: float, p_hat: float | None, p: float | None) -> np.ndarray:
+def annotate(frame: np.ndarray, acted: str, step: int, total: float, p_hat: float | None, p: float | None) -> np.ndarray:
     """The frame with a band in the colour of who acted, a caption, and the p_hat gauge."""
     image = Image.fromarray(np.asarray(frame, dtype=np.uint8)).convert("RGB")
     draw = ImageDraw.Draw(image)
@@ -97,7 +97,7 @@ def record(
         rng = np.random.default_rng(stream(seed, epoch, "rule"))
         controller = CombinedController(expert, novice, rule, epoch, rng, batch.view.space)
     p = float(rule.p) if isinstance(rule, SamplingRule) and hasattr(rule, "p") else None
-    recorder = _Recorder(controller)
+    recorder = Recorder(controller)
     frames: list[np.ndarray] = []
     progress = {"step": 0, "total": 0.0}
 
@@ -108,7 +108,7 @@ def record(
         if progress["step"] % every == 0 or timestep.last():
             frame = env.physics.render(*size, camera_id=0)
             acted = recorder.acted if novice is not None else "expert"
-            frames.append(_annotate(frame, acted, progress["step"], progress["total"], recorder.p_hat, p))
+            frames.append(annotate(frame, acted, progress["step"], progress["total"], recorder.p_hat, p))
 
     if isinstance(controller, CombinedController):
         novice.reseed(stream(seed, epoch, "samples"))

@@ -245,3 +245,38 @@ def plot_final(groups: Mapping[str, Sequence[Mapping]], metric: str = "learning_
     _legend_above_bars(ax)
     ax.grid(alpha=0.3, axis="y")
     return ax
+
+
+# --- a person as the expert ---------------------------------------------------------------------
+def steering_controls(person: Any, levels: Sequence[float] = (1.0, 0.5, 0.0, -0.5, -1.0)) -> Any:
+    """Buttons (and a slider) that set `person.command`, the angular velocity in rad/s:
+    positive turns left. Returns the widget box to display (None without ipywidgets)."""
+    try:
+        import ipywidgets
+    except ImportError:
+        return None
+    names = {1.0: "hard left", 0.5: "left", 0.0: "straight", -0.5: "right", -1.0: "hard right"}
+    slider = ipywidgets.FloatSlider(value=0.0, min=-1.0, max=1.0, step=0.05, description="steer",
+                                    continuous_update=True)
+    slider.observe(lambda change: setattr(person, "command", change["new"]), names="value")
+
+    def press(value: float) -> Callable[[Any], None]:
+        return lambda _: setattr(slider, "value", value)
+
+    buttons = []
+    for value in levels:
+        button = ipywidgets.Button(description=names.get(value, f"{value:+.1f}"), layout={"width": "90px"})
+        button.on_click(press(value))
+        buttons.append(button)
+    return ipywidgets.VBox([ipywidgets.HBox(buttons), slider])
+
+
+def png(frame: np.ndarray) -> bytes:
+    """An RGB frame as PNG bytes (for an ipywidgets.Image)."""
+    import io
+
+    from PIL import Image
+
+    buffer = io.BytesIO()
+    Image.fromarray(np.asarray(frame, dtype=np.uint8)).save(buffer, format="png")
+    return buffer.getvalue()
