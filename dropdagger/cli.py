@@ -99,14 +99,9 @@ def _demo(args: argparse.Namespace) -> None:
         print(path)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _add_run(sub: argparse._SubParsersAction, formatter: type) -> None:
     from dropdagger import rules
     from dropdagger.taskpkg import tasks
-
-    parser = argparse.ArgumentParser(prog="dropdagger", description="Safe interactive imitation learning.",
-                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    sub = parser.add_subparsers(dest="command", required=True)
-    formatter = argparse.ArgumentDefaultsHelpFormatter
 
     p = sub.add_parser("run", help="one DAgger run (one task, one rule, one seed)", formatter_class=formatter,
                        description="One DAgger run. Settings not given take the library's defaults (the paper's).")
@@ -142,6 +137,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_run)
 
+
+def _add_reproduce(sub: argparse._SubParsersAction, formatter: type) -> None:
     p = sub.add_parser("reproduce", help="reproduce the paper's figures (or run presets)", formatter_class=formatter)
     p.add_argument("figures", nargs="+", help="fig3 fig4 fig5 fig6, all, beyond, a beyond preset, or .toml files")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="one run per setting and seed")
@@ -155,16 +152,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_reproduce)
 
+
+def _add_plot(sub: argparse._SubParsersAction, formatter: type) -> None:
     p = sub.add_parser("plot", help="redraw the figures from DIR's results", formatter_class=formatter)
     p.add_argument("dir", help="a reproduce or run output folder")
     p.add_argument("--out", help="figure folder (default DIR/figures)")
     p.set_defaults(func=_plot)
 
+
+def _add_report(sub: argparse._SubParsersAction, formatter: type) -> None:
     p = sub.add_parser("report", help="Markdown tables of DIR's results beside the paper's curves",
                        formatter_class=formatter)
     p.add_argument("dir", help="a reproduce or run output folder (nothing is written there)")
     p.set_defaults(func=_report)
 
+
+def _add_train_expert(sub: argparse._SubParsersAction, formatter: type) -> None:
     p = sub.add_parser("train-expert", help="train a HalfCheetah expert (TRPO, SAC or ARS; resumable)",
                        formatter_class=formatter,
                        description="Trains a HalfCheetah expert. Resuming reads checkpoint.zip, vecnormalize.pkl and "
@@ -196,12 +199,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_train_expert)
 
+
+def _add_demo(sub: argparse._SubParsersAction, formatter: type) -> None:
     p = sub.add_parser("demo", help="roll out both tasks with their experts and draw them", formatter_class=formatter)
     p.add_argument("--out", default="results/demo", help="output folder")
     p.add_argument("--seed", type=int, default=0, help="episode seed")
     p.add_argument("--video", action="store_true", help="also write mp4 animations (a quick DropoutDAgger novice "
                                                           "in the room, the HalfCheetah expert), who acted on each frame")
     p.set_defaults(func=_demo)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="dropdagger", description="Safe interactive imitation learning.",
+                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True)
+    formatter = argparse.ArgumentDefaultsHelpFormatter
+    _add_run(sub, formatter)
+    _add_reproduce(sub, formatter)
+    _add_plot(sub, formatter)
+    _add_report(sub, formatter)
+    _add_train_expert(sub, formatter)
+    _add_demo(sub, formatter)
     return parser
 
 

@@ -25,7 +25,8 @@ from dropdagger.novice import NoviceConfig
 from dropdagger.presets import (FIGURES, RunEntry, apply_overrides, load_preset, preset_names, resolve,  # noqa: F401
                                 shrink)
 from dropdagger.rules import make_rule
-from dropdagger.runs import atomic_write, prepare_folder
+from dropdagger.files import atomic_write
+from dropdagger.runs import prepare_folder
 from dropdagger.tables import REQUIRED, RESULT_COLUMNS, read_csv, read_results, write_csv
 
 read_table = read_results

@@ -270,6 +270,36 @@ class Rollouts:
     """Steps per episode."""
 
 
+class _Tally:
+    """What `run_episodes` accumulates over a phase of episodes."""
+
+    def __init__(self, n: int, keep_trajectories: bool) -> None:
+        self.returns, self.crashes, self.lengths = np.zeros(n), np.zeros(n, dtype=bool), np.zeros(n, dtype=int)
+        self.steps = self.novice_steps = self.queries = 0
+        self.observations: list[np.ndarray] = []
+        self.labels: list[np.ndarray] = []
+        self.trajectories: list | None = [[] for _ in range(n)] if keep_trajectories else None
+
+    def decided(self, step: Step, novice_obs: np.ndarray) -> None:
+        """Counts a lockstep step's decisions and keeps its labelled states."""
+        if step.labels is not None and step.expert_queried.any():
+            self.observations.append(novice_obs[step.expert_queried])
+            labels = np.asarray(step.labels, dtype=np.float32).reshape(len(novice_obs), -1)
+            self.labels.append(labels[step.expert_queried])
+        self.steps += len(novice_obs)
+        self.novice_steps += int(step.novice_acted.sum())
+        self.queries += int(step.expert_queried.sum())
+
+    def rollouts(self, view: View, seconds_expert: float) -> Rollouts:
+        return Rollouts(
+            returns=self.returns, crashed=self.crashes, steps=self.steps, novice_steps=self.novice_steps,
+            expert_queries=self.queries,
+            observations=np.concatenate(self.observations) if self.observations else np.zeros((0, view.obs_size),
+                                                                                              np.float32),
+            labels=np.concatenate(self.labels) if self.labels else np.zeros((0, view.label_size), np.float32),
+            seconds_expert=seconds_expert, trajectories=self.trajectories, lengths=self.lengths)
+
+
 def run_episodes(
     batch: EnvBatch,
     seeds: Sequence[int | None],
@@ -282,7 +312,8 @@ def run_episodes(
 
     Args:
       batch: the environments.
-      seeds: one episode seed each (episode i is numbered i for stateful experts).
+      seeds: one episode seed each (episode i is numbered i for stateful experts); None keeps
+        an environment's own stream.
       controller: called once per step with the live episodes.
       keep_trajectories: keep each step's expert observation and who acted.
       on_episode: called as `on_episode(done, total)` when episodes end (progress bars).
@@ -293,69 +324,45 @@ def run_episodes(
       The episodes' returns, crashes, counts, and the labelled states.
     """
     n = len(seeds)
-    returns, crashes, lengths = np.zeros(n), np.zeros(n, dtype=bool), np.zeros(n, dtype=int)
-    steps = novice_steps = queries = 0
-    obs_out, label_out = [], []
-    trajectories: list | None = [[] for _ in range(n)] if keep_trajectories else None
-    live: dict[int, tuple[int, dm_env.TimeStep]] = {}
+    tally = _Tally(n, keep_trajectories)
+    live: dict[int, tuple[int, dm_env.TimeStep]] = {}  # slot -> (episode, its last time step)
     next_episode, finished = 0, 0
     expert_before = controller.expert_seconds
     while live or next_episode < n:
-        started = []
-        for slot in range(len(batch.envs)):
-            if slot not in live and next_episode < n:
-                seed = seeds[next_episode]
-                live[slot] = (next_episode, batch.reset(slot, None if seed is None else int(seed), next_episode))
-                started.append(slot)
-                if on_step is not None:
-                    on_step(next_episode, batch.envs[slot], live[slot][1])
-                next_episode += 1
+        started = [slot for slot in range(len(batch.envs)) if slot not in live][: n - next_episode]
+        for slot in started:
+            seed = seeds[next_episode]
+            live[slot] = (next_episode, batch.reset(slot, None if seed is None else int(seed), next_episode))
+            if on_step is not None:
+                on_step(next_episode, batch.envs[slot], live[slot][1])
+            next_episode += 1
         if started:
             controller.begin(np.array([live[s][0] for s in started]),
                              batch.split([live[s][1].observation for s in started])[1])
         order = sorted(live)
         novice_obs, expert_obs = batch.split([live[s][1].observation for s in order])
-        episode_ids = np.array([live[s][0] for s in order])
-        step = controller(novice_obs, expert_obs, episode_ids)
-        if step.labels is not None and step.expert_queried.any():
-            obs_out.append(novice_obs[step.expert_queried])
-            labels = np.asarray(step.labels, dtype=np.float32).reshape(len(order), -1)
-            label_out.append(labels[step.expert_queried])
-        steps += len(order)
-        novice_steps += int(step.novice_acted.sum())
-        queries += int(step.expert_queried.sum())
+        step = controller(novice_obs, expert_obs, np.array([live[s][0] for s in order]))
+        tally.decided(step, novice_obs)
         for row, slot in enumerate(order):
-            episode, _ = live[slot]
-            env = batch.envs[slot]
+            episode, env = live[slot][0], batch.envs[slot]
             timestep = env.step(step.actions[row])
-            returns[episode] += timestep.reward or 0.0
-            lengths[episode] += 1
+            tally.returns[episode] += timestep.reward or 0.0
+            tally.lengths[episode] += 1
             if on_step is not None:
                 on_step(episode, env, timestep)
             if keep_trajectories:
-                trajectories[episode].append(({k: v[row] for k, v in expert_obs.items()}, bool(step.novice_acted[row])))
-            if timestep.last():
-                crashes[episode] = crashed(env)
-                del live[slot]
-                controller.end(np.array([episode]))
-                finished += 1
-                if on_episode is not None:
-                    on_episode(finished, n)
-            else:
+                tally.trajectories[episode].append(({k: v[row] for k, v in expert_obs.items()},
+                                                    bool(step.novice_acted[row])))
+            if not timestep.last():
                 live[slot] = (episode, timestep)
-    view = batch.view
-    return Rollouts(
-        returns=returns,
-        crashed=crashes,
-        steps=steps,
-        novice_steps=novice_steps,
-        expert_queries=queries,
-        observations=np.concatenate(obs_out) if obs_out else np.zeros((0, view.obs_size), np.float32),
-        labels=np.concatenate(label_out) if label_out else np.zeros((0, view.label_size), np.float32),
-        seconds_expert=controller.expert_seconds - expert_before,
-        trajectories=trajectories,
-        lengths=lengths,
-    )
+                continue
+            tally.crashes[episode] = crashed(env)
+            del live[slot]
+            controller.end(np.array([episode]))
+            finished += 1
+            if on_episode is not None:
+                on_episode(finished, n)
+    return tally.rollouts(batch.view, controller.expert_seconds - expert_before)
 
 
 def episode_seeds(seed: int, epoch: int, phase: int, count: int) -> np.ndarray:

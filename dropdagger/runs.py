@@ -26,6 +26,7 @@ from pathlib import Path
 
 import torch
 
+from dropdagger.files import atomic_write
 from dropdagger.tables import csv_text
 
 try:
@@ -42,22 +43,6 @@ class RunFolderError(ValueError):
 def identity_hash(identity: Mapping) -> str:
     """A short stable hash of a run's identity (JSON with sorted keys)."""
     return hashlib.sha256(json.dumps(identity, sort_keys=True, default=str).encode()).hexdigest()[:16]
-
-
-def atomic_write(path: Path, data: bytes) -> None:
-    """Writes `data` to `path` through a unique temporary file in the same folder and a rename."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
 
 
 def prepare_folder(out: Path) -> Path:

@@ -8,6 +8,8 @@ import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from dropdagger.files import atomic_write
+
 
 def csv_text(rows: Sequence[Mapping], first: Sequence[str] = ()) -> str:
     """The rows as CSV text, the columns in `first` leading, then any others in order of appearance."""
@@ -23,8 +25,6 @@ def csv_text(rows: Sequence[Mapping], first: Sequence[str] = ()) -> str:
 
 def write_csv(path: str | Path, rows: Sequence[Mapping], first: Sequence[str] = ()) -> Path:
     """Writes `rows` to `path` atomically (a temporary file renamed into place)."""
-    from dropdagger.runs import atomic_write
-
     path = Path(path)
     atomic_write(path, csv_text(rows, first).encode())
     return path

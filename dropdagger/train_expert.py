@@ -288,6 +288,32 @@ def _load_best(policy: MLPPolicy, path: Path) -> MLPPolicy:
     return policy
 
 
+def _claim_folder(config: TrainConfig, out: Path) -> dict:
+    """Writes the run's settings to `out` (refusing a folder of other settings); returns them."""
+    out.mkdir(parents=True, exist_ok=True)
+    config_path = out / "config.json"
+    as_dict = json.loads(json.dumps(dataclasses.asdict(config)))
+    if config_path.exists():  # resuming: everything but the step budget must match
+        before = json.loads(config_path.read_text())
+        defaults = json.loads(json.dumps(dataclasses.asdict(TrainConfig(algorithm=config.algorithm))))
+        # A setting the saved run predates counts as its default.
+        changed = sorted(k for k in as_dict if k != "total_steps" and before.get(k, defaults[k]) != as_dict[k])
+        if changed:
+            raise ValueError(f"{out} holds a training run with other settings {changed}; use a new --out")
+    config_path.write_text(json.dumps(as_dict, indent=2) + "\n")
+    return as_dict
+
+
+def _trim_curve(curve_path: Path, steps: int) -> None:
+    """Starts the learning curve, or drops its evaluations made after the checkpoint resumed from."""
+    if curve_path.exists():
+        rows = curve_path.read_text().splitlines()
+        kept = [r for r in rows[1:] if int(r.split(",")[0]) <= steps]
+        curve_path.write_text("\n".join(rows[:1] + kept) + "\n")
+    else:
+        curve_path.write_text("steps,wall_s,mean_return,std_return,min_return\n")
+
+
 def train(config: TrainConfig, out: Path, export: Path | str | None = None, progress: bool = True) -> dict:
     """Runs (or resumes) training in `out`; returns the training record.
 
@@ -302,27 +328,11 @@ def train(config: TrainConfig, out: Path, export: Path | str | None = None, prog
     out = Path(out)
     export = export_path(export, config, out)  # refuse a bad export before training
     torch.set_num_threads(config.threads)
-    out.mkdir(parents=True, exist_ok=True)
-    config_path = out / "config.json"
-    as_dict = json.loads(json.dumps(dataclasses.asdict(config)))
-    if config_path.exists():  # resuming: everything but the step budget must match
-        before = json.loads(config_path.read_text())
-        defaults = json.loads(json.dumps(dataclasses.asdict(TrainConfig(algorithm=config.algorithm))))
-        # A setting the saved run predates counts as its default.
-        changed = sorted(k for k in as_dict if k != "total_steps" and before.get(k, defaults[k]) != as_dict[k])
-        if changed:
-            raise ValueError(f"{out} holds a training run with other settings {changed}; use a new --out")
-    config_path.write_text(json.dumps(as_dict, indent=2) + "\n")
-
+    as_dict = _claim_folder(config, out)
     model, normalizer = _build(config, out)
     curve_path, state_path = out / "learning_curve.csv", out / "state.json"
     state = json.loads(state_path.read_text()) if state_path.exists() else {"best": -np.inf, "wall": 0.0}
-    if curve_path.exists():  # drop evaluations made after the checkpoint we resumed from
-        rows = curve_path.read_text().splitlines()
-        kept = [r for r in rows[1:] if int(r.split(",")[0]) <= model.num_timesteps]
-        curve_path.write_text("\n".join(rows[:1] + kept) + "\n")
-    else:
-        curve_path.write_text("steps,wall_s,mean_return,std_return,min_return\n")
+    _trim_curve(curve_path, model.num_timesteps)
     started = time.perf_counter() - state["wall"]
     marks = {"eval": model.num_timesteps // config.eval_every, "save": model.num_timesteps // config.checkpoint_every}
 

@@ -165,7 +165,8 @@ def test_gets_out_from_1000_starts(expert: DubinsExpert) -> None:
 
 def test_discrete_expert_leaves_through_the_exit() -> None:
     from dropdagger import experts
-    from dropdagger.experts.dubins import DiscreteDubinsExpert, drive
+    from dropdagger.experts.dubins import drive
+    from dropdagger.experts.dubins_discrete import DiscreteDubinsExpert
 
     envs = [tasks.load("dubins_room", "exit_discrete", task_kwargs={"random": seed}) for seed in range(40)]
     expert = experts.load("dubins_room", env=envs[0])
@@ -318,7 +319,7 @@ def test_bad_replan_distances_raise(value: object, shown: str) -> None:
 
 def test_the_option_reaches_both_experts_through_load() -> None:
     from dropdagger import experts
-    from dropdagger.experts.dubins import DiscreteDubinsExpert
+    from dropdagger.experts.dubins_discrete import DiscreteDubinsExpert
 
     assert experts.load("dubins_room", env=_env(), replan_distance=5.0).replan_distance == 5.0
     envs = [tasks.load("dubins_room", "exit_discrete", task_kwargs={"random": s, "n_rays": 1})

@@ -44,7 +44,8 @@ def load(domain_name: str, env: object | None = None, load: str | None = None, *
     if load is not None:
         expert = plugins.import_object(load, "expert loader")(env=env, **options)
     elif domain_name == "dubins_room":
-        from dropdagger.experts.dubins import DiscreteDubinsExpert, DubinsExpert
+        from dropdagger.experts.dubins import DubinsExpert
+        from dropdagger.experts.dubins_discrete import DiscreteDubinsExpert
 
         if env is None:
             return DubinsExpert(**options)

@@ -200,83 +200,104 @@ def _rows_read(row: Schedule, n_pad: int) -> np.ndarray:
 
 def _fit_torch(first, rows: list[Schedule], params: torch.Tensor) -> torch.Tensor:
     """Batched matmuls over all models in lockstep; a model whose schedule is over sits out."""
-    cfg = first.config
-    device = torch.device(cfg.device)
-    sizes = first.sizes
-    b = cfg.batch_size
-    order = sorted(range(len(rows)), key=lambda i: -rows[i].steps_per_pass)  # live models: a leading slice
-    rows = [rows[i] for i in order]
-    m = len(rows)
-    params = params[order].to(device).contiguous()
-    n_pad = max(r.steps_per_pass for r in rows) * b
-    x_all = torch.zeros(m, n_pad, first.obs_size, device=device)
-    y_all = torch.zeros(m, n_pad, rows[0].y.shape[1], device=device)
-    for i, r in enumerate(rows):
-        x_all[i, : len(r.x)], y_all[i, : len(r.y)] = torch.from_numpy(r.x), torch.from_numpy(r.y)
-    counts = torch.tensor([len(r.x) for r in rows], device=device)
-    per_pass = np.array([r.steps_per_pass for r in rows])
-    totals = np.array([r.total for r in rows])
-    keep = torch.tensor([r.keep for r in rows], device=device).view(-1, 1, 1)
-    threshold = torch.tensor([streams.keep_threshold(r.keep) if r.keep < 1 else 2**32 for r in rows],
-                             device=device).view(-1, 1, 1)
-    dropout = any(r.keep < 1 for r in rows) or cfg.concrete
-    step = ConcreteStep(sizes, cfg, counts.to(torch.float64)) if cfg.concrete else None
-    adam_m, adam_v = torch.zeros_like(params), torch.zeros_like(params)
-    (b1, b2), lr = cfg.betas, cfg.learning_rate
-    wd = 0.0 if cfg.concrete else cfg.weight_decay
-    horizon = int(totals.max()) + 1
-    steps_t = torch.arange(horizon, dtype=torch.float64)
-    corr1 = (lr / (1 - b1**steps_t)).float().to(device)  # entry t: after t updates (t >= 1)
-    corr2 = (1 / (1 - b2**steps_t)).float().to(device)
-    positions = torch.arange(n_pad, device=device)
-    rows_index = torch.arange(m, device=device)
-    mask_keys = np.array([r.mask_key for r in rows], dtype=np.uint64)
-    order_keys = np.array([r.order_key for r in rows], dtype=np.uint64)
-    boot = torch.from_numpy(np.stack([_rows_read(r, n_pad) for r in rows])).to(device)
-    layer_slots = np.arange(len(sizes), dtype=np.uint64)[None, :]
-    for p in range(max(r.passes for r in rows)):
-        # Every model's pass order at once: a stable argsort of its hash keys, padding last.
-        seeds = torch.as_tensor(streams.stream_seeds(order_keys, np.full(m, p)).astype(np.int64), device=device)
-        keys = _dropout_bits(seeds, n_pad, device)
-        keys = torch.where(positions[None, :] < counts[:, None], keys, 2**32)
-        orders = torch.gather(boot, 1, torch.argsort(keys, dim=1, stable=True))
-        for j in range(int(per_pass.max())):
-            t = p * per_pass + j  # each model's update count so far
-            active = (j < per_pass) & (t < totals)
-            if not active.any():
-                continue
-            k = int(np.flatnonzero(active).max()) + 1
-            idx = orders[:k, j * b : (j + 1) * b]
-            x = x_all[rows_index[:k, None], idx]
-            y = y_all[rows_index[:k, None], idx]
-            valid = (positions[j * b : (j + 1) * b][None, :] < counts[:k, None]).float()
-            scale = valid / valid.sum(-1, keepdim=True).clamp(min=1)
-            noise = None
-            if dropout:
-                counters = t[:k, None].astype(np.uint64) * np.uint64(streams.LAYER_SLOTS) + layer_slots
-                seeds = streams.stream_seeds(mask_keys[:k, None], counters)  # (k, layers)
-                noise = []
-                for layer, (fan_in, _) in enumerate(sizes):
-                    seed = torch.as_tensor(seeds[:, layer].astype(np.int64), device=device)
-                    h = _dropout_bits(seed, b * fan_in, device).view(k, b, fan_in)
-                    if cfg.concrete:
-                        noise.append(((h >> 8).float() + 0.5) * 2.0**-24)
-                    else:
-                        noise.append(torch.where(h < threshold[:k], 1.0 / keep[:k], 0.0))
-            live = torch.as_tensor(active[:k], device=device).float()[:, None]
-            pk = params[:k]
-            if step is not None:
-                grad = step.gradient(pk, x, y, scale, noise)
-            else:
-                grad = loss_gradient(pk, sizes, x, y, scale, noise, cfg.loss)
-            if wd:
-                grad = grad + wd * pk
-            tc = torch.as_tensor(np.minimum(t[:k] + 1, horizon - 1), device=device)
-            adam_m[:k].lerp_(grad, (1 - b1) * live)
-            adam_v[:k].lerp_(grad * grad, (1 - b2) * live)
-            denom = (adam_v[:k] * corr2[tc][:, None]).sqrt_().add_(EPS)
-            pk.addcdiv_(adam_m[:k] * (corr1[tc][:, None] * live), denom, value=-1.0)
-    out = torch.empty_like(params)
-    out[torch.tensor(order, device=device)] = params
+    trainer = _TorchTrainer(first, rows, params)
+    for p in range(max(r.passes for r in trainer.rows)):
+        orders = trainer.pass_orders(p)
+        for j in range(int(trainer.per_pass.max())):
+            trainer.step(orders, p, j)
+    out = torch.empty_like(trainer.params)
+    out[torch.tensor(trainer.order, device=trainer.device)] = trainer.params
     return out.cpu()
+
+
+class _TorchTrainer:
+    """The torch trainer's state: every model's data, keys and Adam moments, stacked."""
+
+    def __init__(self, first, rows: list[Schedule], params: torch.Tensor) -> None:
+        cfg = self.cfg = first.config
+        self.device = device = torch.device(cfg.device)
+        self.sizes, self.b = first.sizes, cfg.batch_size
+        self.order = sorted(range(len(rows)), key=lambda i: -rows[i].steps_per_pass)  # live models: a leading slice
+        self.rows = rows = [rows[i] for i in self.order]
+        m = len(rows)
+        self.params = params[self.order].to(device).contiguous()
+        self.n_pad = n_pad = max(r.steps_per_pass for r in rows) * self.b
+        self.x_all = torch.zeros(m, n_pad, first.obs_size, device=device)
+        self.y_all = torch.zeros(m, n_pad, rows[0].y.shape[1], device=device)
+        for i, r in enumerate(rows):
+            self.x_all[i, : len(r.x)], self.y_all[i, : len(r.y)] = torch.from_numpy(r.x), torch.from_numpy(r.y)
+        self.counts = torch.tensor([len(r.x) for r in rows], device=device)
+        self.per_pass = np.array([r.steps_per_pass for r in rows])
+        self.totals = np.array([r.total for r in rows])
+        self.keep = torch.tensor([r.keep for r in rows], device=device).view(-1, 1, 1)
+        self.threshold = torch.tensor([streams.keep_threshold(r.keep) if r.keep < 1 else 2**32 for r in rows],
+                                      device=device).view(-1, 1, 1)
+        self.dropout = any(r.keep < 1 for r in rows) or cfg.concrete
+        self.concrete = ConcreteStep(self.sizes, cfg, self.counts.to(torch.float64)) if cfg.concrete else None
+        self.adam_m, self.adam_v = torch.zeros_like(self.params), torch.zeros_like(self.params)
+        self.wd = 0.0 if cfg.concrete else cfg.weight_decay
+        self.horizon = int(self.totals.max()) + 1
+        steps_t = torch.arange(self.horizon, dtype=torch.float64)
+        (b1, b2), lr = cfg.betas, cfg.learning_rate
+        self.corr1 = (lr / (1 - b1**steps_t)).float().to(device)  # entry t: after t updates (t >= 1)
+        self.corr2 = (1 / (1 - b2**steps_t)).float().to(device)
+        self.positions = torch.arange(n_pad, device=device)
+        self.rows_index = torch.arange(m, device=device)
+        self.mask_keys = np.array([r.mask_key for r in rows], dtype=np.uint64)
+        self.order_keys = np.array([r.order_key for r in rows], dtype=np.uint64)
+        self.boot = torch.from_numpy(np.stack([_rows_read(r, n_pad) for r in rows])).to(device)
+
+    def pass_orders(self, p: int) -> torch.Tensor:
+        """Every model's minibatch order of pass p at once: a stable argsort of its hash keys, padding last."""
+        seeds = torch.as_tensor(streams.stream_seeds(self.order_keys, np.full(len(self.rows), p)).astype(np.int64),
+                                device=self.device)
+        keys = _dropout_bits(seeds, self.n_pad, self.device)
+        keys = torch.where(self.positions[None, :] < self.counts[:, None], keys, 2**32)
+        return torch.gather(self.boot, 1, torch.argsort(keys, dim=1, stable=True))
+
+    def noise(self, k: int, t: np.ndarray) -> list[torch.Tensor] | None:
+        """The leading k models' dropout scales (or Concrete uniforms) at their update counts t."""
+        if not self.dropout:
+            return None
+        counters = t[:k, None].astype(np.uint64) * np.uint64(streams.LAYER_SLOTS) + np.arange(
+            len(self.sizes), dtype=np.uint64)[None, :]
+        seeds = streams.stream_seeds(self.mask_keys[:k, None], counters)  # (k, layers)
+        noise = []
+        for layer, (fan_in, _) in enumerate(self.sizes):
+            seed = torch.as_tensor(seeds[:, layer].astype(np.int64), device=self.device)
+            h = _dropout_bits(seed, self.b * fan_in, self.device).view(k, self.b, fan_in)
+            if self.concrete is not None:
+                noise.append(((h >> 8).float() + 0.5) * 2.0**-24)
+            else:
+                noise.append(torch.where(h < self.threshold[:k], 1.0 / self.keep[:k], 0.0))
+        return noise
+
+    def step(self, orders: torch.Tensor, p: int, j: int) -> None:
+        """Minibatch j of pass p for every model still training."""
+        b = self.b
+        t = p * self.per_pass + j  # each model's update count so far
+        active = (j < self.per_pass) & (t < self.totals)
+        if not active.any():
+            return
+        k = int(np.flatnonzero(active).max()) + 1
+        idx = orders[:k, j * b : (j + 1) * b]
+        x = self.x_all[self.rows_index[:k, None], idx]
+        y = self.y_all[self.rows_index[:k, None], idx]
+        valid = (self.positions[j * b : (j + 1) * b][None, :] < self.counts[:k, None]).float()
+        scale = valid / valid.sum(-1, keepdim=True).clamp(min=1)
+        noise = self.noise(k, t)
+        pk = self.params[:k]
+        if self.concrete is not None:
+            grad = self.concrete.gradient(pk, x, y, scale, noise)
+        else:
+            grad = loss_gradient(pk, self.sizes, x, y, scale, noise, self.cfg.loss)
+        if self.wd:
+            grad = grad + self.wd * pk
+        live = torch.as_tensor(active[:k], device=self.device).float()[:, None]
+        tc = torch.as_tensor(np.minimum(t[:k] + 1, self.horizon - 1), device=self.device)
+        b1, b2 = self.cfg.betas
+        self.adam_m[:k].lerp_(grad, (1 - b1) * live)
+        self.adam_v[:k].lerp_(grad * grad, (1 - b2) * live)
+        denom = (self.adam_v[:k] * self.corr2[tc][:, None]).sqrt_().add_(EPS)
+        pk.addcdiv_(self.adam_m[:k] * (self.corr1[tc][:, None] * live), denom, value=-1.0)
 
