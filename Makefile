@@ -42,5 +42,8 @@ docs: install  # the site with the notebooks executed (quick mode) into site/
 bench: install
 	for f in benchmarks/bench_*.py; do $(BIN)/python $$f || exit 1; done
 
+student-notebooks: install  # the notebooks without their solutions, into results/student-notebooks/
+	$(BIN)/python scripts/student_notebooks.py
+
 clean:
 	rm -rf $(VENV) site .pytest_cache

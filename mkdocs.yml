@@ -28,6 +28,7 @@ nav:
       - HalfCheetah: notebooks/04_half_cheetah.ipynb
       - Sensitivity to tau, p and d: notebooks/05_sensitivity.ipynb
       - "For a course: your own rule and task": notebooks/06_course_exercises.ipynb
+      - You are the expert: notebooks/07_you_are_the_expert.ipynb
   - API reference:
       - tasks: api/tasks.md
       - dropdagger.rules: api/rules.md
@@ -42,6 +43,8 @@ plugins:
   - mkdocs-jupyter:
       execute: !ENV [DOCS_EXECUTE, false]
       include_source: true
+      remove_tag_config:  # exercises' solutions stay out of the site (the notebooks keep them)
+        remove_cell_tags: [solution]
   - mkdocstrings:
       handlers:
         python:

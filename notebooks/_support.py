@@ -280,3 +280,54 @@ def png(frame: np.ndarray) -> bytes:
     buffer = io.BytesIO()
     Image.fromarray(np.asarray(frame, dtype=np.uint8)).save(buffer, format="png")
     return buffer.getvalue()
+
+
+# --- exercise checkers (notebook 6) -----------------------------------------------------------
+def check_exercise_1(rule: Any) -> str:
+    """Checks an annealed DropoutDAgger: a DropoutDAgger subclass with its own id that decides
+    as DropoutDAgger at epoch 0 and hands over more at a later epoch."""
+    from dropdagger import rules
+
+    assert isinstance(rule, rules.DropoutDAgger), "subclass rules.DropoutDAgger"
+    assert rule.id != rules.DropoutDAgger.id, "give the rule its own id"
+    rng = np.random.default_rng(0)
+    expert = np.zeros((40, 2))
+    inside = np.linspace(0.0, 1.0, 40)  # the share of each state's samples inside the ball
+    samples = np.where(np.arange(50)[:, None, None] < (inside * 50)[None, :, None], 0.0, 10.0) * np.ones((1, 1, 2))
+    query = lambda epoch: rules.Query(epoch, np.zeros((40, 1)), np.zeros((40, 2)), expert, samples, rng)  # noqa: E731
+    plain = rules.DropoutDAgger(tau=rule.tau, p=rule.p).novice_acts(query(0))
+    assert np.array_equal(rule.novice_acts(query(0)), plain), "at epoch 0 the threshold is p: decide as DropoutDAgger"
+    later = rule.novice_acts(query(10))
+    assert later.sum() > plain.sum() and np.all(later >= plain), "later, a lower threshold hands over more states"
+    return f"exercise 1 passes: at epoch 0 the novice acts in {plain.sum()} of 40 states, at epoch 10 in {later.sum()}"
+
+
+def check_exercise_2(factory: Callable[[int], Any]) -> str:
+    """Checks a noisy point reach: the novice sees `noisy_to_target`, to_target + N(0, 0.1^2)."""
+    env = factory(0)
+    assert "noisy_to_target" in env.task.novice_keys, "make noisy_to_target one of the novice's keys"
+    assert "noisy_to_target" not in env.task.expert_keys, "the expert keeps the clean view"
+    errors = []
+    timestep = env.reset()
+    while not timestep.last():
+        errors.append(timestep.observation["noisy_to_target"] - timestep.observation["to_target"])
+        timestep = env.step(np.zeros(2))
+    sd = float(np.std(errors))
+    assert 0.07 < sd < 0.13, f"the noise should have standard deviation 0.1, it has {sd:.3f}"
+    return f"exercise 2 passes: the novice's noise has standard deviation {sd:.3f}"
+
+
+def check_exercise_3(pairs: Mapping[str, tuple[Sequence[Mapping], Sequence[Mapping]]]) -> str:
+    """Checks the paper's three limits from pairs of records (DropoutDAgger's, the rule it
+    should equal): keys "d=0" (SafeDAgger*), "tau=0" (BehaviorCloning), "p=0" (ExpertLabelsOnly)."""
+    assert set(pairs) == {"d=0", "tau=0", "p=0"}, "give the three limits: d=0, tau=0, p=0"
+    shares = {}
+    for limit, (dropout, other) in pairs.items():
+        a = [r["novice_fraction"] for r in dropout]
+        b = [r["novice_fraction"] for r in other]
+        if limit == "p=0":
+            assert all(x == 1 for x in a), "with p = 0 the novice acts at every step"
+        else:
+            assert np.allclose(a, b), f"{limit}: the novice's shares differ ({a} vs {b})"
+        shares[limit] = a
+    return "exercise 3 passes: " + "; ".join(f"{k}: shares {np.round(v, 2).tolist()}" for k, v in shares.items())

@@ -188,3 +188,29 @@ def test_summarize_labels_settings_apart() -> None:
     rows = _rows() + [{**r, "tau": 0.1} for r in _rows() if r["rule"] == "dropout_dagger"]
     text = tutorial.summarize(rows)
     assert "tau=0.1, p=0.6, d=0.05" in text and "tau=0.3, p=0.6, d=0.05" in text
+
+
+def test_student_notebooks_have_no_solutions(tmp_path: Path) -> None:
+    import json
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parent.parent
+    result = subprocess.run([sys.executable, str(root / "scripts" / "student_notebooks.py"), "--out", str(tmp_path)],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    course = json.loads((tmp_path / "06_course_exercises.ipynb").read_text())
+    sources = ["".join(c["source"]) for c in course["cells"]]
+    assert not any("Solution to exercise" in s for s in sources)
+    assert sum("your solution here" in s for s in sources) == 3
+    assert any("check_exercise_1(" in s for s in sources)
+    assert (tmp_path / "_support.py").exists()
+
+
+def test_the_checkers_catch_wrong_answers() -> None:
+    from dropdagger import rules
+
+    with pytest.raises(AssertionError, match="own id"):
+        tutorial.check_exercise_1(rules.DropoutDAgger())
+    with pytest.raises(AssertionError, match="three limits"):
+        tutorial.check_exercise_3({"d=0": ([], [])})
