@@ -74,6 +74,14 @@ HYPOTHESES: list[tuple[str, str, tuple[str, ...], list[str], dict]] = [
      ["dagger.eval_policy=\"sample\""], {}),
     ("H9", "the retrained expert of H6 acting with its mean (the effect of the weights alone)", ("fig3",),
      ["expert.variant=\"stochastic\""], {}),
+    ("H10", "H3 (100 updates, warm start) on gym's HalfCheetah-v1 (H1)", ("fig3",),
+     ["novice.train_steps=100", "novice.warm_start=true", "task_kwargs.convention=\"gym\""], {}),
+    ("H11", "H3 with the stochastic expert acting and labelling with samples (H6)", ("fig3",),
+     ["novice.train_steps=100", "novice.warm_start=true", "expert.variant=\"stochastic\"", "expert.stochastic=true",
+      "expert.labels=\"sample\""], {}),
+    ("H12", "H3 with the stochastic expert acting with samples, labelling with its mean (H7)", ("fig3",),
+     ["novice.train_steps=100", "novice.warm_start=true", "expert.variant=\"stochastic\"", "expert.stochastic=true"],
+     {}),
 ]
 
 
