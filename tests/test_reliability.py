@@ -275,3 +275,11 @@ def test_checkpoints_load_without_pickled_code(tmp_path: Path, expert) -> None:
     state = torch.load(tmp_path / "checkpoint.pt", weights_only=True)
     assert state["epoch"] == 2 and isinstance(state["obs"], torch.Tensor)
     assert np.isfinite(state["obs"].numpy()).all()
+
+
+def test_an_experts_settings_are_part_of_a_runs_identity(tmp_path: Path) -> None:
+    plain, following = experts.load("dubins_room"), experts.load("dubins_room", replan_distance=2.0)
+    assert plain.identity() != following.identity()
+    dagger.run(TASK, plain, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
+    with pytest.raises(RunFolderError, match="another configuration"):
+        dagger.run(TASK, following, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)

@@ -183,6 +183,12 @@ class DubinsExpert(Expert):
         self.waypoints = waypoints[way_out["clear"]]
         self._waypoint_scores = way_out["score"][way_out["clear"]]
 
+    def identity(self) -> dict:
+        """Class and settings (the room's parameters come with the task's)."""
+        return {"expert": type(self).__name__, "replan_distance": self.replan_distance, "clearance": self.clearance,
+                "sample_step": self.sample_step, "post_exit_weight": self.post_exit_weight,
+                "goals": len(self.goals), "waypoints": len(self.waypoints)}
+
     @classmethod
     def for_task(cls, env: object, **kwargs: object) -> DubinsExpert:
         """The expert for a ``dubins_room`` environment, with its parameters."""

@@ -25,6 +25,9 @@ class DiscreteDubinsExpert(Expert):
         if self.levels.ndim != 1 or len(self.levels) < 2:
             raise ValueError(f"levels must be a 1-D array of >= 2 angular velocities, got {levels!r}")
 
+    def identity(self) -> dict:
+        return {**self.continuous.identity(), "expert": type(self).__name__, "levels": self.levels.tolist()}
+
     @classmethod
     def for_task(cls, env: object, **kwargs: object) -> DiscreteDubinsExpert:
         levels = getattr(getattr(env, "task", None), "action_values", None)
