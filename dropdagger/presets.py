@@ -84,9 +84,16 @@ def parse_assignments(items: Iterable[str], option: str) -> list[tuple[str, obje
 
 
 def apply_overrides(preset: Mapping, overrides: Sequence[str]) -> dict:
-    """Applies ``section.key=value`` settings to a copy of `preset` (``runs`` entries can't be set)."""
+    """Applies ``section.key=value`` settings to a copy of `preset` (``runs`` entries can't be set);
+    ``section.key=`` (nothing after "=") removes the key, so the library's default applies."""
     preset = copy.deepcopy(dict(preset))
-    for key, value in parse_assignments(overrides, "--set"):
+    cleared = [str(item) for item in overrides or () if str(item).endswith("=") and "." in str(item)]
+    for item in cleared:
+        section, _, key = item[:-1].partition(".")
+        if section not in SECTIONS:
+            raise ValueError(f"--set {item}: no section {section!r}; sections: {sorted(SECTIONS)}")
+        preset.get(section, {}).pop(key, None)
+    for key, value in parse_assignments([o for o in overrides or () if str(o) not in cleared], "--set"):
         parts = key.split(".")
         if len(parts) == 1:
             if key not in PLAIN:

@@ -7,7 +7,8 @@ the learning curve, divided by the number of epochs) and at the last epoch, the 
 share of actions, and the same quantities of the paper's published curve where it has one.
 Where a figure runs DropoutDAgger over a tau/p grid at several dropout rates, a second table
 says how much the grid moves the results at each rate (the sensitivity Concrete Dropout is
-meant to remove), and where rates are learned, a third gives them per DAgger epoch.
+meant to remove), and where rates are learned, a third gives them per DAgger epoch. Last, the
+paper's claims that the table's figures allow, checked (`dropdagger.claims`).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dropdagger import claims
 from dropdagger.plotting import line_of, lines, paper_curves, rate_label
 from dropdagger.tables import read_results
 
@@ -182,4 +184,11 @@ def markdown(results: str | Path | Sequence[Mapping]) -> str:
                 parts.append(f"| {layer} | " + " | ".join(f"{per_epoch[e]:.3f}" if e in per_epoch else "-"
                                                         for e in epochs) + " |")
             parts.append("")
+    checks = claims.evaluate(claims.means_of(rows))
+    if checks:
+        parts.append("### The paper's claims\n")
+        parts.append("Each claim as a check with the margins of the specification (ties do not count), on the "
+                     "measured curves and on the paper's own published ones.\n")
+        parts.append(claims.markdown(checks, claims.evaluate(claims.published_means())))
+        parts.append("")
     return "\n".join(parts)

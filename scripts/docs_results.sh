@@ -2,15 +2,19 @@
 # Regenerates the results committed under docs/results/ (tables, figures, reports).
 #
 # Runs that are already finished under results/ are read from their checkpoints, not
-# recomputed; on a fresh clone this runs everything, about 3 hours on 2 cores
+# recomputed; on a fresh clone this runs everything, about 5 hours on 2 cores
 # (see docs/reproduction.md for the time per seed). Use: scripts/docs_results.sh [SEEDS...]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BIN=${BIN:-.venv/bin}
 SEEDS=${*:-0 1 2}
 # The experiments beyond the paper and the sigma_2 variants run at a reduced size (6 DAgger
-# epochs of 25 episodes, 50 training epochs), as docs/beyond.md and docs/reproduction.md say.
-SMALL=(--set dagger.epochs=6 --set dagger.episodes=25 --set dagger.eval_episodes=25 --set novice.train_epochs=50)
+# epochs of 25 episodes, 50 training passes from scratch), as docs/beyond.md and
+# docs/reproduction.md say; LITERAL is the paper's training read literally (100 passes over the
+# data, retrained from scratch), which the paper's presets replaced by 100 warm-started updates.
+LITERAL=(--set novice.train_steps= --set novice.warm_start=false)
+SMALL=(--set dagger.epochs=6 --set dagger.episodes=25 --set dagger.eval_episodes=25 "${LITERAL[@]}"
+       --set novice.train_epochs=50)
 
 collect() {  # collect NAME OUT ARGS...: run (or read) a reproduction, copy its table, figures and report
   local name=$1 out=$2; shift 2
@@ -22,9 +26,10 @@ collect() {  # collect NAME OUT ARGS...: run (or read) a reproduction, copy its 
 }
 
 collect paper results/paper all
+collect literal results/literal all --set task_kwargs.sigma_2=10.0 "${LITERAL[@]}"
 collect beyond_cheetah results/beyond_cheetah concrete_cheetah concrete_cheetah_noisy "${SMALL[@]}"
 collect beyond_dubins results/beyond concrete_dubins discrete_dubins discrete_dubins_tau1 \
   --set task_kwargs.sigma_2=1.0 "${SMALL[@]}"
 collect sigma2_1 results/sigma2_1 fig5 --set task_kwargs.sigma_2=1.0 "${SMALL[@]}"
-collect sigma2_1_full results/sigma2_1_full fig5 --set task_kwargs.sigma_2=1.0
+collect sigma2_1_full results/sigma2_1_full fig5 --set task_kwargs.sigma_2=1.0 "${LITERAL[@]}"
 collect sigma2_0.1 results/sigma2_0.1 fig5 --set task_kwargs.sigma_2=0.1 "${SMALL[@]}"

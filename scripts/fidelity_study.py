@@ -32,6 +32,9 @@ from dropdagger.tables import read_results, write_csv  # noqa: E402
 
 SEEDS = (0, 1, 2)
 REDUCED = ["dagger.epochs=6", "dagger.episodes=25", "dagger.eval_episodes=25"]
+# The study's baseline is the literal reading of the paper: 100 passes over the data from scratch,
+# Table II's lidar noise (the presets moved from it to what this study found).
+LITERAL = ["novice.train_steps=", "novice.warm_start=false"]
 DUBINS = ["task_kwargs.sigma_2=1.0"]  # the study's Dubins baseline noise (Table II's 10 is D1)
 
 # id, what it tests, figures, --set overrides, changes to some [[runs]] entries {rule: {param: value}}
@@ -90,8 +93,8 @@ def presets_of(hid: str, figures: tuple[str, ...], overrides: list[str], run_cha
     named FIGURE.ID (all hypotheses share one output folder, so identical runs are shared)."""
     out = []
     for figure in figures:
-        preset = presets.apply_overrides(presets.load_preset(figure), REDUCED + overrides)
-        preset = copy.deepcopy(preset)
+        literal = LITERAL + (["task_kwargs.sigma_2=10.0"] if figure in ("fig5", "fig6") else [])
+        preset = copy.deepcopy(presets.apply_overrides(presets.load_preset(figure), literal + REDUCED + overrides))
         preset["figure"] = f"{figure}.{hid}"
         for run in preset["runs"]:
             run.update(run_changes.get(run["rule"], {}))

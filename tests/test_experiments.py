@@ -11,7 +11,7 @@ from dropdagger import experiments  # noqa: F401
 from dropdagger.tables import RESULT_COLUMNS
 from dropdagger.experiments import apply_overrides, load_preset, plan_units, reproduce, resolve, shrink
 
-SMALL = ["dagger.epochs=2", "dagger.episodes=2", "dagger.eval_episodes=2", "novice.train_epochs=2"]
+SMALL = ["dagger.epochs=2", "dagger.episodes=2", "dagger.eval_episodes=2", "novice.train_steps=20"]
 
 
 def test_presets_resolve_to_the_papers_settings() -> None:
@@ -20,7 +20,8 @@ def test_presets_resolve_to_the_papers_settings() -> None:
         "dropout_dagger", "vanilla_dagger", "safe_dagger_star", "behavior_cloning", "expert_labels_only"}
     dropout = next(e for e in fig3 if e.rule == "dropout_dagger")
     assert dropout.rule_params == {"tau": 0.3, "p": 0.6, "n": 50, "acts_with": "mean"}
-    assert dropout.config["novice"]["dropout"] == 0.05 and dropout.config["novice"]["train_epochs"] == 100
+    assert dropout.config["novice"]["dropout"] == 0.05 and dropout.config["novice"]["train_steps"] == 100
+    assert dropout.config["novice"]["warm_start"] is True and dropout.config["novice"]["batch_size"] == 32
     assert dropout.config["epochs"] == 10 and dropout.config["episodes"] == 50
     fig6 = resolve(load_preset("fig6"), [0])
     settings = {(e.rule_params["tau"], e.rule_params["p"], e.config["novice"]["dropout"]) for e in fig6}
@@ -42,14 +43,19 @@ def test_units_split_for_workers() -> None:
 
 def test_quick_shrinks_and_overrides_apply() -> None:
     quick = resolve(load_preset("fig5"), [0], quick=True)[0]
-    assert quick.config["epochs"] == 3 and quick.config["novice"]["train_epochs"] == 5
+    assert quick.config["epochs"] == 4 and quick.config["episodes"] == 8 and quick.config["novice"]["train_steps"] == 100
     preset = apply_overrides(load_preset("fig5"), ["task_kwargs.sigma_2=10.0", "dagger.epochs=4"])
     entry = resolve(preset, [0])[0]
     assert entry.task_kwargs["sigma_2"] == 10.0 and entry.config["epochs"] == 4
     assert entry.config_hash() != resolve(load_preset("fig5"), [0])[0].config_hash()
     # An explicit setting wins over --quick's shrinking (reproduce applies --set after it).
     shrunk = resolve(apply_overrides(shrink(load_preset("fig5")), ["dagger.epochs=7"]), [0])[0]
-    assert shrunk.config["epochs"] == 7 and shrunk.config["novice"]["train_epochs"] == 5
+    assert shrunk.config["epochs"] == 7 and shrunk.config["episodes"] == 8
+    # "section.key=" removes a preset's setting, so the library's default applies.
+    literal = resolve(apply_overrides(load_preset("fig3"), ["novice.train_steps=", "novice.warm_start=false"]), [0])[0]
+    assert literal.config["novice"]["train_steps"] is None and literal.config["novice"]["train_epochs"] == 100
+    with pytest.raises(ValueError, match="nosection"):
+        apply_overrides(load_preset("fig3"), ["nosection.key="])
 
 
 @pytest.mark.parametrize("override, match", [

@@ -188,7 +188,7 @@ def test_lines_of_two_configurations_stay_apart() -> None:
 
 
 def test_two_runs_into_one_folder_keep_both_figures(tmp_path: Path) -> None:
-    small = ["dagger.epochs=1", "dagger.episodes=1", "dagger.eval_episodes=1", "novice.train_epochs=1"]
+    small = ["dagger.epochs=1", "dagger.episodes=1", "dagger.eval_episodes=1", "novice.train_steps=10"]
     experiments.reproduce(["fig5"], [0], tmp_path, overrides=small, progress=False, plot=False)
     experiments.reproduce(["discrete_dubins"], [0], tmp_path, overrides=small, progress=False, plot=False)
     figures = {r["figure"] for r in read_results(tmp_path / "results.csv")}

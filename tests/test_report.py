@@ -52,3 +52,19 @@ def test_sensitivity_and_learned_rates(tmp_path):
     text = report.markdown(write_csv(tmp_path / "results.csv", rows))
     assert "| concrete | 2 | -0.50 - 0.50 | 0.50 |" in text
     assert "| 0 | 0.200 | 0.100 |" in text
+
+
+def test_claims_are_checked_where_the_figure_allows(tmp_path):
+    rules = {"dropout_dagger": (1.0, 0.9), "vanilla_dagger": (0.5, 0.6), "safe_dagger_star": (1.0, 0.5),
+             "behavior_cloning": (1.0, 0.1), "expert_labels_only": (0.0, 0.7)}
+    rows = [_row("fig5", rule, 0, epoch, safety, learning, tau=0.3 if rule == "dropout_dagger" else "",
+                 p=0.6 if rule == "dropout_dagger" else "")
+            for rule, (safety, learning) in rules.items() for epoch in range(3)]
+    text = report.markdown(write_csv(tmp_path / "results.csv", rows))
+    assert "### The paper's claims" in text and "| fig5 | DropoutDAgger learns best |" in text
+    assert "5 of 5 checks hold." in text
+    worse = [{**r, "learning_return": -1.0} if r["rule"] == "dropout_dagger" else r for r in rows]
+    # DropoutDAgger no longer learns best, nor at all, and BehaviorCloning is no longer slowest
+    assert "2 of 5 checks hold." in report.markdown(write_csv(tmp_path / "worse.csv", worse))
+    other = [_row("custom", "behavior_cloning", 0, 0, 1.0, 0.0)]
+    assert "paper's claims" not in report.markdown(write_csv(tmp_path / "other.csv", other))
