@@ -20,6 +20,7 @@ nav:
   - Beyond the paper: beyond.md
   - Benchmarks: benchmarks.md
   - Results you can trust: trust.md
+  - For teaching: teaching.md
   - Specification: specification.md
   - Tutorials:
       - The tasks: notebooks/01_tasks.ipynb
