@@ -7,7 +7,10 @@ the test p_hat >= p into its two ways of failing:
 
 - bias: the samples' mean is farther than tau from the expert's label;
 - spread: the samples scatter beyond tau around their own mean (p_hat with the samples
-  re-centred on the label: what a novice with no bias would score).
+  re-centred on the label: what a novice with no bias would score);
+
+and gives the tau at which half the states would pass (the median over states of the
+p-quantile of the samples' distances to the label).
 
     python scripts/tau_ball.py results/paper/runs/half_cheetah-run/dropout_dagger_*/seed0 \\
         results/paper/runs/dubins_room-exit/dropout_dagger_*p0.6_tau0.3_d0.05*/seed0
@@ -48,6 +51,8 @@ def measure(folder: Path, states: int = 2000, n: int = 50, seed: int = 0) -> dic
     bias = np.linalg.norm(mean - labels, axis=-1)
     p_hat = (np.linalg.norm(samples - labels[None], axis=-1) <= tau).mean(0)
     p_centred = (np.linalg.norm(samples - mean[None], axis=-1) <= tau).mean(0)
+    # Per state, the smallest tau it would pass at: the p-quantile of its samples' distances.
+    needed = np.quantile(np.linalg.norm(samples - labels[None], axis=-1), p, axis=0)
     return {
         "run": f"{folder.parent.parent.name}/{folder.parent.name}/{folder.name}",
         "epoch": int(state["epoch"]), "action_dims": int(labels.shape[-1]), "tau": tau, "p": p,
@@ -55,6 +60,7 @@ def measure(folder: Path, states: int = 2000, n: int = 50, seed: int = 0) -> dic
         "bias_median": float(np.median(bias)), "bias_within_tau": float((bias <= tau).mean()),
         "spread_median": float(np.median(np.linalg.norm(samples - mean[None], axis=-1))),
         "passes_if_unbiased": float((p_centred >= p).mean()),
+        "tau_for_half": float(np.median(needed)),
     }
 
 
@@ -64,12 +70,12 @@ def main() -> None:
     parser.add_argument("--states", type=int, default=2000)
     args = parser.parse_args()
     print("| run | epoch | action dims | states passing | mean within tau | median bias | median spread | "
-          "passing if unbiased |")
-    print("|---|---|---|---|---|---|---|---|")
+          "passing if unbiased | tau at which half would pass |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for folder in args.folders:
         m = measure(folder, args.states)
         print(f"| {m['run']} | {m['epoch']} | {m['action_dims']} | {m['passes']:.2f} | {m['bias_within_tau']:.2f} | "
-              f"{m['bias_median']:.2f} | {m['spread_median']:.2f} | {m['passes_if_unbiased']:.2f} |")
+              f"{m['bias_median']:.2f} | {m['spread_median']:.2f} | {m['passes_if_unbiased']:.2f} | {m['tau_for_half']:.2f} |")
 
 
 if __name__ == "__main__":
