@@ -84,8 +84,10 @@ def _make(
     if not _is_number(time_limit) or time_limit <= 0:
         raise ValueError(f"time_limit must be a positive number of seconds, got {time_limit!r}")
     environment_kwargs = dict(environment_kwargs or {})
-    if "n_sub_steps" in environment_kwargs:
-        raise ValueError("set the physics steps per control step with frame_skip, not environment_kwargs['n_sub_steps']")
+    for key in ("n_sub_steps", "control_timestep"):
+        if key in environment_kwargs:
+            raise ValueError(f"environment_kwargs[{key!r}] = {environment_kwargs[key]!r}: set the control step with "
+                             f"task_kwargs={{'frame_skip': k}} instead (k physics steps of {PHYSICS_TIMESTEP} s)")
     physics = Physics.from_xml_string(*get_model_and_assets())
     return Environment(physics, task, time_limit=time_limit, n_sub_steps=task.frame_skip, **environment_kwargs)
 

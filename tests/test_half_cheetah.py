@@ -116,6 +116,12 @@ def test_bad_parameters(kwargs: dict, match: str) -> None:
         tasks.load("half_cheetah", "run_noisy", task_kwargs=kwargs)
 
 
+@pytest.mark.parametrize("key", ["control_timestep", "n_sub_steps"])
+def test_control_step_is_set_by_frame_skip(key: str) -> None:
+    with pytest.raises(ValueError, match=f"{key}.*frame_skip"):
+        tasks.load("half_cheetah", "run", environment_kwargs={key: 0.05})
+
+
 @pytest.mark.parametrize("task", ["run", "run_noisy"])
 def test_frame_skip_defaults_to_gyms_5(task: str) -> None:
     env = tasks.load("half_cheetah", task, task_kwargs={"random": 0})
