@@ -74,9 +74,10 @@ def _plot(args: argparse.Namespace) -> None:
 
 def _report(args: argparse.Namespace) -> None:
     from dropdagger.experiments import results_rows
-    from dropdagger.report import markdown
+    from dropdagger.report import checks_markdown, markdown
 
-    print(markdown(results_rows(args.dir)))
+    rows = results_rows(args.dir)
+    print(checks_markdown(rows) or "none of the paper's figures in the table" if args.claims else markdown(rows))
 
 
 def _train_expert(args: argparse.Namespace) -> None:
@@ -164,6 +165,7 @@ def _add_report(sub: argparse._SubParsersAction, formatter: type) -> None:
     p = sub.add_parser("report", help="Markdown tables of DIR's results beside the paper's curves",
                        formatter_class=formatter)
     p.add_argument("dir", help="a reproduce or run output folder (nothing is written there)")
+    p.add_argument("--claims", action="store_true", help="only the paper's claims, checked")
     p.set_defaults(func=_report)
 
 

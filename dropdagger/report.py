@@ -184,11 +184,18 @@ def markdown(results: str | Path | Sequence[Mapping]) -> str:
                 parts.append(f"| {layer} | " + " | ".join(f"{per_epoch[e]:.3f}" if e in per_epoch else "-"
                                                         for e in epochs) + " |")
             parts.append("")
-    checks = claims.evaluate(claims.means_of(rows))
-    if checks:
-        parts.append("### The paper's claims\n")
-        parts.append("Each claim as a check with the margins of the specification (ties do not count), on the "
-                     "measured curves and on the paper's own published ones.\n")
-        parts.append(claims.markdown(checks, claims.evaluate(claims.published_means())))
-        parts.append("")
+    checked = checks_markdown(rows)
+    if checked:
+        parts += ["### The paper's claims\n", checked, ""]
     return "\n".join(parts)
+
+
+def checks_markdown(rows: Sequence[Mapping]) -> str:
+    """The paper's claims that the rows' figures allow, checked beside the published curves
+    (empty where the rows hold none of the paper's figures)."""
+    checks = claims.evaluate(claims.means_of(rows))
+    if not checks:
+        return ""
+    return ("Each claim as a check with the margins of the specification (ties do not count), on the measured "
+            "curves and on the paper's own published ones.\n\n"
+            + claims.markdown(checks, claims.evaluate(claims.published_means())))

@@ -68,3 +68,15 @@ def test_claims_are_checked_where_the_figure_allows(tmp_path):
     assert "2 of 5 checks hold." in report.markdown(write_csv(tmp_path / "worse.csv", worse))
     other = [_row("custom", "behavior_cloning", 0, 0, 1.0, 0.0)]
     assert "paper's claims" not in report.markdown(write_csv(tmp_path / "other.csv", other))
+
+
+def test_report_claims_only_from_the_command_line(tmp_path, capsys):
+    from dropdagger.cli import main
+
+    rules = ("dropout_dagger", "vanilla_dagger", "safe_dagger_star", "behavior_cloning", "expert_labels_only")
+    rows = [_row("fig5", rule, 0, epoch, 1.0, 0.1 * epoch, tau=0.3 if rule == "dropout_dagger" else "",
+                 p=0.6 if rule == "dropout_dagger" else "") for rule in rules for epoch in range(2)]
+    write_csv(tmp_path / "results.csv", rows)
+    assert main(["report", str(tmp_path), "--claims"]) in (None, 0)
+    out = capsys.readouterr().out
+    assert "checks hold." in out and "### fig5" not in out
