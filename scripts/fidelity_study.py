@@ -85,6 +85,8 @@ HYPOTHESES: list[tuple[str, str, tuple[str, ...], list[str], dict]] = [
     ("H12", "H3 with the stochastic expert acting with samples, labelling with its mean (H7)", ("fig3",),
      ["novice.train_steps=100", "novice.warm_start=true", "expert.variant=\"stochastic\"", "expert.stochastic=true"],
      {}),
+    ("H13", "H3 with DropoutDAgger's tau at 0.6, where half the states pass its test", ("fig3",),
+     ["novice.train_steps=100", "novice.warm_start=true"], {"dropout_dagger": {"tau": 0.6}}),
 ]
 
 
