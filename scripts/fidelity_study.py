@@ -49,6 +49,8 @@ HYPOTHESES: list[tuple[str, str, tuple[str, ...], list[str], dict]] = [
     ("D6", "100 minibatch updates per training, from scratch", ("fig5",), DUBINS + ["novice.train_steps=100"], {}),
     ("D7", "100 minibatch updates per training, warm start", ("fig5",),
      DUBINS + ["novice.train_steps=100", "novice.warm_start=true"], {}),
+    ("D16", "500 minibatch updates per training, warm start", ("fig5",),
+     DUBINS + ["novice.train_steps=500", "novice.warm_start=true"], {}),
     ("D8", "1 pass per training, warm start", ("fig5",), DUBINS + ["novice.train_epochs=1", "novice.warm_start=true"], {}),
     ("D9", "10 passes per training, from scratch", ("fig5",), DUBINS + ["novice.train_epochs=10"], {}),
     ("D10", "expert follows its plan, re-plans beyond 2 m", ("fig5",), DUBINS + ["expert.replan_distance=2.0"], {}),
