@@ -77,7 +77,10 @@ def _report(args: argparse.Namespace) -> None:
     from dropdagger.report import checks_markdown, markdown
 
     rows = results_rows(args.dir)
-    print(checks_markdown(rows) or "none of the paper's figures in the table" if args.claims else markdown(rows))
+    if args.claims:
+        print(checks_markdown(rows) or "none of the paper's figures in the table")
+    else:
+        print(markdown(rows))
 
 
 def _train_expert(args: argparse.Namespace) -> None:

@@ -87,13 +87,8 @@ def apply_overrides(preset: Mapping, overrides: Sequence[str]) -> dict:
     """Applies ``section.key=value`` settings to a copy of `preset` (``runs`` entries can't be set);
     ``section.key=`` (nothing after "=") removes the key, so the library's default applies."""
     preset = copy.deepcopy(dict(preset))
-    cleared = [str(item) for item in overrides or () if str(item).endswith("=") and "." in str(item)]
-    for item in cleared:
-        section, _, key = item[:-1].partition(".")
-        if section not in SECTIONS:
-            raise ValueError(f"--set {item}: no section {section!r}; sections: {sorted(SECTIONS)}")
-        preset.get(section, {}).pop(key, None)
-    for key, value in parse_assignments([o for o in overrides or () if str(o) not in cleared], "--set"):
+    items = [str(item) for item in overrides or ()]
+    for item, (key, value) in zip(items, parse_assignments(items, "--set")):
         parts = key.split(".")
         if len(parts) == 1:
             if key not in PLAIN:
@@ -103,7 +98,10 @@ def apply_overrides(preset: Mapping, overrides: Sequence[str]) -> dict:
             continue
         if len(parts) != 2 or parts[0] not in SECTIONS:
             raise ValueError(f"--set {key}: no section {parts[0]!r}; sections: {sorted(SECTIONS)}")
-        preset.setdefault(parts[0], {})[parts[1]] = value
+        if item.endswith("="):  # nothing after "=": back to the library's default
+            preset.get(parts[0], {}).pop(parts[1], None)
+        else:
+            preset.setdefault(parts[0], {})[parts[1]] = value
     return preset
 
 

@@ -28,34 +28,30 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from dropdagger.novice import Novice  # noqa: E402
-from dropdagger.runs import RunFolder  # noqa: E402
+from dropdagger import dagger  # noqa: E402
+from dropdagger.rules import DropoutDAgger  # noqa: E402
 
 
-def measure(folder: Path, states: int = 2000, n: int = 50, seed: int = 0) -> dict:
+def measure(folder: Path, states: int = 2000, seed: int = 0) -> dict:
     """The tau-ball test's parts at the last epoch's states of one run folder."""
-    config = json.loads((folder / "config.json").read_text())
-    tau, p = float(config["rule_params"]["tau"]), float(config["rule_params"]["p"])
-    identity = {k: v for k, v in config.items() if k not in ("identity_hash", "version")}
-    state = RunFolder(folder, identity).load()  # verified: checksum and configuration
-    if state is None:
-        raise SystemExit(f"{folder}: no checkpoint yet")
-    obs, labels = state["obs"].numpy(), state["labels"].numpy()
-    per_epoch = len(obs) // max(int(state["epoch"]), 1)
+    params = json.loads((folder / "config.json").read_text())["rule_params"]
+    tau, p, n = float(params["tau"]), float(params["p"]), int(params["n"])
+    run = dagger.load_run(folder)  # verified: checksum and configuration
+    obs, labels = run["observations"], run["labels"]
+    per_epoch = len(obs) // max(run["epoch"], 1)
     pick = np.random.default_rng(seed).choice(np.arange(len(obs) - per_epoch, len(obs)),
                                               size=min(states, per_epoch), replace=False)
     obs, labels = obs[pick], labels[pick]
-    novice = Novice.from_state_dict(state["novice"])
-    samples = novice.sample(obs, n)  # (N, B, A)
+    samples = run["novice"].sample(obs, n)  # (N, B, A)
     mean = samples.mean(0)
     bias = np.linalg.norm(mean - labels, axis=-1)
-    p_hat = (np.linalg.norm(samples - labels[None], axis=-1) <= tau).mean(0)
-    p_centred = (np.linalg.norm(samples - mean[None], axis=-1) <= tau).mean(0)
+    p_hat = DropoutDAgger.p_hat(samples, labels, tau)
+    p_centred = DropoutDAgger.p_hat(samples, mean, tau)  # the same samples, re-centred on the label
     # Per state, the smallest tau it would pass at: the p-quantile of its samples' distances.
     needed = np.quantile(np.linalg.norm(samples - labels[None], axis=-1), p, axis=0)
     return {
         "run": f"{folder.parent.parent.name}/{folder.parent.name}/{folder.name}",
-        "epoch": int(state["epoch"]), "action_dims": int(labels.shape[-1]), "tau": tau, "p": p,
+        "epoch": run["epoch"], "action_dims": int(labels.shape[-1]), "tau": tau, "p": p,
         "passes": float((p_hat >= p).mean()),
         "bias_median": float(np.median(bias)), "bias_within_tau": float((bias <= tau).mean()),
         "spread_median": float(np.median(np.linalg.norm(samples - mean[None], axis=-1))),

@@ -56,6 +56,9 @@ def test_quick_shrinks_and_overrides_apply() -> None:
     assert literal.config["novice"]["train_steps"] is None and literal.config["novice"]["train_epochs"] == 100
     with pytest.raises(ValueError, match="nosection"):
         apply_overrides(load_preset("fig3"), ["nosection.key="])
+    # Settings apply in the order given, clearing included.
+    assert apply_overrides(load_preset("fig3"), ["novice.train_steps=", "novice.train_steps=7"])["novice"]["train_steps"] == 7
+    assert "train_steps" not in apply_overrides(load_preset("fig3"), ["novice.train_steps=7", "novice.train_steps="])["novice"]
 
 
 @pytest.mark.parametrize("override, match", [
