@@ -9,9 +9,14 @@ disc of `car_radius` driving at a fixed `speed`; the action is its angular veloc
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import dataclasses
+import functools
 import math
+import os
+import warnings
 from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
 import pymunk
@@ -145,6 +150,34 @@ def noisy_lidar(
     return np.clip(z1 + (1.0 + z2) * clean, 0.0, lidar_range)
 
 
+@functools.cache
+def _lidar_kernel() -> tuple[ctypes.CDLL, int] | None:
+    """The compiled scan (tasks/lidar.cpp) and chipmunk's query as a C pointer, or None where
+    it cannot be used (no compiler, $DROPDAGGER_COMPILED=0, or structs unlike pymunk's)."""
+    if os.environ.get("DROPDAGGER_COMPILED", "1") == "0":
+        return None
+    from dropdagger import compiled
+
+    try:
+        library = compiled.build(Path(__file__).with_name("lidar.cpp"), (*compiled.OPTIMISE, "-ffp-contract=off"))
+    except (RuntimeError, OSError) as err:
+        warnings.warn(f"the compiled lidar is unavailable ({err}); scans run in Python, slower", RuntimeWarning,
+                      stacklevel=2)
+        return None
+    library.dd_struct_sizes.argtypes = [ctypes.c_int]
+    pymunk_sizes = (_ffi.sizeof("cpShapeFilter"), _ffi.sizeof("cpSegmentQueryInfo"),
+                    _ffi.offsetof("cpSegmentQueryInfo", "alpha"))
+    if tuple(library.dd_struct_sizes(i) for i in range(3)) != pymunk_sizes:
+        warnings.warn("pymunk's chipmunk structs differ from tasks/lidar.cpp's; scans run in Python, slower",
+                      RuntimeWarning, stacklevel=2)
+        return None
+    library.dd_lidar.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_void_p,
+                                 ctypes.c_void_p, ctypes.c_int, ctypes.c_size_t, ctypes.c_uint, ctypes.c_uint,
+                                 ctypes.c_double, ctypes.c_void_p]
+    library.dd_lidar.restype = None
+    return library, int(_ffi.cast("uintptr_t", _ffi.addressof(_cp, "cpSpaceSegmentQueryFirst")))
+
+
 class Physics(control.Physics):
     """The room in pymunk: static wall segments and a kinematic disc for the car.
 
@@ -169,6 +202,7 @@ class Physics(control.Physics):
         self._walls = [((min(a[0], b[0]), min(a[1], b[1])), (max(a[0], b[0]), max(a[1], b[1])))
                        for a, b in self.config.walls]
         self._query_info = _ffi.new("cpSegmentQueryInfo *")
+        self._space_address: int | None = None
         self.reset()
         self.after_reset()
 
@@ -279,19 +313,35 @@ class Physics(control.Physics):
         """Clean lidar ranges (n_rays,) at the current pose, by pymunk ray queries.
 
         Each ray is chipmunk's `cpSpaceSegmentQueryFirst`, the call `Space.segment_query_first`
-        makes, issued directly with one reused result struct: the wrapper's per-call objects
-        cost four times the query. `lidar_reference` casts the same rays through the public
-        `Space.segment_query_first`; tests check that both agree exactly.
+        makes, issued from a small compiled loop (tasks/lidar.cpp) through the function pointer
+        pymunk exposes, or, without a C++ compiler, from Python with one reused result struct
+        (`lidar_loop`). `lidar_reference` casts the same rays through the public
+        `Space.segment_query_first`; tests check that all three agree exactly.
         """
         cfg = self.config
         x, y, heading = (float(v) for v in self._pose)
         angles = self._ray_angles + heading
-        ends_x = (x + cfg.lidar_range * np.cos(angles)).tolist()
-        ends_y = (y + cfg.lidar_range * np.sin(angles)).tolist()
+        ends_x = x + cfg.lidar_range * np.cos(angles)
+        ends_y = y + cfg.lidar_range * np.sin(angles)
+        kernel = _lidar_kernel()
+        if kernel is None:
+            return self.lidar_loop(x, y, ends_x, ends_y)
+        library, query = kernel
+        if self._space_address is None:
+            self._space_address = int(_ffi.cast("uintptr_t", self._space._space))
+        ranges = np.empty(cfg.n_rays)
+        group, categories, mask = _WALLS_ONLY
+        library.dd_lidar(query, self._space_address, x, y, ends_x.ctypes.data, ends_y.ctypes.data, cfg.n_rays,
+                         group, categories, mask, cfg.lidar_range, ranges.ctypes.data)
+        return ranges
+
+    def lidar_loop(self, x: float, y: float, ends_x: np.ndarray, ends_y: np.ndarray) -> np.ndarray:
+        """`lidar`'s rays from (x, y) to the ends, one chipmunk call per ray from Python."""
+        cfg = self.config
         query, space, info, origin = _cp.cpSpaceSegmentQueryFirst, self._space._space, self._query_info, (x, y)
         ranges = np.full(cfg.n_rays, cfg.lidar_range)
-        for i in range(cfg.n_rays):
-            if query(space, origin, (ends_x[i], ends_y[i]), 0.0, _WALLS_ONLY, info):
+        for i, end in enumerate(zip(ends_x.tolist(), ends_y.tolist())):
+            if query(space, origin, end, 0.0, _WALLS_ONLY, info):
                 ranges[i] = info.alpha * cfg.lidar_range
         return ranges
 

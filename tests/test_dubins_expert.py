@@ -330,3 +330,29 @@ def test_the_option_reaches_both_experts_through_load() -> None:
     returns, steps = drive(discrete, envs)
     # The discrete car cannot steer the blended steps: it drifts off and re-plans now and then.
     assert np.all(returns == 1.0) and sum(calls) < 0.1 * steps.sum()
+
+
+def test_the_compiled_wall_check_answers_as_numpy(expert: DubinsExpert) -> None:
+    from dropdagger.experts import dubins
+
+    assert dubins._clearance_kernel() is not None, "the compiled check should build where the tests run"
+    rng = np.random.default_rng(11)
+    n = 3000
+    starts = np.stack([rng.uniform(0.5, 99.5, n), rng.uniform(0.5, 99.5, n), rng.uniform(-math.pi, math.pi, n)], -1)
+    segments = rng.uniform(0.0, 3.0, (n, 3))
+    signs = dubins._SIGNS[rng.integers(0, 6, n)]
+    lengths = segments.sum(axis=1) * expert.radius * rng.uniform(0.3, 1.2, n)
+    required = rng.uniform(1.0, 1.3, n)
+    compiled = expert._path_clear(starts, segments, signs, lengths, required)
+    assert 0.3 < compiled.mean() < 0.9  # both answers occur
+    np.testing.assert_array_equal(compiled, expert._path_clear_numpy(starts, segments, signs, lengths, required))
+
+
+def test_labels_without_the_compiled_check_are_the_same(expert: DubinsExpert, monkeypatch) -> None:
+    from dropdagger.experts import dubins
+
+    rng = np.random.default_rng(12)
+    poses = np.stack([rng.uniform(1.5, 98.5, 300), rng.uniform(1.5, 98.5, 300), rng.uniform(-math.pi, math.pi, 300)], -1)
+    labels = expert.batch({"pose": poses})
+    monkeypatch.setattr(dubins, "_clearance_kernel", lambda: None)
+    np.testing.assert_array_equal(expert.batch({"pose": poses}), labels)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import tasks
-from tasks import dubins_room
+from tasks import dubins_room, room
 
 
 def _env(**kwargs):
@@ -71,10 +71,29 @@ def test_the_car_does_not_see_itself() -> None:
 
 def test_lidar_equals_space_segment_query_first() -> None:
     env = _clean_env()
+    physics = env.physics
+    assert room._lidar_kernel() is not None, "the compiled lidar should build where the tests run"
     rng = np.random.default_rng(7)
     for _ in range(50):
-        env.physics.set_pose(*rng.uniform(1.5, 98.5, 2), rng.uniform(-math.pi, math.pi))
-        np.testing.assert_array_equal(env.physics.lidar(), env.physics.lidar_reference())
+        physics.set_pose(*rng.uniform(1.5, 98.5, 2), rng.uniform(-math.pi, math.pi))
+        x, y, heading = physics.pose()
+        angles = physics._ray_angles + heading
+        loop = physics.lidar_loop(x, y, x + 100.0 * np.cos(angles), y + 100.0 * np.sin(angles))
+        np.testing.assert_array_equal(physics.lidar(), physics.lidar_reference())
+        np.testing.assert_array_equal(loop, physics.lidar_reference())
+
+
+def test_the_lidar_falls_back_to_python_without_the_compiled_scan(monkeypatch) -> None:
+    env = _clean_env()
+    compiled_scan = env.physics.lidar()
+    monkeypatch.setenv("DROPDAGGER_COMPILED", "0")
+    room._lidar_kernel.cache_clear()
+    try:
+        assert room._lidar_kernel() is None
+        np.testing.assert_array_equal(env.physics.lidar(), compiled_scan)
+    finally:
+        monkeypatch.delenv("DROPDAGGER_COMPILED")
+        room._lidar_kernel.cache_clear()
 
 
 def _normal_cdf(z: float) -> float:

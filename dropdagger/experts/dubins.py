@@ -37,8 +37,15 @@ weight against metres would be one more arbitrary factor. 0 re-plans at every st
 
 from __future__ import annotations
 
+import ctypes
+import functools
+import os
+import warnings
+from pathlib import Path
+
 import numpy as np
 
+from dropdagger import compiled
 from dropdagger.experts import dubins_paths
 from dropdagger.experts.base import Expert
 from tasks.dubins_room import RoomConfig
@@ -46,6 +53,26 @@ from tasks.dubins_room import RoomConfig
 _SIGNS = np.stack([dubins_paths.word_signs(w) for w in dubins_paths.WORDS])  # (6, 3)
 _CHUNK = 256  # poses per block of path samples, to bound memory
 _TOUCH_MARGIN = 0.01  # metres: the last-resort margin, where no path keeps `clearance`
+
+
+@functools.cache
+def _clearance_kernel() -> ctypes.CDLL | None:
+    """The compiled wall check (dubins_clearance.cpp), or None (no compiler, or
+    $DROPDAGGER_COMPILED=0): then `_path_clear` runs in numpy, with the same answers."""
+    if os.environ.get("DROPDAGGER_COMPILED", "1") == "0":
+        return None
+    try:
+        library = compiled.build(Path(__file__).with_name("dubins_clearance.cpp"),
+                                 (*compiled.OPTIMISE, "-ffp-contract=off"))
+    except (RuntimeError, OSError) as err:
+        warnings.warn(f"the compiled path check is unavailable ({err}); the Dubins expert runs in numpy, slower",
+                      RuntimeWarning, stacklevel=2)
+        return None
+    pointer = ctypes.c_void_p
+    library.dd_paths_clear.argtypes = [ctypes.c_int, pointer, pointer, pointer, pointer, pointer, ctypes.c_double,
+                                       ctypes.c_double, ctypes.c_int, pointer, pointer]
+    library.dd_paths_clear.restype = None
+    return library
 
 
 def _episode_ids(episodes: np.ndarray, batch: int) -> np.ndarray:
@@ -150,6 +177,8 @@ class DubinsExpert(Expert):
         self.replan_distance = float(replan_distance)
         self._plans = _Plans()
         self.config = cfg = config or RoomConfig()
+        self._wall_boxes = np.array([(min(a[0], b[0]), min(a[1], b[1]), max(a[0], b[0]), max(a[1], b[1]))
+                                     for a, b in cfg.walls], dtype=np.float64)
         self.radius = cfg.turning_radius
         goal_offset = 2 * self.radius if goal_offset is None else goal_offset
         for name, value, strict in (
@@ -406,8 +435,27 @@ class DubinsExpert(Expert):
         """Whether each path keeps `required` metres from the walls over its first `lengths`.
 
         Paths are sampled in windows of growing length and dropped at their first failing
-        window, since a path into a wall usually fails within metres.
+        window, since a path into a wall usually fails within metres; the compiled loop
+        (`_clearance_kernel`) takes the same samples and stops at the first failing one.
         """
+        kernel = _clearance_kernel()
+        if kernel is not None:
+            arrays = [np.ascontiguousarray(a, dtype=np.float64) for a in (starts, segments, signs, lengths, required)]
+            ok = np.zeros(len(starts), dtype=np.uint8)
+            kernel.dd_paths_clear(len(starts), *(a.ctypes.data for a in arrays), self.radius, self.sample_step,
+                                  len(self._wall_boxes), self._wall_boxes.ctypes.data, ok.ctypes.data)
+            return ok.astype(bool)
+        return self._path_clear_numpy(starts, segments, signs, lengths, required)
+
+    def _path_clear_numpy(
+        self,
+        starts: np.ndarray,
+        segments: np.ndarray,
+        signs: np.ndarray,
+        lengths: np.ndarray,
+        required: np.ndarray,
+    ) -> np.ndarray:
+        """`_path_clear` in numpy, window by window."""
         ok = np.ones(len(starts), dtype=bool)
         lo, width = 0.0, 16 * self.sample_step
         live = np.flatnonzero(lengths >= lo)

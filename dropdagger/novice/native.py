@@ -10,61 +10,24 @@ from __future__ import annotations
 
 import ctypes
 import functools
-import hashlib
 import os
-import shutil
-import subprocess
-import tempfile
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
+from dropdagger import compiled
+
 SOURCE = Path(__file__).with_name("kernel.cpp")
-FLAGS = ("-O3", "-march=native", "-mprefer-vector-width=512", "-ffp-contract=fast", "-fno-math-errno", "-std=c++17", "-shared", "-fPIC",
-         "-pthread")
-
-
-def cache_dir() -> Path:
-    """Where compiled kernels are kept: $DROPDAGGER_CACHE, else $XDG_CACHE_HOME/dropdagger, else ~/.cache."""
-    root = os.environ.get("DROPDAGGER_CACHE") or Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "dropdagger"
-    return Path(root) / "kernels"
-
-
-@functools.cache
-def compiler() -> str | None:
-    """The C++ compiler ($CXX, else c++ or g++ on PATH), or None."""
-    for name in (os.environ.get("CXX"), "c++", "g++"):
-        if name and shutil.which(name):
-            return shutil.which(name)
-    return None
-
-
-@functools.cache
-def _compiler_version(cxx: str) -> str:
-    return subprocess.run([cxx, "--version"], capture_output=True, text=True, check=False).stdout
+FLAGS = (*compiled.OPTIMISE, "-mprefer-vector-width=512", "-ffp-contract=fast", "-pthread")
 
 
 @functools.cache
 def library(sizes: tuple[int, ...], batch: int, cross_entropy: bool) -> ctypes.CDLL:
     """The kernel for one network shape, compiled on first use (a few seconds) and cached."""
-    cxx = compiler()
-    if cxx is None:
-        raise RuntimeError("no C++ compiler found (set CXX, or install g++)")
     defines = (f"-DDD_SIZES={','.join(map(str, sizes))}", f"-DDD_BATCH={batch}", f"-DDD_CROSS_ENTROPY={int(cross_entropy)}")
-    digest = hashlib.sha256("\0".join([SOURCE.read_text(), *FLAGS, *defines, _compiler_version(cxx)]).encode()).hexdigest()
-    path = cache_dir() / f"train_{digest[:20]}.so"
-    if not path.exists():
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=path.parent) as tmp:
-            built = Path(tmp) / path.name
-            result = subprocess.run([cxx, *FLAGS, *defines, str(SOURCE), "-o", str(built)],
-                                    capture_output=True, text=True, check=False)
-            if result.returncode != 0:
-                raise RuntimeError(f"compiling {SOURCE} failed:\n{result.stderr[-2000:]}")
-            os.replace(built, path)  # atomic: concurrent processes never load a half-written file
-    lib = ctypes.CDLL(str(path))
+    lib = compiled.build(SOURCE, FLAGS, defines)
     pointers = ctypes.POINTER(ctypes.c_void_p)
     lib.dd_train.argtypes = [ctypes.c_int, ctypes.c_int, pointers, pointers, pointers, ctypes.c_void_p, ctypes.c_void_p,
                              pointers,

@@ -1,0 +1,65 @@
+"""C++ sources compiled once per machine and cached, loaded through ctypes.
+
+The package's hot loops (novice training, the room's lidar, the Dubins expert's path checks)
+are small C++ files built with the system's compiler the first time they are used; a changed
+source, flag or compiler builds a fresh library, and concurrent processes never load a
+half-written one. Callers keep a pure-Python path for machines without a compiler.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+
+OPTIMISE = ("-O3", "-march=native", "-fno-math-errno", "-std=c++17", "-shared", "-fPIC")
+
+
+def cache_dir() -> Path:
+    """Where compiled libraries are kept: $DROPDAGGER_CACHE, else $XDG_CACHE_HOME/dropdagger, else ~/.cache."""
+    root = os.environ.get("DROPDAGGER_CACHE") or Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "dropdagger"
+    return Path(root) / "kernels"
+
+
+@functools.cache
+def compiler() -> str | None:
+    """The C++ compiler ($CXX, else c++ or g++ on PATH), or None."""
+    for name in (os.environ.get("CXX"), "c++", "g++"):
+        if name and shutil.which(name):
+            return shutil.which(name)
+    return None
+
+
+@functools.cache
+def _compiler_version(cxx: str) -> str:
+    return subprocess.run([cxx, "--version"], capture_output=True, text=True, check=False).stdout
+
+
+def build(source: Path, flags: Sequence[str] = OPTIMISE, defines: Sequence[str] = ()) -> ctypes.CDLL:
+    """The shared library of `source` built with `flags` and `defines` (cached by their hash).
+
+    Raises:
+      RuntimeError: where no compiler is found or the source does not compile.
+    """
+    cxx = compiler()
+    if cxx is None:
+        raise RuntimeError("no C++ compiler found (set CXX, or install g++)")
+    text = Path(source).read_text()
+    digest = hashlib.sha256("\0".join([text, *flags, *defines, _compiler_version(cxx)]).encode()).hexdigest()
+    path = cache_dir() / f"{Path(source).stem}_{digest[:20]}.so"
+    if not path.exists():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=path.parent) as tmp:
+            built = Path(tmp) / path.name
+            result = subprocess.run([cxx, *flags, *defines, str(source), "-o", str(built)],
+                                    capture_output=True, text=True, check=False)
+            if result.returncode != 0:
+                raise RuntimeError(f"compiling {source} failed:\n{result.stderr[-2000:]}")
+            os.replace(built, path)  # atomic: concurrent processes never load a half-written file
+    return ctypes.CDLL(str(path))
