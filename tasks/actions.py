@@ -13,6 +13,17 @@ def validate_action(action: object, spec: specs.BoundedArray) -> np.ndarray:
     Out-of-range values are clipped (as MuJoCo clamps `ctrlrange`), not refused, so that
     a policy whose outputs overshoot slightly still drives the system.
     """
+    if type(action) is np.ndarray and action.dtype.kind == "f" and action.shape == spec.shape:
+        array = action.astype(np.float64)  # the usual call: a policy's float array, checked below
+    else:
+        array = _checked_array(action, spec)
+    if not np.isfinite(array).all():
+        raise ValueError(f"action must be finite, got {array.tolist()}")
+    return np.minimum(np.maximum(array, spec.minimum), spec.maximum)
+
+
+def _checked_array(action: object, spec: specs.BoundedArray) -> np.ndarray:
+    """`action` as float64, or ValueError for a wrong dtype or shape."""
     array = np.asarray(action)
     if array.dtype == object or not (
         np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)
@@ -22,7 +33,4 @@ def validate_action(action: object, spec: specs.BoundedArray) -> np.ndarray:
         )
     if array.shape != spec.shape:
         raise ValueError(f"action must have shape {spec.shape}, got shape {array.shape}")
-    array = array.astype(np.float64)
-    if not np.all(np.isfinite(array)):
-        raise ValueError(f"action must be finite, got {array.tolist()}")
-    return np.clip(array, spec.minimum, spec.maximum)
+    return array.astype(np.float64)

@@ -145,9 +145,13 @@ def noisy_lidar(
     `lidar_range` may be inf (no clipping).
     """
     clean = np.asarray(clean, dtype=np.float64)
-    z1 = random.normal(0.0, sigma_1, clean.shape) if sigma_1 > 0 else 0.0
-    z2 = random.normal(0.0, sigma_2, clean.shape) if sigma_2 > 0 else 0.0
-    return np.clip(z1 + (1.0 + z2) * clean, 0.0, lidar_range)
+    if sigma_1 > 0 and sigma_2 > 0:  # one draw of both: the same numbers as two in turn
+        z = random.standard_normal((2, *clean.shape))
+        z1, z2 = sigma_1 * z[0], sigma_2 * z[1]
+    else:
+        z1 = sigma_1 * random.standard_normal(clean.shape) if sigma_1 > 0 else 0.0
+        z2 = sigma_2 * random.standard_normal(clean.shape) if sigma_2 > 0 else 0.0
+    return np.minimum(np.maximum(z1 + (1.0 + z2) * clean, 0.0), lidar_range)
 
 
 @functools.cache
