@@ -1,4 +1,4 @@
-"""Timings of the Dubins room on one core: lidar scan, pymunk step, whole env steps.
+"""Timings of the Dubins room on one core: lidar scan, pymunk step, expert labels, whole env steps.
 
     python benchmarks/bench_dubins_room.py [--steps 20000]
 
@@ -19,6 +19,8 @@ from collections.abc import Callable  # noqa: E402
 import numpy as np  # noqa: E402
 
 import tasks  # noqa: E402
+from dropdagger.experts import dubins  # noqa: E402
+from dropdagger.experts.dubins import DubinsExpert  # noqa: E402
 
 
 def per_call(fn: Callable[[], object], seconds: float = 1.0) -> float:
@@ -55,6 +57,23 @@ def env_steps_per_second(n_steps: int, n_rays: int, zero_actions: bool) -> tuple
     return n_steps / (time.perf_counter() - start), episodes
 
 
+def expert_rows(env) -> list[tuple[str, float]]:
+    """The expert labelling 50 poses at once (as the loop asks it), with the compiled wall
+    check and with its numpy twin; per pose."""
+    expert = DubinsExpert.for_task(env)
+    random = np.random.default_rng(0)
+    poses = np.stack([random.uniform(5, 95, 50), random.uniform(5, 95, 50), random.uniform(-np.pi, np.pi, 50)], -1)
+    compiled = per_call(lambda: expert.batch({"pose": poses})) / 50
+    saved = dubins._clearance_kernel
+    dubins._clearance_kernel = lambda: None
+    try:
+        in_numpy = per_call(lambda: expert.batch({"pose": poses})) / 50
+    finally:
+        dubins._clearance_kernel = saved
+    return [("expert label per pose, batch of 50, compiled check", compiled),
+            ("  the same with the numpy check", in_numpy)]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=20000, help="env steps per throughput run")
@@ -65,14 +84,19 @@ def main() -> None:
     physics, task = env.physics, env.task
     physics.set_pose(30.0, 40.0, 0.3)
     physics.set_control(np.array([0.0]))
+    x, y, heading = physics.pose()
+    angles = physics._ray_angles + heading
+    ends_x, ends_y = x + 100.0 * np.cos(angles), y + 100.0 * np.sin(angles)
     rows = [
-        ("lidar scan, 100 x chipmunk cpSpaceSegmentQueryFirst", per_call(physics.lidar)),
+        ("lidar scan, 100 x cpSpaceSegmentQueryFirst from C", per_call(physics.lidar)),
+        ("  the same calls from a Python loop", per_call(lambda: physics.lidar_loop(x, y, ends_x, ends_y))),
         ("  same rays via Space.segment_query_first", per_call(physics.lidar_reference)),
         ("pymunk space.step alone", per_call(lambda: physics._space.step(0.1))),
         ("Physics.step: arc + pymunk step + swept crash test",
          per_call(lambda: (physics.set_pose(30.0, 40.0, 0.3), physics.step()))),
         ("observation: lidar + noise + pose", per_call(lambda: task.get_observation(physics))),
         ("render 240x320", per_call(physics.render)),
+        *expert_rows(env),
     ]
     print(f"{'operation':<52} {'time':>12}")
     for name, seconds in rows:
