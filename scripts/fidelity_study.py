@@ -142,6 +142,7 @@ def summary(hid: str, note: str, out: Path) -> list[dict]:
         table.append({
             "id": hid, "hypothesis": note, "figure": figure,
             "distance_safety": round(gap["safety"], 3), "distance_learning": round(gap["learning"], 3),
+            **hand_over([r for r in rows if r["figure"] == figure]),
             "checks_held": f"{sum(c.holds is True for c in mine)}/{sum(c.holds is not None for c in mine)}",
             "held": " ".join(c.id for c in mine if c.holds),
             "command": command(hid),
@@ -149,16 +150,41 @@ def summary(hid: str, note: str, out: Path) -> list[dict]:
     return table
 
 
+def hand_over(rows: list[dict]) -> dict[str, float]:
+    """The tension the study measures: how good the novices are before any DAgger data (epoch
+    0's learning return, over every rule; on HalfCheetah as a fraction of the expert's return) and
+    how much DropoutDAgger's novice drives at the last epoch."""
+    first = [r for r in rows if int(r["epoch"]) == 0]
+    start = float(np.mean([float(r["learning_return"]) for r in first]))
+    if str(rows[0].get("task", "")).startswith("half_cheetah"):
+        # The expert's return on the evaluation starts; runs that predate that column: on its
+        # own starts (BehaviorCloning's safety, where the expert drives every step).
+        known = [float(r["expert_return"]) for r in first if r.get("expert_return") not in (None, "")]
+        start /= float(np.mean(known or [float(r["safety_return"]) for r in first if r["rule"] == "behavior_cloning"]))
+    dropout = [r for r in rows if r["rule"] == "dropout_dagger"]
+    last = max(int(r["epoch"]) for r in dropout) if dropout else 0
+    share = [float(r["novice_fraction"]) for r in dropout if int(r["epoch"]) == last]
+    return {"epoch0_learning": round(start, 3), "dropout_drives_last": round(float(np.mean(share)), 3) if share else math.nan}
+
+
+def _cell(value: object) -> str:
+    return "-" if value in (None, "") or not math.isfinite(float(value)) else f"{float(value):.2f}"
+
+
 def markdown(table: list[dict]) -> str:
-    lines = ["| id | hypothesis | figure | distance: safety | distance: learning | checks held | which |",
-             "|---|---|---|---|---|---|---|"]
+    lines = ["| id | hypothesis | figure | distance: safety | distance: learning | checks held | which | "
+             "epoch-0 learning | DropoutDAgger's novice drives, last epoch |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in sorted(table, key=lambda r: (r["figure"], r["distance_learning"])):
         lines.append(f"| {r['id']} | {r['hypothesis']} | {r['figure']} | {r['distance_safety']:.3f} | "
-                     f"{r['distance_learning']:.3f} | {r['checks_held']} | {r['held'] or '-'} |")
+                     f"{r['distance_learning']:.3f} | {r['checks_held']} | {r['held'] or '-'} | "
+                     f"{_cell(r.get('epoch0_learning'))} | {_cell(r.get('dropout_drives_last'))} |")
     lines.append("")
     lines.append("Distance: |measured mean - published| over the figure's lines and DAgger epochs 0-5, in units "
                  "of the paper's expert return (about 400) on HalfCheetah and in returns on the Dubins room; rows "
-                 "sorted by the learning distance within each figure. Each row: "
+                 "sorted by the learning distance within each figure. Epoch-0 learning: the novices' mean "
+                 "return before any DAgger data, over every rule (HalfCheetah: as a fraction of the expert's; the "
+                 "paper's is 0.16-0.39). Each row: "
                  "`python scripts/fidelity_study.py --only ID`.")
     return "\n".join(lines) + "\n"
 
