@@ -15,6 +15,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -63,3 +64,16 @@ def build(source: Path, flags: Sequence[str] = OPTIMISE, defines: Sequence[str] 
                 raise RuntimeError(f"compiling {source} failed:\n{result.stderr[-2000:]}")
             os.replace(built, path)  # atomic: concurrent processes never load a half-written file
     return ctypes.CDLL(str(path))
+
+
+def optional(source: Path, flags: Sequence[str], what: str) -> ctypes.CDLL | None:
+    """`build(source, flags)`, or None (with a warning naming `what` runs slower instead) where
+    no compiler is found or it fails; None without trying where $DROPDAGGER_COMPILED is 0."""
+    if os.environ.get("DROPDAGGER_COMPILED", "1") == "0":
+        return None
+    try:
+        return build(source, flags)
+    except (RuntimeError, OSError) as err:
+        warnings.warn(f"{source.name} is unavailable ({err}); {what} runs in Python, slower", RuntimeWarning,
+                      stacklevel=3)
+        return None

@@ -13,7 +13,6 @@ import ctypes
 import dataclasses
 import functools
 import math
-import os
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
@@ -158,15 +157,11 @@ def noisy_lidar(
 def _lidar_kernel() -> tuple[ctypes.CDLL, int] | None:
     """The compiled scan (tasks/lidar.cpp) and chipmunk's query as a C pointer, or None where
     it cannot be used (no compiler, $DROPDAGGER_COMPILED=0, or structs unlike pymunk's)."""
-    if os.environ.get("DROPDAGGER_COMPILED", "1") == "0":
-        return None
     from dropdagger import compiled
 
-    try:
-        library = compiled.build(Path(__file__).with_name("lidar.cpp"), (*compiled.OPTIMISE, "-ffp-contract=off"))
-    except (RuntimeError, OSError) as err:
-        warnings.warn(f"the compiled lidar is unavailable ({err}); scans run in Python, slower", RuntimeWarning,
-                      stacklevel=2)
+    library = compiled.optional(Path(__file__).with_name("lidar.cpp"), (*compiled.OPTIMISE, "-ffp-contract=off"),
+                                "the lidar scan")
+    if library is None:
         return None
     library.dd_struct_sizes.argtypes = [ctypes.c_int]
     pymunk_sizes = (_ffi.sizeof("cpShapeFilter"), _ffi.sizeof("cpSegmentQueryInfo"),

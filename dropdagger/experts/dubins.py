@@ -39,8 +39,6 @@ from __future__ import annotations
 
 import ctypes
 import functools
-import os
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -59,14 +57,9 @@ _TOUCH_MARGIN = 0.01  # metres: the last-resort margin, where no path keeps `cle
 def _clearance_kernel() -> ctypes.CDLL | None:
     """The compiled wall check (dubins_clearance.cpp), or None (no compiler, or
     $DROPDAGGER_COMPILED=0): then `_path_clear` runs in numpy, with the same answers."""
-    if os.environ.get("DROPDAGGER_COMPILED", "1") == "0":
-        return None
-    try:
-        library = compiled.build(Path(__file__).with_name("dubins_clearance.cpp"),
-                                 (*compiled.OPTIMISE, "-ffp-contract=off"))
-    except (RuntimeError, OSError) as err:
-        warnings.warn(f"the compiled path check is unavailable ({err}); the Dubins expert runs in numpy, slower",
-                      RuntimeWarning, stacklevel=2)
+    library = compiled.optional(Path(__file__).with_name("dubins_clearance.cpp"),
+                                (*compiled.OPTIMISE, "-ffp-contract=off"), "the Dubins expert's wall check")
+    if library is None:
         return None
     pointer = ctypes.c_void_p
     library.dd_paths_clear.argtypes = [ctypes.c_int, pointer, pointer, pointer, pointer, pointer, ctypes.c_double,
