@@ -440,14 +440,8 @@ class DubinsExpert(Expert):
             return ok.astype(bool)
         return self._path_clear_numpy(starts, segments, signs, lengths, required)
 
-    def _path_clear_numpy(
-        self,
-        starts: np.ndarray,
-        segments: np.ndarray,
-        signs: np.ndarray,
-        lengths: np.ndarray,
-        required: np.ndarray,
-    ) -> np.ndarray:
+    def _path_clear_numpy(self, starts: np.ndarray, segments: np.ndarray, signs: np.ndarray, lengths: np.ndarray,
+                          required: np.ndarray) -> np.ndarray:
         """`_path_clear` in numpy, window by window."""
         ok = np.ones(len(starts), dtype=bool)
         lo, width = 0.0, 16 * self.sample_step
