@@ -89,6 +89,11 @@ HYPOTHESES: list[tuple[str, str, tuple[str, ...], list[str], dict]] = [
      {}),
     ("H13", "H3 with DropoutDAgger's tau at 0.6, where half the states pass its test", ("fig3",),
      ["novice.train_steps=100", "novice.warm_start=true"], {"dropout_dagger": {"tau": 0.6}}),
+    ("H14", "10 passes per training, from scratch", ("fig3",), ["novice.train_epochs=10"], {}),
+    ("H15", "5 passes per training, warm start", ("fig3",), ["novice.train_epochs=5", "novice.warm_start=true"], {}),
+    ("H16", "H5 (5 passes from scratch) on gym's HalfCheetah-v1 (H1)", ("fig3",),
+     ["novice.train_epochs=5", "task_kwargs.convention=\"gym\""], {}),
+    ("H17", "20 passes per training, from scratch", ("fig3",), ["novice.train_epochs=20"], {}),
 ]
 
 
