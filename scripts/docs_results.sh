@@ -36,6 +36,7 @@ collect beyond_dubins results/beyond concrete_dubins discrete_dubins discrete_du
 # gym's HalfCheetah-v1 conventions with 5 passes from scratch: the study's H16 at full size.
 collect gym5 results/gym5 fig3 fig4 --set 'task_kwargs.convention="gym"' "${LITERAL[@]}" --set novice.train_epochs=5
 "$BIN/dropdagger" report results/gym5 --claims > docs/results/gym5/claims.md
+"$BIN/python" scripts/tau_ball.py results/gym5/runs/half_cheetah-run*/dropout_dagger_*/seed* > docs/results/gym5/tau_ball.md
 collect sigma2_1 results/sigma2_1 fig5 --set task_kwargs.sigma_2=1.0 "${SMALL[@]}"
 collect sigma2_1_full results/sigma2_1_full fig5 --set task_kwargs.sigma_2=1.0 "${LITERAL[@]}"
 collect sigma2_0.1 results/sigma2_0.1 fig5 --set task_kwargs.sigma_2=0.1 "${SMALL[@]}"
