@@ -201,7 +201,7 @@ class Physics(control.Physics):
         self._walls = [((min(a[0], b[0]), min(a[1], b[1])), (max(a[0], b[0]), max(a[1], b[1])))
                        for a, b in self.config.walls]
         self._query_info = _ffi.new("cpSegmentQueryInfo *")
-        self._space_address: int | None = None
+        self._space_address = int(_ffi.cast("uintptr_t", self._space._space))  # for the compiled scan
         self.reset()
         self.after_reset()
 
@@ -326,8 +326,6 @@ class Physics(control.Physics):
         if kernel is None:
             return self.lidar_loop(x, y, ends_x, ends_y)
         library, query = kernel
-        if self._space_address is None:
-            self._space_address = int(_ffi.cast("uintptr_t", self._space._space))
         ranges = np.empty(cfg.n_rays)
         group, categories, mask = _WALLS_ONLY
         library.dd_lidar(query, self._space_address, x, y, ends_x.ctypes.data, ends_y.ctypes.data, cfg.n_rays,
