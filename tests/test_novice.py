@@ -69,6 +69,22 @@ def test_batched_training_equals_training_alone() -> None:
     assert torch.equal(together[1].params, alone_b.params)
 
 
+def test_batched_training_equals_alone_with_a_fixed_step_budget() -> None:
+    # A fixed number of updates spans one pass of the larger data set and two of the smaller:
+    # the batched trainer must still pair each model with its own data in every pass.
+    config = NoviceConfig(train_steps=10, batch_size=32)
+    datasets, seeds = [_data(400, 3), _data(200, 4), _data(420, 5)], [21, 22, 23]
+    alone = []
+    for (x, y), seed in zip(datasets, seeds):
+        novice = Novice(5, 2, config)
+        novice.fit(x, y, seed=seed)
+        alone.append(novice.params)
+    together = [Novice(5, 2, config) for _ in datasets]
+    fit_many(together, datasets, seeds)
+    for novice, params in zip(together, alone):
+        assert torch.equal(novice.params, params)
+
+
 def test_same_seed_same_novice_and_warm_start_continues() -> None:
     x, y = _data(300)
     a, b = Novice(5, 2, NoviceConfig(train_epochs=2)), Novice(5, 2, NoviceConfig(train_epochs=2))

@@ -167,14 +167,16 @@ def _fit_native(first, rows: list[Schedule], params: torch.Tensor, threads: int)
     """The native kernel, called once per slice of passes (so an interrupt lands between them)."""
     cfg = first.config
     sizes = (first.obs_size, *cfg.hidden, first.act_size)
-    order = sorted(range(len(rows)), key=lambda i: -rows[i].total)  # largest first: threads finish together
+    # Most passes first, so the models still training in a slice are a leading block of p;
+    # then most steps first, so threads finish together.
+    order = sorted(range(len(rows)), key=lambda i: (-rows[i].passes, -rows[i].total))
     p = np.ascontiguousarray(params.numpy()[order], dtype=np.float32)
     m, v = np.zeros_like(p), np.zeros_like(p)
     passes = max(r.passes for r in rows)
     slice_size = max(1, -(-passes // 10))
     hyper = (cfg.learning_rate, cfg.betas[0], cfg.betas[1], EPS, cfg.weight_decay)
     for begin in range(0, passes, slice_size):
-        live = [i for i, k in enumerate(order) if rows[k].passes > begin]  # a leading slice
+        live = [i for i, k in enumerate(order) if rows[k].passes > begin]  # 0 .. len(live) - 1
         picked = [rows[order[i]] for i in live]
         native.train(sizes, cfg.batch_size, cfg.loss == "cross_entropy", [r.x for r in picked],
                      [r.y for r in picked], [r.boot for r in picked], [r.total for r in picked],
