@@ -73,6 +73,8 @@ def plan_units(entries: Sequence[RunEntry], workers: int) -> list[list[RunEntry]
     A group's runs step their episodes and train their novices together, so groups stay
     whole unless a group holds more than a worker's share of all runs: then it is halved,
     so that `workers` processes finish together rather than one waiting on the biggest group.
+    Halves take every other run, so each gets a like mix of rules and seeds (runs of one rule
+    cost alike; runs of different rules do not).
     """
     unique: dict[Path, RunEntry] = {}
     for e in entries:
@@ -84,8 +86,7 @@ def plan_units(entries: Sequence[RunEntry], workers: int) -> list[list[RunEntry]
     share = -(-len(unique) // workers)
     while workers > 1 and len(units[0]) > 1 and (len(units[0]) > share or len(units) < workers):
         big = units.pop(0)
-        half = (len(big) + 1) // 2
-        units += [big[:half], big[half:]]
+        units += [big[0::2], big[1::2]]
         units.sort(key=len, reverse=True)
     return units
 

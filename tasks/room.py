@@ -194,6 +194,7 @@ class Physics(control.Physics):
             wall.filter = pymunk.ShapeFilter(categories=_WALL_CATEGORY)
             self._space.add(wall)
         self._body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        self._body_ptr = self._body._body
         self._car = pymunk.Circle(self._body, self.config.car_radius)
         self._car.filter = pymunk.ShapeFilter(categories=_CAR_CATEGORY)
         self._space.add(self._body, self._car)
@@ -202,6 +203,9 @@ class Physics(control.Physics):
                        for a, b in self.config.walls]
         self._query_info = _ffi.new("cpSegmentQueryInfo *")
         self._space_address = int(_ffi.cast("uintptr_t", self._space._space))  # for the compiled scan
+        on_boundary = (0.0, self.config.room_size)
+        self._boundary_walls = all((x0 == x1 and x0 in on_boundary) or (y0 == y1 and y0 in on_boundary)
+                                   for (x0, y0), (x1, y1) in self._walls)
         self.reset()
         self.after_reset()
 
@@ -236,8 +240,8 @@ class Physics(control.Physics):
             start = self._pose
             end = arc_step(start, self._omega, cfg.speed, cfg.control_timestep)
             chord = (end[:2] - start[:2]) / cfg.control_timestep
-            self._body.velocity = (float(chord[0]), float(chord[1]))
-            self._body.angular_velocity = self._omega
+            _cp.cpBodySetVelocity(self._body_ptr, (float(chord[0]), float(chord[1])))  # what the
+            _cp.cpBodySetAngularVelocity(self._body_ptr, self._omega)  # Body setters call, without their checks
             self._space.step(cfg.control_timestep)
             self._pose = end
             self._sync_body()  # removes the integrator's rounding: the exact arc end pose
@@ -356,11 +360,12 @@ class Physics(control.Physics):
         return ranges
 
     def _sync_body(self) -> None:
-        self._body.position = (float(self._pose[0]), float(self._pose[1]))
-        self._body.angle = float(self._pose[2])
-        self._body.velocity = (0.0, 0.0)
-        self._body.angular_velocity = 0.0
-        self._space.reindex_shapes_for_body(self._body)
+        body = self._body_ptr
+        _cp.cpBodySetPosition(body, (float(self._pose[0]), float(self._pose[1])))
+        _cp.cpBodySetAngle(body, float(self._pose[2]))
+        _cp.cpBodySetVelocity(body, (0.0, 0.0))
+        _cp.cpBodySetAngularVelocity(body, 0.0)
+        _cp.cpSpaceReindexShapesForBody(self._space._space, body)
 
     def _swept_hits_wall(self, start: np.ndarray) -> bool:
         """Whether the disc swept from `start` along the step's arc overlaps a wall.
@@ -371,7 +376,11 @@ class Physics(control.Physics):
         cfg = self.config
         # The disc moves at most speed * dt: a start farther than that (plus its radius) from
         # every wall cannot touch one, and most steps need no sweep at all.
-        if self._wall_distance(float(start[0]), float(start[1])) > cfg.speed * cfg.control_timestep + cfg.car_radius + 1e-6:
+        reach = cfg.speed * cfg.control_timestep + cfg.car_radius + 1e-6
+        x, y = float(start[0]), float(start[1])
+        size = cfg.room_size  # walls on the room's boundary lines: a cheap lower bound first
+        if (self._boundary_walls and min(abs(x), abs(x - size), abs(y), abs(y - size)) > reach) or \
+                self._wall_distance(x, y) > reach:
             return False
         # An arc of length l turning by a has sagitta <= l * a / 8; cut it into n chords
         # of sagitta <= l * a / (8 n^2).

@@ -39,6 +39,9 @@ def test_units_split_for_workers() -> None:
     entries = resolve(load_preset("fig5"), [0])
     units = plan_units(entries, workers=2)
     assert len(units) == 2 and sorted(len(u) for u in units) == [2, 3]
+    # Three seeds: each half holds runs of every rule, not the first rules' seeds.
+    units = plan_units(resolve(load_preset("fig5"), [0, 1, 2]), workers=2)
+    assert [len({e.rule for e in u}) for u in units] == [5, 5]
 
 
 def test_quick_shrinks_and_overrides_apply() -> None:
