@@ -64,11 +64,17 @@ def test_behavior_cloning_is_as_safe_as_the_expert(expert) -> None:
     assert all(r["novice_fraction"] == 1 for r in elo)
 
 
-def test_batched_group_equals_separate_runs(expert) -> None:
-    specs = [RunSpec(TASK, expert, rules.DropoutDAgger(tau=0.5), TINY, seed=0),
-             RunSpec(TASK, expert, rules.SafeDAggerStar(), TINY, seed=3)]
+# A fixed update budget spans one pass of some runs' data and two of others'.
+FIXED_STEPS = DaggerConfig(epochs=2, episodes=4, eval_episodes=2, novice=NoviceConfig(train_steps=12, warm_start=True))
+
+
+@pytest.mark.parametrize("config", [TINY, FIXED_STEPS], ids=["passes", "fixed_steps"])
+def test_batched_group_equals_separate_runs(expert, config: DaggerConfig) -> None:
+    specs = [RunSpec(TASK, expert, rules.ExpertLabelsOnly(), config, seed=4),  # the most data: 1 pass at epoch 0
+             RunSpec(TASK, expert, rules.DropoutDAgger(tau=0.5), config, seed=0),
+             RunSpec(TASK, expert, rules.SafeDAggerStar(), config, seed=3)]
     together = dagger.run_group(specs)
-    alone = [dagger.run(s.task, expert, type(s.rule)(**s.rule.params()), TINY, s.seed) for s in specs]
+    alone = [dagger.run(s.task, expert, type(s.rule)(**s.rule.params()), config, s.seed) for s in specs]
     assert [_strip(r) for r in together] == [_strip(r) for r in alone]
 
 
