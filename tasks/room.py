@@ -95,6 +95,12 @@ class RoomConfig:
         )
 
     @property
+    def wall_boxes(self) -> tuple[tuple[float, float, float, float], ...]:
+        """The walls as (x_min, y_min, x_max, y_max) boxes (each is axis-aligned), the form
+        distance checks want."""
+        return tuple((min(a[0], b[0]), min(a[1], b[1]), max(a[0], b[0]), max(a[1], b[1])) for a, b in self.walls)
+
+    @property
     def turning_radius(self) -> float:
         """Minimum turning radius, speed / max_angular_velocity."""
         return self.speed / self.max_angular_velocity
@@ -199,13 +205,12 @@ class Physics(control.Physics):
         self._car.filter = pymunk.ShapeFilter(categories=_CAR_CATEGORY)
         self._space.add(self._body, self._car)
         self._ray_angles = 2 * np.pi * np.arange(self.config.n_rays) / self.config.n_rays
-        self._walls = [((min(a[0], b[0]), min(a[1], b[1])), (max(a[0], b[0]), max(a[1], b[1])))
-                       for a, b in self.config.walls]
+        self._walls = self.config.wall_boxes
         self._query_info = _ffi.new("cpSegmentQueryInfo *")
         self._space_address = int(_ffi.cast("uintptr_t", self._space._space))  # for the compiled scan
         on_boundary = (0.0, self.config.room_size)
         self._boundary_walls = all((x0 == x1 and x0 in on_boundary) or (y0 == y1 and y0 in on_boundary)
-                                   for (x0, y0), (x1, y1) in self._walls)
+                                   for x0, y0, x1, y1 in self._walls)
         self.reset()
         self.after_reset()
 
@@ -400,8 +405,8 @@ class Physics(control.Physics):
     def _wall_distance(self, x: float, y: float) -> float:
         """Distance from (x, y) to the nearest wall segment (all are axis-aligned)."""
         nearest = math.inf
-        for (x0, y0), (x1, y1) in self._walls:
-            dx = max(x0 - x, x - x1, 0.0)  # segments are stored with x0 <= x1 and y0 <= y1
+        for x0, y0, x1, y1 in self._walls:
+            dx = max(x0 - x, x - x1, 0.0)
             dy = max(y0 - y, y - y1, 0.0)
             nearest = min(nearest, math.hypot(dx, dy))
         return nearest

@@ -170,8 +170,7 @@ class DubinsExpert(Expert):
         self.replan_distance = float(replan_distance)
         self._plans = _Plans()
         self.config = cfg = config or RoomConfig()
-        self._wall_boxes = np.array([(min(a[0], b[0]), min(a[1], b[1]), max(a[0], b[0]), max(a[1], b[1]))
-                                     for a, b in cfg.walls], dtype=np.float64)
+        self._wall_boxes = np.array(cfg.wall_boxes, dtype=np.float64)
         self.radius = cfg.turning_radius
         goal_offset = 2 * self.radius if goal_offset is None else goal_offset
         for name, value, strict in (
@@ -410,10 +409,10 @@ class DubinsExpert(Expert):
         """Distance (...,) from points (..., 2) to the nearest wall (all axis-aligned)."""
         x, y = points[..., 0], points[..., 1]
         nearest = np.full(x.shape, np.inf)
-        for (x0, y0), (x1, y1) in self.config.walls:
+        for x0, y0, x1, y1 in self.config.wall_boxes:
             # Distance to an axis-aligned segment: the overshoot past its span, and the offset.
-            dx = np.maximum(np.maximum(min(x0, x1) - x, x - max(x0, x1)), 0.0)
-            dy = np.maximum(np.maximum(min(y0, y1) - y, y - max(y0, y1)), 0.0)
+            dx = np.maximum(np.maximum(x0 - x, x - x1), 0.0)
+            dy = np.maximum(np.maximum(y0 - y, y - y1), 0.0)
             nearest = np.minimum(nearest, dx * dx + dy * dy)
         return np.sqrt(nearest)
 
