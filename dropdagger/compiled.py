@@ -66,10 +66,15 @@ def build(source: Path, flags: Sequence[str] = OPTIMISE, defines: Sequence[str] 
     return ctypes.CDLL(str(path))
 
 
+def enabled() -> bool:
+    """False where $DROPDAGGER_COMPILED is 0: every compiled part then runs its Python or torch twin."""
+    return os.environ.get("DROPDAGGER_COMPILED", "1") != "0"
+
+
 def optional(source: Path, flags: Sequence[str], what: str) -> ctypes.CDLL | None:
     """`build(source, flags)`, or None (with a warning naming `what` runs slower instead) where
-    no compiler is found or it fails; None without trying where $DROPDAGGER_COMPILED is 0."""
-    if os.environ.get("DROPDAGGER_COMPILED", "1") == "0":
+    no compiler is found or it fails; None without trying where compiled code is off (`enabled`)."""
+    if not enabled():
         return None
     try:
         return build(source, flags)

@@ -183,3 +183,14 @@ def test_sample_counts_are_bounded() -> None:
     novice = Novice(5, 2, NoviceConfig(hidden=(4,)))
     with pytest.raises(ValueError, match=r"n must be an integer in \[1, 10000\], got 10000000"):
         novice.sample(np.zeros((3, 5)), 10_000_000)
+
+
+def test_one_switch_turns_every_compiled_part_off(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("DROPDAGGER_COMPILED", "0")
+    native.available.cache_clear()
+    try:
+        assert not native.available()
+        assert training.trainer_for(NoviceConfig()) == "torch"
+    finally:
+        monkeypatch.delenv("DROPDAGGER_COMPILED")
+        native.available.cache_clear()

@@ -44,8 +44,9 @@ def library(sizes: tuple[int, ...], batch: int, cross_entropy: bool) -> ctypes.C
 
 @functools.cache
 def available() -> bool:
-    """Whether the native kernel builds and loads here (else training runs on torch)."""
-    if os.environ.get("DROPDAGGER_TRAINER", "").lower() == "torch":
+    """Whether the native kernel builds and loads here (else training runs on torch); off where
+    $DROPDAGGER_TRAINER is "torch" or all compiled code is (`compiled.enabled`)."""
+    if os.environ.get("DROPDAGGER_TRAINER", "").lower() == "torch" or not compiled.enabled():
         return False
     try:
         library((2, 2), 1, False)
