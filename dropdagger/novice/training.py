@@ -176,7 +176,9 @@ def _fit_native(first, rows: list[Schedule], params: torch.Tensor, threads: int)
     slice_size = max(1, -(-passes // 10))
     hyper = (cfg.learning_rate, cfg.betas[0], cfg.betas[1], EPS, cfg.weight_decay)
     for begin in range(0, passes, slice_size):
-        live = [i for i, k in enumerate(order) if rows[k].passes > begin]  # 0 .. len(live) - 1
+        live = [i for i, k in enumerate(order) if rows[k].passes > begin]
+        if live != list(range(len(live))):  # p[:len(live)] must be these models, each with its own data
+            raise RuntimeError(f"models still training in pass {begin} are not a leading block: {live}")
         picked = [rows[order[i]] for i in live]
         native.train(sizes, cfg.batch_size, cfg.loss == "cross_entropy", [r.x for r in picked],
                      [r.y for r in picked], [r.boot for r in picked], [r.total for r in picked],
