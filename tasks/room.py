@@ -94,10 +94,10 @@ class RoomConfig:
             ((gap_high, size), (size, size)),
         )
 
-    @property
+    @functools.cached_property
     def wall_boxes(self) -> tuple[tuple[float, float, float, float], ...]:
         """The walls as (x_min, y_min, x_max, y_max) boxes (each is axis-aligned), the form
-        distance checks want."""
+        distance checks want; computed once per config (the expert's checks read it per batch)."""
         return tuple((min(a[0], b[0]), min(a[1], b[1]), max(a[0], b[0]), max(a[1], b[1])) for a, b in self.walls)
 
     @property

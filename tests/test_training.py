@@ -192,5 +192,4 @@ def test_one_switch_turns_every_compiled_part_off(monkeypatch: pytest.MonkeyPatc
         assert not native.available()
         assert training.trainer_for(NoviceConfig()) == "torch"
     finally:
-        monkeypatch.delenv("DROPDAGGER_COMPILED")
-        native.available.cache_clear()
+        native.available.cache_clear()  # recomputed with the environment monkeypatch restores
