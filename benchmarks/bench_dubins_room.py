@@ -21,6 +21,7 @@ import numpy as np  # noqa: E402
 import tasks  # noqa: E402
 from dropdagger.experts import dubins  # noqa: E402
 from dropdagger.experts.dubins import DubinsExpert  # noqa: E402
+from tasks.room import Physics, noisy_lidar  # noqa: E402
 
 
 def per_call(fn: Callable[[], object], seconds: float = 1.0) -> float:
@@ -87,14 +88,24 @@ def main() -> None:
     x, y, heading = physics.pose()
     angles = physics._ray_angles + heading
     ends_x, ends_y = x + 100.0 * np.cos(angles), y + 100.0 * np.sin(angles)
+    python = Physics(physics.config)  # the same room running its Python step and scan
+    python._kernel = None
+    python.set_pose(30.0, 40.0, 0.3)
+    python.set_control(np.array([0.0]))
+    noise = np.random.RandomState(0)
     rows = [
         ("lidar scan, 100 x cpSpaceSegmentQueryFirst from C", per_call(physics.lidar)),
         ("  the same calls from a Python loop", per_call(lambda: physics.lidar_loop(x, y, ends_x, ends_y))),
         ("  same rays via Space.segment_query_first", per_call(physics.lidar_reference)),
+        ("noisy scan, scan and noise in one C call", per_call(lambda: physics.noisy_lidar(10.0, 1.0, noise))),
+        ("  noisy_lidar (numpy) on the compiled clean scan",
+         per_call(lambda: noisy_lidar(physics.lidar(), 10.0, 1.0, 100.0, noise))),
         ("pymunk space.step alone", per_call(lambda: physics._space.step(0.1))),
-        ("Physics.step: arc + pymunk step + swept crash test",
+        ("Physics.step: arc + pymunk step + sweep, from C",
          per_call(lambda: (physics.set_pose(30.0, 40.0, 0.3), physics.step()))),
-        ("observation: lidar + noise + pose", per_call(lambda: task.get_observation(physics))),
+        ("  the same chipmunk calls from Python",
+         per_call(lambda: (python.set_pose(30.0, 40.0, 0.3), python.step()))),
+        ("observation: noisy scan + pose", per_call(lambda: task.get_observation(physics))),
         ("render 240x320", per_call(physics.render)),
         *expert_rows(env),
     ]

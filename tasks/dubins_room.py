@@ -94,7 +94,7 @@ class DubinsExit(ImitationTask):
         physics.set_control(validate_action(action, self._spec))
 
     def get_observation(self, physics: Physics) -> collections.OrderedDict:
-        lidar = noisy_lidar(physics.lidar(), self.sigma_1, self.sigma_2, physics.config.lidar_range, self._noise)
+        lidar = physics.noisy_lidar(self.sigma_1, self.sigma_2, self._noise)
         return collections.OrderedDict(lidar=lidar, pose=physics.pose())
 
     def get_reward(self, physics: Physics) -> float:

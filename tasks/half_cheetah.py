@@ -32,6 +32,7 @@ from __future__ import annotations
 import collections
 import os
 
+import mujoco as _mujoco
 import numpy as np
 from dm_control import mujoco
 from dm_control.rl import control
@@ -56,6 +57,8 @@ GYM_QPOS_NOISE = 0.1
 GYM_QVEL_NOISE = 0.1
 CONVENTIONS = ("rllab", "gym")
 OBSERVATION_SIZES = {"rllab": OBSERVATION_SIZE, "gym": 17}
+
+_RK4 = int(_mujoco.mjtIntegrator.mjINT_RK4)  # compared as an int: pybind's enum comparison costs microseconds
 
 SUITE = containers.TaggedTasks()
 
@@ -122,15 +125,43 @@ def run_noisy(
 class Physics(mujoco.Physics):
     """MuJoCo physics with named accessors for the quantities rllab's HalfCheetah reads."""
 
+    _raw_for: object = None
+
+    def _mj(self) -> tuple:
+        """MuJoCo's own (MjModel, MjData, MjOption) under dm_control's wrappers, whose per-access
+        cost is a fifth of a HalfCheetah step; read again after a reload or a copy."""
+        if self._raw_for is not self.data:
+            self._raw = (self.model.ptr, self.data.ptr, self.model.ptr.opt)
+            self._sensor_slices: dict[str, slice] = {}
+            self._raw_for = self.data
+        return self._raw
+
+    def step(self, nstep: int = 1) -> None:
+        """dm_control's step: the same MuJoCo calls in the same order (its legacy step,
+        mj_step2, mj_step(nstep - 1), mj_step1) and its invalid-state check, on the raw
+        structs; an RK4 model takes dm_control's own step."""
+        model, data, option = self._mj()
+        if not self.legacy_step or option.integrator == _RK4:
+            super().step(nstep)
+            return
+        before = self._warnings.tobytes()  # MuJoCo's warning counters; a step only raises them
+        _mujoco.mj_step2(model, data)
+        if nstep > 1:
+            _mujoco.mj_step(model, data, nstep - 1)
+        _mujoco.mj_step1(model, data)
+        if self._warnings.tobytes() != before:  # dm_control's own check reports it: the counters
+            after = self._warnings.copy()  # rolled back, then raised again inside its context
+            self._warnings[:] = np.frombuffer(before, dtype=self._warnings.dtype)
+            with self.check_invalid_state():
+                np.copyto(self._warnings, after)
+
     def _sensor(self, name: str) -> np.ndarray:
         # Plain slices of sensordata: dm_control's `named` indexing costs more than a step.
-        if not hasattr(self, "_sensor_slices"):
-            self._sensor_slices = {}
+        model, data, _ = self._mj()
         if name not in self._sensor_slices:
             index = self.model.name2id(name, "sensor")
-            start = self.model.sensor_adr[index]
-            self._sensor_slices[name] = slice(start, start + self.model.sensor_dim[index])
-        return self.data.sensordata[self._sensor_slices[name]]
+            self._sensor_slices[name] = slice(model.sensor_adr[index], model.sensor_adr[index] + model.sensor_dim[index])
+        return data.sensordata[self._sensor_slices[name]]
 
     def forward_velocity(self) -> float:
         """Forward velocity of the torso subtree's centre of mass."""
@@ -142,15 +173,17 @@ class Physics(mujoco.Physics):
 
     def root_x(self) -> float:
         """The root's x position (the slide joint qpos[0]), whose rate is gym's reward."""
-        return float(self.data.qpos[0])
+        return float(self._mj()[1].qpos[0])
 
     def state_vector(self) -> np.ndarray:
         """rllab's 20-d observation: qpos[1:], qvel, torso subtree centre of mass."""
-        return np.concatenate([self.data.qpos[1:], self.data.qvel, self.torso_com()])
+        data = self._mj()[1]
+        return np.concatenate([data.qpos[1:], data.qvel, self.torso_com()])
 
     def gym_state_vector(self) -> np.ndarray:
         """gym's 17-d observation: qpos[1:], qvel."""
-        return np.concatenate([self.data.qpos[1:], self.data.qvel])
+        data = self._mj()[1]
+        return np.concatenate([data.qpos[1:], data.qvel])
 
 
 class HalfCheetah(ImitationTask):
@@ -209,7 +242,7 @@ class HalfCheetah(ImitationTask):
         return collections.OrderedDict(state=state, novice_state=novice)
 
     def get_reward(self, physics: Physics) -> float:
-        control_cost = float(np.sum(self._last_action**2))
+        control_cost = float(np.add.reduce(self._last_action**2))  # np.sum's reduction, without its wrapper
         if self.convention == "gym":
             control_dt = physics.timestep() * self.frame_skip
             return (physics.root_x() - self._x_before) / control_dt - GYM_CONTROL_COST * control_cost

@@ -150,37 +150,60 @@ def noisy_lidar(
     `lidar_range` may be inf (no clipping).
     """
     clean = np.asarray(clean, dtype=np.float64)
+    z = _standard_normals(random, clean.shape, sigma_1, sigma_2)
+    return np.minimum(np.maximum(sigma_1 * z[0] + (1.0 + sigma_2 * z[1]) * clean, 0.0), lidar_range)
+
+
+def _standard_normals(random: np.random.RandomState, shape: tuple[int, ...], sigma_1: float,
+                      sigma_2: float) -> np.ndarray:
+    """The noise's draws, (2, *shape): z1's row, then z2's; a zero sigma draws nothing (its row is 0)."""
     if sigma_1 > 0 and sigma_2 > 0:  # one draw of both: the same numbers as two in turn
-        z = random.standard_normal((2, *clean.shape))
-        z1, z2 = sigma_1 * z[0], sigma_2 * z[1]
-    else:
-        z1 = sigma_1 * random.standard_normal(clean.shape) if sigma_1 > 0 else 0.0
-        z2 = sigma_2 * random.standard_normal(clean.shape) if sigma_2 > 0 else 0.0
-    return np.minimum(np.maximum(z1 + (1.0 + z2) * clean, 0.0), lidar_range)
+        return random.standard_normal((2, *shape))
+    z = np.zeros((2, *shape))
+    if sigma_1 > 0:
+        z[0] = random.standard_normal(shape)
+    if sigma_2 > 0:
+        z[1] = random.standard_normal(shape)
+    return z
+
+
+_HANDLES = ("cpSpaceSegmentQueryFirst", "cpBodySetVelocity", "cpBodySetAngularVelocity", "cpBodySetPosition",
+            "cpBodySetAngle", "cpSpaceStep", "cpSpaceReindexShapesForBody")  # room.cpp's handles, in order
 
 
 @functools.cache
-def _lidar_kernel() -> tuple[ctypes.CDLL, int] | None:
-    """The compiled scan (tasks/lidar.cpp) and chipmunk's query as a C pointer, or None where
-    it cannot be used (no compiler, $DROPDAGGER_COMPILED=0, or structs unlike pymunk's)."""
+def _room_kernel() -> ctypes.CDLL | None:
+    """The compiled step and scan (tasks/room.cpp), or None where they cannot be used (no
+    compiler, $DROPDAGGER_COMPILED=0, or structs unlike pymunk's): Python runs them instead."""
     from dropdagger import compiled
 
-    library = compiled.optional(Path(__file__).with_name("lidar.cpp"), (*compiled.OPTIMISE, "-ffp-contract=off"),
-                                "the lidar scan")
+    library = compiled.optional(Path(__file__).with_name("room.cpp"), (*compiled.OPTIMISE, "-ffp-contract=off"),
+                                "the room's step and lidar")
     if library is None:
         return None
     library.dd_struct_sizes.argtypes = [ctypes.c_int]
-    pymunk_sizes = (_ffi.sizeof("cpShapeFilter"), _ffi.sizeof("cpSegmentQueryInfo"),
-                    _ffi.offsetof("cpSegmentQueryInfo", "alpha"))
-    if tuple(library.dd_struct_sizes(i) for i in range(3)) != pymunk_sizes:
-        warnings.warn("pymunk's chipmunk structs differ from tasks/lidar.cpp's; scans run in Python, slower",
+    expected = (_ffi.sizeof("cpShapeFilter"), _ffi.sizeof("cpSegmentQueryInfo"),
+                _ffi.offsetof("cpSegmentQueryInfo", "alpha"), len(_HANDLES) + 5, len(_PARAMS))
+    if tuple(library.dd_struct_sizes(i) for i in range(5)) != expected:
+        warnings.warn("pymunk's chipmunk structs differ from tasks/room.cpp's; the room runs in Python, slower",
                       RuntimeWarning, stacklevel=2)
         return None
-    library.dd_lidar.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_void_p,
-                                 ctypes.c_void_p, ctypes.c_int, ctypes.c_size_t, ctypes.c_uint, ctypes.c_uint,
-                                 ctypes.c_double, ctypes.c_void_p]
-    library.dd_lidar.restype = None
-    return library, int(_ffi.cast("uintptr_t", _ffi.addressof(_cp, "cpSpaceSegmentQueryFirst")))
+    pointer = ctypes.c_void_p
+    library.dd_room_step.argtypes = [pointer, pointer, pointer, ctypes.c_double]
+    library.dd_room_step.restype = None
+    library.dd_room_lidar.argtypes = [pointer] * 5
+    library.dd_room_lidar.restype = None
+    library.dd_room_noisy_lidar.argtypes = [pointer] * 5 + [ctypes.c_double, ctypes.c_double, pointer]
+    library.dd_room_noisy_lidar.restype = None
+    return library
+
+
+_PARAMS = ("speed", "control_timestep", "car_radius", "room_size", "exit_low", "exit_high", "boundary_walls",
+           "sweep_tolerance", "lidar_range", "n_rays", "n_walls")  # room.cpp's params before the walls
+
+
+def _address(cdata: object) -> int:
+    return int(_ffi.cast("uintptr_t", cdata))
 
 
 class Physics(control.Physics):
@@ -189,7 +212,9 @@ class Physics(control.Physics):
     The pose (x, y, heading) is kept exactly in float64; each step drives the car's body along
     the exact arc (velocity chord/dt, angular velocity omega, `space.step`), snaps it to the
     exact end pose, and asks pymunk whether the disc swept along the arc touched a wall. Time
-    is step_count * dt, so a time limit is an exact number of steps.
+    is step_count * dt, so a time limit is an exact number of steps. The step and the lidar
+    make their chipmunk calls from C (tasks/room.cpp) where a compiler is found, from Python
+    otherwise: the same calls in the same order, so the same numbers (tested bit for bit).
     """
 
     def __init__(self, config: RoomConfig | None = None) -> None:
@@ -207,10 +232,22 @@ class Physics(control.Physics):
         self._ray_angles = 2 * np.pi * np.arange(self.config.n_rays) / self.config.n_rays
         self._walls = self.config.wall_boxes
         self._query_info = _ffi.new("cpSegmentQueryInfo *")
-        self._space_address = int(_ffi.cast("uintptr_t", self._space._space))  # for the compiled scan
         on_boundary = (0.0, self.config.room_size)
         self._boundary_walls = all((x0 == x1 and x0 in on_boundary) or (y0 == y1 and y0 in on_boundary)
                                    for x0, y0, x1, y1 in self._walls)
+        self._state = np.zeros(5)  # x, y, heading, crashed, exited: room.cpp's state
+        self._pose = self._state[:3]  # exact, float64; a view, written in place
+        self._kernel = _room_kernel()
+        if self._kernel is not None:
+            cfg = self.config
+            self._handles = np.array([_address(_ffi.addressof(_cp, name)) for name in _HANDLES]
+                                     + [_address(self._space._space), _address(self._body_ptr), *_WALLS_ONLY],
+                                     dtype=np.uintp)
+            self._params = np.array([cfg.speed, cfg.control_timestep, cfg.car_radius, cfg.room_size, *cfg.exit_span,
+                                     float(self._boundary_walls), SWEEP_TOLERANCE, cfg.lidar_range, cfg.n_rays,
+                                     len(self._walls), *np.ravel(self._walls)], dtype=np.float64)
+            self._addresses = (self._handles.ctypes.data, self._params.ctypes.data, self._state.ctypes.data)
+            self._rays_address = self._ray_angles.ctypes.data
         self.reset()
         self.after_reset()
 
@@ -234,25 +271,52 @@ class Physics(control.Physics):
     def set_control(self, control: np.ndarray) -> None:
         """Sets the angular velocity from a (1,) array, clipped to +-max_angular_velocity."""
         limit = self.config.max_angular_velocity
-        omega = float(np.asarray(control, dtype=np.float64).reshape(-1)[0])
+        if type(control) is np.ndarray and control.shape == (1,):  # the task's call: no conversions
+            omega = float(control[0])
+        else:
+            omega = float(np.asarray(control, dtype=np.float64).reshape(-1)[0])
         if not math.isfinite(omega):
             raise ValueError(f"control must be finite, got {omega!r}")
         self._omega = min(max(omega, -limit), limit)
 
     def step(self, n_sub_steps: int = 1) -> None:
-        cfg = self.config
         for _ in range(n_sub_steps):
-            start = self._pose
-            end = arc_step(start, self._omega, cfg.speed, cfg.control_timestep)
-            chord = (end[:2] - start[:2]) / cfg.control_timestep
-            _cp.cpBodySetVelocity(self._body_ptr, (float(chord[0]), float(chord[1])))  # what the
-            _cp.cpBodySetAngularVelocity(self._body_ptr, self._omega)  # Body setters call, without their checks
-            self._space.step(cfg.control_timestep)
-            self._pose = end
-            self._sync_body()  # removes the integrator's rounding: the exact arc end pose
+            if self._kernel is not None:  # the same chipmunk calls from C (tasks/room.cpp)
+                self._kernel.dd_room_step(*self._addresses, self._omega)
+            else:
+                self._step_python()
             self._steps += 1
-            self._crashed = self._crashed or self._swept_hits_wall(start)
-            self._exited = self._exited or (not self._crashed and self._beyond_exit())
+
+    def _step_python(self) -> None:
+        """One control step: the body along the exact arc's chord, the space stepped, the
+        body snapped to the exact end pose, then the sweep and the exit test."""
+        cfg = self.config
+        start = self._pose.copy()
+        end = arc_step(start, self._omega, cfg.speed, cfg.control_timestep)
+        chord = (end[:2] - start[:2]) / cfg.control_timestep
+        _cp.cpBodySetVelocity(self._body_ptr, (float(chord[0]), float(chord[1])))  # what the
+        _cp.cpBodySetAngularVelocity(self._body_ptr, self._omega)  # Body setters call, without their checks
+        self._space.step(cfg.control_timestep)
+        self._pose[:] = end
+        self._sync_body()  # removes the integrator's rounding: the exact arc end pose
+        self._crashed = self._crashed or self._swept_hits_wall(start)
+        self._exited = self._exited or (not self._crashed and self._beyond_exit())
+
+    @property
+    def _crashed(self) -> bool:
+        return bool(self._state[3])
+
+    @_crashed.setter
+    def _crashed(self, value: bool) -> None:
+        self._state[3] = bool(value)
+
+    @property
+    def _exited(self) -> bool:
+        return bool(self._state[4])
+
+    @_exited.setter
+    def _exited(self, value: bool) -> None:
+        self._state[4] = bool(value)
 
     def get_state(self) -> np.ndarray:
         """(x, y, heading, step count, crashed, exited): unlike MuJoCo's state, it holds the
@@ -301,7 +365,7 @@ class Physics(control.Physics):
         if not np.all(np.isfinite(pose)):
             raise ValueError(f"pose must be finite, got {pose.tolist()}")
         pose[2] = wrap_angle(pose[2])
-        self._pose = pose
+        self._pose[:] = pose
         self._crashed = self._exited = False
         self._sync_body()
 
@@ -321,24 +385,29 @@ class Physics(control.Physics):
         """Clean lidar ranges (n_rays,) at the current pose, by pymunk ray queries.
 
         Each ray is chipmunk's `cpSpaceSegmentQueryFirst`, the call `Space.segment_query_first`
-        makes, issued from a small compiled loop (tasks/lidar.cpp) through the function pointer
+        makes, issued from a small compiled loop (tasks/room.cpp) through the function pointer
         pymunk exposes, or, without a C++ compiler, from Python with one reused result struct
         (`lidar_loop`). `lidar_reference` casts the same rays through the public
         `Space.segment_query_first`; tests check that all three agree exactly.
         """
-        cfg = self.config
+        if self._kernel is not None:
+            ranges = np.empty(self.config.n_rays)
+            self._kernel.dd_room_lidar(*self._addresses, self._rays_address, ranges.ctypes.data)
+            return ranges
         x, y, heading = (float(v) for v in self._pose)
         angles = self._ray_angles + heading
-        ends_x = x + cfg.lidar_range * np.cos(angles)
-        ends_y = y + cfg.lidar_range * np.sin(angles)
-        kernel = _lidar_kernel()
-        if kernel is None:
-            return self.lidar_loop(x, y, ends_x, ends_y)
-        library, query = kernel
-        ranges = np.empty(cfg.n_rays)
-        group, categories, mask = _WALLS_ONLY
-        library.dd_lidar(query, self._space_address, x, y, ends_x.ctypes.data, ends_y.ctypes.data, cfg.n_rays,
-                         group, categories, mask, cfg.lidar_range, ranges.ctypes.data)
+        return self.lidar_loop(x, y, x + self.config.lidar_range * np.cos(angles),
+                               y + self.config.lidar_range * np.sin(angles))
+
+    def noisy_lidar(self, sigma_1: float, sigma_2: float, random: np.random.RandomState) -> np.ndarray:
+        """The scan with the paper's noise, `noisy_lidar(self.lidar(), sigma_1, sigma_2,
+        lidar_range, random)`: the same draws and numbers, scan and noise in one compiled call."""
+        if self._kernel is None:
+            return noisy_lidar(self.lidar(), sigma_1, sigma_2, self.config.lidar_range, random)
+        z = _standard_normals(random, (self.config.n_rays,), sigma_1, sigma_2)
+        ranges = np.empty(self.config.n_rays)
+        self._kernel.dd_room_noisy_lidar(*self._addresses, self._rays_address, z.ctypes.data, sigma_1, sigma_2,
+                                         ranges.ctypes.data)
         return ranges
 
     def lidar_loop(self, x: float, y: float, ends_x: np.ndarray, ends_y: np.ndarray) -> np.ndarray:

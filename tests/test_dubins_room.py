@@ -72,7 +72,7 @@ def test_the_car_does_not_see_itself() -> None:
 def test_lidar_equals_space_segment_query_first() -> None:
     env = _clean_env()
     physics = env.physics
-    assert room._lidar_kernel() is not None, "the compiled lidar should build where the tests run"
+    assert room._room_kernel() is not None, "the compiled lidar should build where the tests run"
     rng = np.random.default_rng(7)
     for _ in range(50):
         physics.set_pose(*rng.uniform(1.5, 98.5, 2), rng.uniform(-math.pi, math.pi))
@@ -83,17 +83,46 @@ def test_lidar_equals_space_segment_query_first() -> None:
         np.testing.assert_array_equal(loop, physics.lidar_reference())
 
 
-def test_the_lidar_falls_back_to_python_without_the_compiled_scan(monkeypatch) -> None:
+def test_the_room_falls_back_to_python_without_the_compiled_kernel(monkeypatch) -> None:
     env = _clean_env()
     compiled_scan = env.physics.lidar()
     monkeypatch.setenv("DROPDAGGER_COMPILED", "0")
-    room._lidar_kernel.cache_clear()
+    room._room_kernel.cache_clear()
     try:
-        assert room._lidar_kernel() is None
-        np.testing.assert_array_equal(env.physics.lidar(), compiled_scan)
+        assert room._room_kernel() is None
+        python = _clean_env()
+        assert python.physics._kernel is None
+        np.testing.assert_array_equal(python.physics.lidar(), compiled_scan)
     finally:
         monkeypatch.delenv("DROPDAGGER_COMPILED")
-        room._lidar_kernel.cache_clear()
+        room._room_kernel.cache_clear()
+
+
+def test_compiled_steps_equal_python_steps_bit_for_bit() -> None:
+    """Random steering from random starts until a crash or an exit: poses, flags and scans
+    of the compiled step (tasks/room.cpp) equal those of the Python step at every step."""
+    from tasks.room import Physics
+
+    rng = np.random.default_rng(11)
+    fast, slow = Physics(), Physics()
+    assert fast._kernel is not None, "the compiled room should build where the tests run"
+    slow._kernel = None
+    ends = {"crashed": 0, "exited": 0}
+    for _ in range(60):
+        pose = (*rng.uniform(20, 80, 2), rng.uniform(-np.pi, np.pi))
+        for physics in (fast, slow):
+            physics.set_pose(*pose)
+        for _ in range(300):
+            omega = rng.choice([rng.uniform(-1.5, 1.5), 0.0, 1.0, -1.0])  # straights and clipped turns too
+            for physics in (fast, slow):
+                physics.set_control(np.array([omega]))
+                physics.step()
+            np.testing.assert_array_equal(fast.get_state(), slow.get_state())
+            np.testing.assert_array_equal(fast.lidar(), slow.lidar())
+            if fast.crashed() or fast.exited():
+                ends["crashed" if fast.crashed() else "exited"] += 1
+                break
+    assert ends["crashed"] > 10 and ends["exited"] > 0, ends
 
 
 def _normal_cdf(z: float) -> float:
@@ -383,7 +412,8 @@ def test_skipping_the_sweep_far_from_walls_changes_no_step() -> None:
 
     rng = np.random.default_rng(0)
     fast, full = Physics(), Physics()
-    full._wall_distance = lambda x, y: 0.0  # always sweep
+    full._kernel = None  # the Python step, made to sweep always; `fast` runs the compiled one
+    full._wall_distance = lambda x, y: 0.0
     for _ in range(3000):
         pose = (*rng.uniform(-1, 101, 2), rng.uniform(-np.pi, np.pi))
         omega = rng.uniform(-1, 1)
@@ -393,3 +423,17 @@ def test_skipping_the_sweep_far_from_walls_changes_no_step() -> None:
             physics.step()
         assert fast.crashed() == full.crashed()
         np.testing.assert_array_equal(fast.pose(), full.pose())
+
+
+@pytest.mark.parametrize("sigmas", [(10.0, 1.0), (10.0, 10.0), (0.0, 0.5), (3.0, 0.0), (0.0, 0.0)])
+def test_the_compiled_noisy_scan_equals_noise_on_the_clean_scan(sigmas) -> None:
+    """Physics.noisy_lidar (scan and noise in one compiled call) draws the same numbers and
+    gives the same ranges, bit for bit, as noisy_lidar applied to the clean scan."""
+    physics = _clean_env().physics
+    rng = np.random.default_rng(5)
+    ours, theirs = np.random.RandomState(3), np.random.RandomState(3)
+    for _ in range(200):
+        physics.set_pose(*rng.uniform(1.5, 98.5, 2), rng.uniform(-math.pi, math.pi))
+        expected = dubins_room.noisy_lidar(physics.lidar(), *sigmas, 100.0, theirs)
+        np.testing.assert_array_equal(physics.noisy_lidar(*sigmas, ours), expected)
+    assert ours.standard_normal() == theirs.standard_normal()  # the streams stayed in step

@@ -206,3 +206,42 @@ def test_task_declares_the_views_the_loop_reads(convention: str, size: int) -> N
     assert task.expert_keys == ("state",) and task.novice_keys == ("novice_state",)
     assert task.action_values is None and not task.crashed(env.physics)
     assert {k: s.shape for k, s in env.observation_spec().items()} == {"state": (size,), "novice_state": (size,)}
+
+
+def test_physics_step_equals_dm_controls_bit_for_bit() -> None:
+    """The lean step makes dm_control's MuJoCo calls: whole episodes equal dm_control's own
+    `Physics.step` in every field of the state, at frame skips 1 and 5."""
+    from dm_control.mujoco import Physics as DmControlPhysics
+
+    for frame_skip in (1, 5):
+        ours, theirs = (tasks.load("half_cheetah", "run", task_kwargs={"random": 3, "frame_skip": frame_skip})
+                        for _ in range(2))
+        ours.reset(), theirs.reset()
+        rng = np.random.default_rng(frame_skip)
+        for _ in range(100):
+            ours.physics.set_control(control := rng.uniform(-1, 1, 6))
+            theirs.physics.set_control(control)
+            ours.physics.step(frame_skip)
+            DmControlPhysics.step(theirs.physics, frame_skip)
+            np.testing.assert_array_equal(ours.physics.get_state(), theirs.physics.get_state())
+            np.testing.assert_array_equal(ours.physics.data.sensordata, theirs.physics.data.sensordata)
+
+
+def test_an_invalid_state_is_reported_as_dm_control_does(caplog) -> None:
+    """A NaN in the state raises dm_control's PhysicsError naming MuJoCo's warning, or logs
+    it inside `suppress_physics_errors`, as dm_control's own step does."""
+    from dm_control.rl import control
+
+    def broken() -> half_cheetah.Physics:
+        env = tasks.load("half_cheetah", "run", task_kwargs={"random": 0})
+        env.reset()
+        env.physics.data.qpos[2] = np.nan
+        return env.physics
+
+    with pytest.raises(control.PhysicsError, match="mjWARN_BADQPOS"):
+        broken().step(5)
+    physics = broken()
+    with physics.suppress_physics_errors():
+        physics.step(5)
+    assert "Physics state is invalid. Warning(s) raised: mjWARN_BADQPOS" in caplog.text
+    assert np.isfinite(physics.data.qpos).all()  # MuJoCo reset the state
