@@ -167,3 +167,19 @@ def test_turn_over() -> None:
 def test_bad_input_raises(call, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         call()
+
+
+def test_all_word_segments_equal_each_words_own_bit_for_bit() -> None:
+    """The expert's one-pass form of the six words gives word_segments' numbers exactly,
+    degenerate cases (start = goal, axis-aligned headings) included."""
+    rng = np.random.default_rng(4)
+    starts = np.stack([rng.uniform(-5, 105, 40), rng.uniform(-5, 105, 40), rng.uniform(-np.pi, np.pi, 40)], -1)
+    starts[:8, 2] = [0.0, np.pi / 2, -np.pi / 2, np.pi / 4, 0.0, np.pi / 2, -np.pi, 1.0]
+    goals = np.stack([rng.uniform(0, 100, 9), rng.uniform(0, 130, 9), rng.choice([np.pi / 2, 0.0, -1.0], 9)], -1)
+    goals[:3] = starts[:3]
+    segments, exists = dp.all_word_segments(starts[:, None, :], goals[None], R)
+    assert segments.shape == (40, 9, 6, 3) and exists.shape == (40, 9, 6)
+    for w, word in enumerate(dp.WORDS):
+        one, one_exists = dp.word_segments(word, starts[:, None, :], goals[None], R)
+        np.testing.assert_array_equal(segments[:, :, w], one)
+        np.testing.assert_array_equal(exists[:, :, w], one_exists)

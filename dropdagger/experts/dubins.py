@@ -257,12 +257,7 @@ class DubinsExpert(Expert):
         """Every word to every target: segments (B, C, 3), words (C,), lengths (B, C) (inf
         where the word does not exist), for C = targets * words, target-major."""
         n_words = len(dubins_paths.WORDS)
-        segments = np.zeros((len(poses), len(targets), n_words, 3))
-        exists = np.zeros((len(poses), len(targets), n_words), dtype=bool)
-        for w, word in enumerate(dubins_paths.WORDS):
-            segments[:, :, w], exists[:, :, w] = dubins_paths.word_segments(
-                word, poses[:, None, :], targets[None], self.radius
-            )
+        segments, exists = dubins_paths.all_word_segments(poses[:, None, :], targets[None], self.radius)
         segments = segments.reshape(len(poses), -1, 3)
         lengths = segments.sum(axis=-1) * self.radius
         lengths = np.where(exists.reshape(len(poses), -1), lengths, np.inf)

@@ -43,8 +43,9 @@ def _mod2pi(angle: np.ndarray) -> np.ndarray:
     return np.where(out > TWO_PI - _ANGLE_SNAP, 0.0, out)
 
 
-def _centres(poses: np.ndarray, radius: float, sign: float) -> np.ndarray:
-    """Centres of the turning circles (sign +1: left, -1: right) of poses (..., 3)."""
+def _centres(poses: np.ndarray, radius: float, sign: float | np.ndarray) -> np.ndarray:
+    """Centres of the turning circles (sign +1: left, -1: right; or an array of signs that
+    broadcasts with the poses' batch shape) of poses (..., 3)."""
     heading = poses[..., 2]
     return np.stack(
         [
@@ -56,34 +57,35 @@ def _centres(poses: np.ndarray, radius: float, sign: float) -> np.ndarray:
 
 
 def _csc(
-    starts: np.ndarray, goals: np.ndarray, radius: float, s1: float, s2: float
+    starts: np.ndarray, goals: np.ndarray, radius: float, s1: float | np.ndarray, s2: float | np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """Turn-straight-turn: the tangent from the start circle to the goal circle.
 
     With the straight's direction u and its left normal u_perp, the centres satisfy
     c2 - c1 = l u + radius (s2 - s1) u_perp, which gives the straight's length l and heading.
+    The signs may be arrays over a words axis (`all_word_segments`).
     """
     c1, c2 = _centres(starts, radius, s1), _centres(goals, radius, s2)
     v = c2 - c1
     dist = np.hypot(v[..., 0], v[..., 1])
-    offset = radius * (s2 - s1)  # 0 for the outer tangent (LSL, RSR), +-2r for the inner one
-    feasible = dist >= abs(offset)
+    offset = radius * (np.asarray(s2) - s1)  # 0 for the outer tangent (LSL, RSR), +-2r for the inner one
+    feasible = dist >= np.abs(offset)
     straight = np.sqrt(np.maximum(dist**2 - offset**2, 0.0))
     heading = np.arctan2(v[..., 1], v[..., 0]) - np.arctan2(offset, straight)
-    if s1 == s2:  # same circle: a pure turn, the straight (of length 0) starts right away
-        heading = np.where(dist < 1e-12 * radius, starts[..., 2], heading)
+    # Same circle: a pure turn, the straight (of length 0) starts right away.
+    heading = np.where((np.asarray(s1) == s2) & (dist < 1e-12 * radius), starts[..., 2], heading)
     t = _mod2pi(s1 * (heading - starts[..., 2]))
     q = _mod2pi(s2 * (goals[..., 2] - heading))
     return np.stack([t, straight / radius, q], axis=-1), feasible
 
 
 def _ccc(
-    starts: np.ndarray, goals: np.ndarray, radius: float, s: float
+    starts: np.ndarray, goals: np.ndarray, radius: float, s: float | np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """Turn-turn-turn: a middle circle of opposite sense tangent to both end circles.
 
     The middle centre is 2r from both end centres; of its two places (either side of the line
-    between them) the one giving the shorter path is kept.
+    between them) the one giving the shorter path is kept. `s` may be an array over a words axis.
     """
     c1, c2 = _centres(starts, radius, s), _centres(goals, radius, s)
     v = c2 - c1
@@ -134,6 +136,23 @@ def word_segments(
     if word[1] == "S":
         return _csc(starts, goals, radius, signs[0], signs[2])
     return _ccc(starts, goals, radius, signs[0])
+
+
+_CSC_SIGNS = np.array([[_TURN_SIGN[w[0]], _TURN_SIGN[w[2]]] for w in WORDS if w[1] == "S"])  # (4, 2)
+_CCC_SIGNS = np.array([_TURN_SIGN[w[0]] for w in WORDS if w[1] != "S"])  # (2,)
+
+
+def all_word_segments(starts: np.ndarray, goals: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """`word_segments` of every word at once: segments (..., 6, 3) and existence (..., 6), words
+    in `WORDS` order; one pass of numpy calls for the CSC words and one for the CCC words
+    (a batch of the expert's is small, so the calls, not the arithmetic, are its cost)."""
+    if not radius > 0:
+        raise ValueError(f"radius must be > 0, got {radius!r}")
+    starts, goals = np.broadcast_arrays(np.asarray(starts, dtype=np.float64), np.asarray(goals, dtype=np.float64))
+    starts, goals = starts[..., None, :], goals[..., None, :]  # a words axis
+    csc, csc_exists = _csc(starts, goals, radius, _CSC_SIGNS[:, 0], _CSC_SIGNS[:, 1])
+    ccc, ccc_exists = _ccc(starts, goals, radius, _CCC_SIGNS)
+    return np.concatenate([csc, ccc], axis=-2), np.concatenate([csc_exists, ccc_exists], axis=-1)
 
 
 def poses_along(
@@ -210,8 +229,9 @@ def length_to_level(
         sign, seg = signs[..., j], segments[..., j]
         length = seg * radius
         rise = level - y
+        sine = np.sin(heading)
         with np.errstate(divide="ignore", invalid="ignore"):
-            along = np.where(np.sin(heading) > 0, rise / np.sin(heading), np.inf)
+            along = np.where(sine > 0, rise / sine, np.inf)
         # Arc: y(phi) = y + sign r (cos h - cos(h + sign phi)); solve for the first phi >= 0.
         target = np.cos(heading) - sign * rise / radius
         root = np.arccos(np.clip(target, -1.0, 1.0))
