@@ -206,6 +206,19 @@ def _address(cdata: object) -> int:
     return int(_ffi.cast("uintptr_t", cdata))
 
 
+class _StateFlag:
+    """An episode flag kept as 0 or 1 at `index` of the physics' state array (room.cpp's)."""
+
+    def __init__(self, index: int) -> None:
+        self.index = index
+
+    def __get__(self, physics: Physics, owner: type | None = None) -> bool:
+        return bool(physics._state[self.index])
+
+    def __set__(self, physics: Physics, value: bool) -> None:
+        physics._state[self.index] = bool(value)
+
+
 class Physics(control.Physics):
     """The room in pymunk: static wall segments and a kinematic disc for the car.
 
@@ -302,21 +315,8 @@ class Physics(control.Physics):
         self._crashed = self._crashed or self._swept_hits_wall(start)
         self._exited = self._exited or (not self._crashed and self._beyond_exit())
 
-    @property
-    def _crashed(self) -> bool:
-        return bool(self._state[3])
-
-    @_crashed.setter
-    def _crashed(self, value: bool) -> None:
-        self._state[3] = bool(value)
-
-    @property
-    def _exited(self) -> bool:
-        return bool(self._state[4])
-
-    @_exited.setter
-    def _exited(self, value: bool) -> None:
-        self._state[4] = bool(value)
+    _crashed = _StateFlag(3)
+    _exited = _StateFlag(4)
 
     def get_state(self) -> np.ndarray:
         """(x, y, heading, step count, crashed, exited): unlike MuJoCo's state, it holds the
