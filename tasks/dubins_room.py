@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import math
 
 import numpy as np
 from dm_control.rl import control
@@ -89,6 +90,13 @@ class DubinsExit(ImitationTask):
         )
 
     def before_step(self, action: object, physics: Physics) -> None:
+        if type(action) is np.ndarray and action.dtype.kind == "f" and action.shape == (1,):
+            # A policy's float array: `validate_action`'s check, and set_control clips it to the
+            # spec's bounds (+-max_angular_velocity) as validate_action would, at a fifth of the cost.
+            if not math.isfinite(action[0]):
+                raise ValueError(f"action must be finite, got {action.astype(np.float64).tolist()}")
+            physics.set_control(action)
+            return
         if self._spec is None:  # built once: a spec costs more than the check
             self._spec = self.action_spec(physics)
         physics.set_control(validate_action(action, self._spec))

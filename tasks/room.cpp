@@ -25,8 +25,9 @@ enum { QUERY, SET_VELOCITY, SET_ANGULAR_VELOCITY, SET_POSITION, SET_ANGLE, SPACE
        GROUP, CATEGORIES, MASK, N_HANDLES };
 // params[]: the room's numbers; the walls' boxes (x_min, y_min, x_max, y_max) from WALLS on.
 enum { SPEED, DT, RADIUS, SIZE, EXIT_LOW, EXIT_HIGH, BOUNDARY, TOLERANCE, RANGE, N_RAYS, N_WALLS, WALLS };
-// state[]: x, y, heading, crashed, exited.
-enum { X, Y, HEADING, CRASHED, EXITED };
+// state[]: the pose x, y, heading. An episode's flags travel as bits: 1 crashed, 2 exited.
+enum { X, Y, HEADING };
+enum { CRASHED = 1, EXITED = 2 };
 
 int dd_struct_sizes(int which) {
   return which == 0 ? (int)sizeof(cpShapeFilter) : which == 1 ? (int)sizeof(cpSegmentQueryInfo)
@@ -93,8 +94,9 @@ static bool swept_hits_wall(const uintptr_t *h, const double *p, double x, doubl
 }
 
 // One control step of room.py's Physics.step: the body driven along the arc's chord, the
-// space stepped, the body snapped to the exact end pose, the sweep and the exit test.
-void dd_room_step(const uintptr_t *h, const double *p, double *s, double omega) {
+// space stepped, the body snapped to the exact end pose, the sweep and the exit test; takes
+// and returns the episode's flags.
+int dd_room_step(const uintptr_t *h, const double *p, double *s, double omega, int flags) {
   const double dt = p[DT], x = s[X], y = s[Y], heading = s[HEADING];
   double dx, dy;
   chord(heading, omega, p[SPEED], dt, &dx, &dy);
@@ -111,9 +113,10 @@ void dd_room_step(const uintptr_t *h, const double *p, double *s, double omega) 
   ((SetVect)h[SET_VELOCITY])(body, cpVect{0.0, 0.0});
   ((SetDouble)h[SET_ANGULAR_VELOCITY])(body, 0.0);
   ((Reindex)h[REINDEX])(space, body);
-  if (s[CRASHED] == 0.0 && swept_hits_wall(h, p, x, y, heading, omega)) s[CRASHED] = 1.0;
-  if (s[EXITED] == 0.0 && s[CRASHED] == 0.0 && end_y > p[SIZE] && p[EXIT_LOW] < end_x && end_x < p[EXIT_HIGH])
-    s[EXITED] = 1.0;
+  if (!(flags & CRASHED) && swept_hits_wall(h, p, x, y, heading, omega)) flags |= CRASHED;
+  if (!(flags & (EXITED | CRASHED)) && end_y > p[SIZE] && p[EXIT_LOW] < end_x && end_x < p[EXIT_HIGH])
+    flags |= EXITED;
+  return flags;
 }
 
 // room.py's Physics.lidar: ranges[i] = alpha * range where ray i, at ray_angles[i] from the

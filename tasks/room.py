@@ -189,8 +189,8 @@ def _room_kernel() -> ctypes.CDLL | None:
                       RuntimeWarning, stacklevel=2)
         return None
     pointer = ctypes.c_void_p
-    library.dd_room_step.argtypes = [pointer, pointer, pointer, ctypes.c_double]
-    library.dd_room_step.restype = None
+    library.dd_room_step.argtypes = [pointer, pointer, pointer, ctypes.c_double, ctypes.c_int]
+    library.dd_room_step.restype = ctypes.c_int
     library.dd_room_lidar.argtypes = [pointer] * 5
     library.dd_room_lidar.restype = None
     library.dd_room_noisy_lidar.argtypes = [pointer] * 5 + [ctypes.c_double, ctypes.c_double, pointer]
@@ -204,19 +204,6 @@ _PARAMS = ("speed", "control_timestep", "car_radius", "room_size", "exit_low", "
 
 def _address(cdata: object) -> int:
     return int(_ffi.cast("uintptr_t", cdata))
-
-
-class _StateFlag:
-    """An episode flag kept as 0 or 1 at `index` of the physics' state array (room.cpp's)."""
-
-    def __init__(self, index: int) -> None:
-        self.index = index
-
-    def __get__(self, physics: Physics, owner: type | None = None) -> bool:
-        return bool(physics._state[self.index])
-
-    def __set__(self, physics: Physics, value: bool) -> None:
-        physics._state[self.index] = bool(value)
 
 
 class Physics(control.Physics):
@@ -248,8 +235,7 @@ class Physics(control.Physics):
         on_boundary = (0.0, self.config.room_size)
         self._boundary_walls = all((x0 == x1 and x0 in on_boundary) or (y0 == y1 and y0 in on_boundary)
                                    for x0, y0, x1, y1 in self._walls)
-        self._state = np.zeros(5)  # x, y, heading, crashed, exited: room.cpp's state
-        self._pose = self._state[:3]  # exact, float64; a view, written in place
+        self._pose = np.zeros(3)  # exact (x, y, heading), float64, written in place (room.cpp reads it)
         self._kernel = _room_kernel()
         if self._kernel is not None:
             cfg = self.config
@@ -259,7 +245,7 @@ class Physics(control.Physics):
             self._params = np.array([cfg.speed, cfg.control_timestep, cfg.car_radius, cfg.room_size, *cfg.exit_span,
                                      float(self._boundary_walls), SWEEP_TOLERANCE, cfg.lidar_range, cfg.n_rays,
                                      len(self._walls), *np.ravel(self._walls)], dtype=np.float64)
-            self._addresses = (self._handles.ctypes.data, self._params.ctypes.data, self._state.ctypes.data)
+            self._addresses = (self._handles.ctypes.data, self._params.ctypes.data, self._pose.ctypes.data)
             self._rays_address = self._ray_angles.ctypes.data
         self.reset()
         self.after_reset()
@@ -295,7 +281,8 @@ class Physics(control.Physics):
     def step(self, n_sub_steps: int = 1) -> None:
         for _ in range(n_sub_steps):
             if self._kernel is not None:  # the same chipmunk calls from C (tasks/room.cpp)
-                self._kernel.dd_room_step(*self._addresses, self._omega)
+                flags = self._kernel.dd_room_step(*self._addresses, self._omega, self._crashed | self._exited << 1)
+                self._crashed, self._exited = bool(flags & 1), bool(flags & 2)
             else:
                 self._step_python()
             self._steps += 1
@@ -314,9 +301,6 @@ class Physics(control.Physics):
         self._sync_body()  # removes the integrator's rounding: the exact arc end pose
         self._crashed = self._crashed or self._swept_hits_wall(start)
         self._exited = self._exited or (not self._crashed and self._beyond_exit())
-
-    _crashed = _StateFlag(3)
-    _exited = _StateFlag(4)
 
     def get_state(self) -> np.ndarray:
         """(x, y, heading, step count, crashed, exited): unlike MuJoCo's state, it holds the
