@@ -141,13 +141,9 @@ class EnvBatch:
     def split(self, observations: Sequence[Mapping]) -> tuple[np.ndarray, dict]:
         """Stacks observations into the novice's flat view and the expert's dict view."""
         view = self.view
-        if len(view.novice_keys) == 1:  # one key (every task here): no concatenation per observation
-            key = view.novice_keys[0]
-            novice = np.stack([o[key] for o in observations]).reshape(len(observations), -1).astype(np.float32)
-        else:
-            novice = np.stack(
-                [np.concatenate([np.ravel(o[k]) for k in view.novice_keys]) for o in observations]
-            ).astype(np.float32)
+        n = len(observations)  # one stack per key, not one concatenation per observation
+        novice = np.concatenate([np.stack([o[k] for o in observations]).reshape(n, -1) for k in view.novice_keys],
+                                axis=1).astype(np.float32)
         expert = {k: np.stack([o[k] for o in observations]) for k in view.expert_keys}
         return novice, expert
 

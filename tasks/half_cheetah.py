@@ -160,7 +160,8 @@ class Physics(mujoco.Physics):
         model, data, _ = self._mj()
         if name not in self._sensor_slices:
             index = self.model.name2id(name, "sensor")
-            self._sensor_slices[name] = slice(model.sensor_adr[index], model.sensor_adr[index] + model.sensor_dim[index])
+            start = model.sensor_adr[index]
+            self._sensor_slices[name] = slice(start, start + model.sensor_dim[index])
         return data.sensordata[self._sensor_slices[name]]
 
     def forward_velocity(self) -> float:
