@@ -3,12 +3,15 @@
     config.json       the run's identity (task, rule and its settings, DAgger and novice
                       settings, seed, expert with its weights' checksum) and the version
     checkpoint.pt     the state after the last finished DAgger epoch (torch, weights only)
-    checkpoint.sha256 the checkpoint's checksum and the identity's hash
+    checkpoint.sha256 the checkpoint's checksum (and the one of the checkpoint it replaces)
+                      and the identity's hash
     results.csv       one row per finished epoch, regenerated from the checkpoint
     .lock             held while a process writes the folder
 
 Every file is written to a temporary name in the folder and renamed into place, so a crash
-leaves the previous version. A checkpoint is used only if its checksum matches and it belongs
+leaves the previous version. The checksum file is written before the checkpoint and names
+both the new checkpoint and the verified one it replaces, so a process killed between the two
+renames leaves a pair that verifies (and resumes from the older state). A checkpoint is used only if its checksum matches and it belongs
 to the same identity; results.csv is rewritten from the checkpoint whenever the folder is
 opened, so a deleted or truncated table is repaired.
 """
@@ -72,6 +75,7 @@ class RunFolder:
         self.identity = json.loads(json.dumps(identity, default=str))
         self.hash = identity_hash(self.identity)
         self._lock = None
+        self._verified: str | None = None  # checksum of the checkpoint on disk, once verified or written
 
     @property
     def checkpoint(self) -> Path:
@@ -129,7 +133,8 @@ class RunFolder:
         except (OSError, json.JSONDecodeError, UnicodeDecodeError) as err:
             raise RunFolderError(f"{sidecar} is missing or unreadable, so {self.checkpoint} cannot be verified; "
                                  f"delete {self.checkpoint} to recompute the run") from err
-        if record.get("sha256") != hashlib.sha256(data).hexdigest():
+        digest = hashlib.sha256(data).hexdigest()
+        if not isinstance(record, dict) or digest not in (record.get("sha256"), record.get("replaces")):
             raise RunFolderError(f"{self.checkpoint} is damaged (its checksum does not match {sidecar}); "
                                  f"delete it to recompute the run")
         if record.get("identity_hash") != self.hash:
@@ -140,16 +145,19 @@ class RunFolder:
             raise RunFolderError(f"cannot read {self.checkpoint}: {err}; delete it to recompute the run") from err
         if not isinstance(state, dict) or state.get("identity_hash") != self.hash:
             raise RunFolderError(f"{self.checkpoint} belongs to another configuration; delete it to recompute the run")
+        self._verified = digest
         return state
 
     def save(self, state: dict, rows: Sequence[Mapping], columns: Sequence[str] = ()) -> None:
-        """Saves the state (checkpoint, then its checksum), then the results table."""
+        """Saves the state (its checksum, then the checkpoint), then the results table."""
         buffer = io.BytesIO()
         torch.save({**state, "identity_hash": self.hash}, buffer)
         data = buffer.getvalue()
-        atomic_write(self.checkpoint, data)
-        sidecar = {"sha256": hashlib.sha256(data).hexdigest(), "identity_hash": self.hash}
+        digest = hashlib.sha256(data).hexdigest()
+        sidecar = {"sha256": digest, "replaces": self._verified, "identity_hash": self.hash}
         atomic_write(self.out / "checkpoint.sha256", (json.dumps(sidecar) + "\n").encode())
+        atomic_write(self.checkpoint, data)
+        self._verified = digest
         self.write_table(rows, columns)
 
     def write_table(self, rows: Sequence[Mapping], columns: Sequence[str] = ()) -> None:

@@ -63,6 +63,50 @@ def test_a_damaged_checkpoint_is_refused_with_its_name(tmp_path: Path, expert) -
         dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
 
 
+@pytest.mark.parametrize("fail_at", [0, 1, 2])
+def test_a_save_interrupted_at_any_write_leaves_a_folder_that_verifies(tmp_path: Path, monkeypatch, fail_at: int) -> None:
+    """A process killed between any two renames of a save resumes from the old or the new state."""
+    import dropdagger.runs as runs
+
+    with RunFolder(tmp_path, {"run": 1}) as folder:
+        folder.save({"epoch": 1}, [{"epoch": 1}])
+    writes = []
+
+    def dies_at_one_write(path, data):
+        if len(writes) == fail_at:
+            raise KeyboardInterrupt  # the process stops here
+        writes.append(path)
+        runs_write(path, data)
+
+    runs_write = runs.atomic_write
+    with RunFolder(tmp_path, {"run": 1}) as folder:
+        assert folder.load()["epoch"] == 1
+        monkeypatch.setattr(runs, "atomic_write", dies_at_one_write)
+        with pytest.raises(KeyboardInterrupt):
+            folder.save({"epoch": 2}, [{"epoch": 1}, {"epoch": 2}])
+            raise KeyboardInterrupt  # the table, the last write, was reached
+    monkeypatch.setattr(runs, "atomic_write", runs_write)
+    with RunFolder(tmp_path, {"run": 1}) as folder:
+        assert folder.load()["epoch"] == (1 if fail_at < 2 else 2)
+
+
+def test_only_the_new_and_the_replaced_checkpoint_verify(tmp_path: Path) -> None:
+    with RunFolder(tmp_path, {"run": 1}) as folder:
+        folder.save({"epoch": 1}, [])
+        first = folder.checkpoint.read_bytes()
+        folder.load()
+        folder.save({"epoch": 2}, [])
+        second = folder.checkpoint.read_bytes()
+        folder.save({"epoch": 3}, [])
+        for data, epoch in [(second, 2), (first, None)]:
+            folder.checkpoint.write_bytes(data)
+            if epoch is None:
+                with pytest.raises(RunFolderError, match="damaged"):
+                    folder.load()
+            else:
+                assert folder.load()["epoch"] == epoch
+
+
 def test_a_checkpoint_of_another_configuration_is_refused(tmp_path: Path, expert) -> None:
     a, b = tmp_path / "a", tmp_path / "b"
     dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=a)

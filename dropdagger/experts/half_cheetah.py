@@ -21,6 +21,7 @@ own generator (`reseed`).
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import re
 from collections.abc import Mapping, Sequence
@@ -31,6 +32,7 @@ import torch
 from torch import nn
 
 from dropdagger.experts.base import Expert
+from dropdagger.files import atomic_write
 from tasks.half_cheetah import CONVENTIONS, FRAME_SKIP, OBSERVATION_SIZES
 
 DATA_DIR = Path(__file__).resolve().parent.parent / "data"
@@ -165,11 +167,15 @@ def policy_from_payload(payload: Mapping, source: object = "payload") -> MLPPoli
 
 
 def save_policy(policy: MLPPolicy, path: Path, metadata: Mapping) -> None:
-    """Writes the weights and a JSON sidecar (checksum, shape, training record)."""
+    """Writes the weights and a JSON sidecar (checksum, shape, training record), each whole
+    or not at all (a crash between the two leaves a pair that `load_policy` refuses by name)."""
     path = Path(path)
-    torch.save(policy_payload(policy), path)
-    sidecar = {"sha256": sha256(path), "format": FORMAT, **metadata}
-    path.with_suffix(".json").write_text(json.dumps(sidecar, indent=2) + "\n")
+    buffer = io.BytesIO()
+    torch.save(policy_payload(policy), buffer)
+    data = buffer.getvalue()
+    atomic_write(path, data)
+    sidecar = {"sha256": hashlib.sha256(data).hexdigest(), "format": FORMAT, **metadata}
+    atomic_write(path.with_suffix(".json"), (json.dumps(sidecar, indent=2) + "\n").encode())
 
 
 def load_policy(path: Path = WEIGHTS) -> tuple[MLPPolicy, dict]:
