@@ -11,9 +11,9 @@
 Every file is written to a temporary name in the folder and renamed into place, so a crash
 leaves the previous version. The checksum file is written before the checkpoint and names
 both the new checkpoint and the verified one it replaces, so a process killed between the two
-renames leaves a pair that verifies (and resumes from the older state). A checkpoint is used only if its checksum matches and it belongs
-to the same identity; results.csv is rewritten from the checkpoint whenever the folder is
-opened, so a deleted or truncated table is repaired.
+renames leaves a pair that verifies (and resumes from the older state). A checkpoint is used
+only if its checksum matches and it belongs to the same identity; results.csv is rewritten
+from the checkpoint whenever the folder is opened, so a deleted or truncated table is repaired.
 """
 
 from __future__ import annotations

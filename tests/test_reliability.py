@@ -83,8 +83,7 @@ def test_a_save_interrupted_at_any_write_leaves_a_folder_that_verifies(tmp_path:
         assert folder.load()["epoch"] == 1
         monkeypatch.setattr(runs, "atomic_write", dies_at_one_write)
         with pytest.raises(KeyboardInterrupt):
-            folder.save({"epoch": 2}, [{"epoch": 1}, {"epoch": 2}])
-            raise KeyboardInterrupt  # the table, the last write, was reached
+            folder.save({"epoch": 2}, [{"epoch": 1}, {"epoch": 2}])  # writes: checksum, checkpoint, table
     monkeypatch.setattr(runs, "atomic_write", runs_write)
     with RunFolder(tmp_path, {"run": 1}) as folder:
         assert folder.load()["epoch"] == (1 if fail_at < 2 else 2)
@@ -94,7 +93,6 @@ def test_only_the_new_and_the_replaced_checkpoint_verify(tmp_path: Path) -> None
     with RunFolder(tmp_path, {"run": 1}) as folder:
         folder.save({"epoch": 1}, [])
         first = folder.checkpoint.read_bytes()
-        folder.load()
         folder.save({"epoch": 2}, [])
         second = folder.checkpoint.read_bytes()
         folder.save({"epoch": 3}, [])
