@@ -18,10 +18,10 @@ from collections.abc import Callable  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-import tasks  # noqa: E402
+from dropdagger import tasks  # noqa: E402
 from dropdagger.experts import dubins  # noqa: E402
 from dropdagger.experts.dubins import DubinsExpert  # noqa: E402
-from tasks.room import Physics, noisy_lidar  # noqa: E402
+from dropdagger.tasks.room import Physics, noisy_lidar  # noqa: E402
 
 
 def per_call(fn: Callable[[], object], seconds: float = 1.0) -> float:

@@ -17,8 +17,8 @@ import mujoco
 import numpy as np
 from dm_control import suite
 
-import tasks
-from tasks import half_cheetah
+from dropdagger import tasks
+from dropdagger.tasks import half_cheetah
 
 
 def per_step_dm_env(env, steps: int) -> float:

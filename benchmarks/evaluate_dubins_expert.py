@@ -23,10 +23,10 @@ import time
 
 import numpy as np
 
-import tasks
+from dropdagger import tasks
 from dropdagger.experts.dubins import DubinsExpert, drive
-from tasks import dubins_room
-from tasks.dubins_room import RoomConfig
+from dropdagger.tasks import dubins_room
+from dropdagger.tasks.dubins_room import RoomConfig
 
 _NEAR = (3.0, 6.0)  # distance band from the wall, metres
 _END_MARGIN = 6.0  # keep near-wall poses this far from a wall's ends (no corner effects)

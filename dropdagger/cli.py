@@ -105,7 +105,7 @@ def _demo(args: argparse.Namespace) -> None:
 
 def _add_run(sub: argparse._SubParsersAction, formatter: type) -> None:
     from dropdagger import rules
-    from dropdagger.taskpkg import tasks
+    from dropdagger import tasks
 
     p = sub.add_parser("run", help="one DAgger run (one task, one rule, one seed)", formatter_class=formatter,
                        description="One DAgger run. Settings not given take the library's defaults (the paper's).")

@@ -11,7 +11,7 @@ import numpy as np
 from dropdagger import experts
 from dropdagger.drawing import draw_room
 from dropdagger.rollout import Controller, EnvBatch, ExpertController, run_episodes
-from dropdagger.taskpkg import tasks
+from dropdagger import tasks
 
 
 def film(env: dm_env.Environment, controller: Controller, frames_every: int = 0,

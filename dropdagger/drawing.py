@@ -17,7 +17,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Rectangle
 
 from dropdagger.rules import DropoutDAgger, distance
-from tasks.room import RoomConfig
+from dropdagger.tasks.room import RoomConfig
 
 EXPERT_COLOR = "tab:blue"
 NOVICE_COLOR = "tab:orange"

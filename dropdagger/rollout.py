@@ -24,7 +24,8 @@ from dropdagger import plugins
 from dropdagger.experts.base import Expert
 from dropdagger.novice import Novice
 from dropdagger.rules import CONTINUOUS, ActionSpace, DecisionRule, DiscreteActions, Query
-from dropdagger.taskpkg import ImitationTask, tasks
+from dropdagger import tasks
+from dropdagger.tasks import ImitationTask
 
 EnvFactory = Callable[[int], dm_env.Environment]
 EVAL_POLICIES = ("deterministic", "sample", "mean")

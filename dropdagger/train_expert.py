@@ -20,11 +20,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-import tasks
+from dropdagger import tasks
 from dropdagger.experts.half_cheetah import (
     DATA_DIR, HalfCheetahExpert, MLPPolicy, policy_from_payload, policy_payload, save_policy, weights_path,
 )
-from tasks.half_cheetah import CONVENTIONS, FRAME_SKIP
+from dropdagger.tasks.half_cheetah import CONVENTIONS, FRAME_SKIP
 
 ALGORITHMS = ("trpo", "sac", "ars")
 EVAL_SEED = 20_000

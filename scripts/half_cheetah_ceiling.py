@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-import tasks
+from dropdagger import tasks
 
 
 def episode_return(env, seed: int, actions: np.ndarray) -> float:

@@ -1,146 +1,41 @@
-"""dm_control-style tasks for safe imitation learning.
+"""dm_control-style tasks for safe imitation learning, importable as `dropdagger.tasks`.
 
 Loaded like `dm_control.suite` domains::
 
-    import tasks
+    from dropdagger import tasks
     env = tasks.load("dubins_room", "exit", task_kwargs={"random": 0})
     env = tasks.load("half_cheetah", "run_noisy")
 
 Every task is an `ImitationTask` (tasks/base.py): it declares whose view each observation
 key is (``expert_keys``, ``novice_keys``), a discrete task's ``action_values``, its
-``frame_skip`` and what counts as a crash. A module named ``tasks`` of your own (``tasks.py``
-beside your code) would shadow this package: dropdagger then stops with a message naming it.
+``frame_skip`` and what counts as a crash.
+
+The repository keeps these files in its top-level ``tasks/`` folder, installed as
+``dropdagger.tasks``. ``import tasks`` still works as an alias of ``dropdagger.tasks`` (the
+same module objects), but dropdagger itself never imports that name, so a ``tasks`` module of
+your own earlier on ``sys.path`` breaks nothing of dropdagger.
 """
 
 from __future__ import annotations
 
-import inspect
-import os
-from collections.abc import Mapping
+import sys as _sys
 
-# Headless by default: MuJoCo renders offscreen through EGL unless the user chose a backend.
-os.environ.setdefault("MUJOCO_GL", "egl")
+if __name__ != "dropdagger.tasks":  # imported as the top-level alias `tasks`: hand over the real package
+    import importlib as _importlib
 
-import numpy as np  # noqa: E402
-from dm_control.rl import control  # noqa: E402
+    _package = _importlib.import_module("dropdagger.tasks")
+    for _name, _module in list(_sys.modules.items()):
+        if _name == "dropdagger.tasks" or _name.startswith("dropdagger.tasks."):
+            _sys.modules[__name__ + _name[len("dropdagger.tasks"):]] = _module
+else:
+    from . import suite as _suite
+    from .base import ImitationTask
+    from .suite import ENTRY_POINTS, dubins_room, half_cheetah, load, parse_task, register
 
-from tasks import dubins_room, half_cheetah  # noqa: E402
-from tasks.base import ImitationTask  # noqa: E402
+    def __getattr__(name: str):  # the registry's tuples, read at access so `register` never leaves them stale
+        if name in ("ALL_TASKS", "TASKS_BY_DOMAIN", "PAPER", "BEYOND"):
+            return getattr(_suite, name)
+        raise AttributeError(f"module 'dropdagger.tasks' has no attribute {name!r}")
 
-_DOMAINS: dict[str, object] = {"dubins_room": dubins_room, "half_cheetah": half_cheetah}
-ENTRY_POINTS = "dropdagger.tasks"  # installed packages' domains: name -> a module with a SUITE
-
-ALL_TASKS: tuple[tuple[str, str], ...] = tuple(
-    (domain, task) for domain in sorted(_DOMAINS) for task in _DOMAINS[domain].SUITE
-)
-"""Every (domain, task) pair, as dm_control.suite.ALL_TASKS."""
-TASKS_BY_DOMAIN: dict[str, tuple[str, ...]] = {
-    domain: tuple(_DOMAINS[domain].SUITE) for domain in sorted(_DOMAINS)
-}
-"""Task names by domain, as dm_control.suite.TASKS_BY_DOMAIN."""
-PAPER: tuple[tuple[str, str], ...] = tuple(
-    (domain, task) for domain in sorted(_DOMAINS) for task in _DOMAINS[domain].SUITE.tagged("paper")
-)
-"""The tasks of the paper's figures (tag "paper"), as dm_control.suite.BENCHMARKING."""
-BEYOND: tuple[tuple[str, str], ...] = tuple(
-    (domain, task) for domain in sorted(_DOMAINS) for task in _DOMAINS[domain].SUITE.tagged("beyond")
-)
-"""The tasks beyond the paper (tag "beyond"), as dm_control.suite.EXTRA."""
-
-
-def register(domain_name: str, domain: object) -> None:
-    """Adds a domain of your own: a module (or any object) with a ``SUITE`` of task factories,
-    a `dm_control.utils.containers.TaggedTasks` as dm_control's domain modules have.
-
-    Raises:
-      ValueError: for a name that is taken or malformed, or a domain without a SUITE.
-    """
-    global ALL_TASKS, TASKS_BY_DOMAIN
-    if not isinstance(domain_name, str) or not domain_name.isidentifier():
-        raise ValueError(f"a domain name must be an identifier, got {domain_name!r}")
-    if domain_name in ("dubins_room", "half_cheetah"):
-        raise ValueError(f"domain {domain_name!r} is the package's own; choose another name")
-    suite = getattr(domain, "SUITE", None)
-    if not isinstance(suite, Mapping) or not all(callable(f) for f in suite.values()):
-        raise ValueError(f"domain {domain_name!r} needs a SUITE of task factories (a TaggedTasks), got {domain!r}")
-    _DOMAINS[domain_name] = domain
-    ALL_TASKS = tuple((d, t) for d in sorted(_DOMAINS) for t in _DOMAINS[d].SUITE)
-    TASKS_BY_DOMAIN = {d: tuple(_DOMAINS[d].SUITE) for d in sorted(_DOMAINS)}
-
-
-def _installed() -> dict:
-    from importlib import metadata
-
-    return {ep.name: ep for ep in metadata.entry_points(group=ENTRY_POINTS)}
-
-
-def _domain(domain_name: str) -> object:
-    """The domain module of `domain_name`, loading an installed package's on first use."""
-    if domain_name not in _DOMAINS:
-        installed = _installed()
-        if domain_name in installed:
-            register(domain_name, installed[domain_name].load())
-    if domain_name not in _DOMAINS:
-        valid = sorted(set(_DOMAINS) | set(_installed()))
-        raise ValueError(f"unknown domain {domain_name!r}; valid domains: {valid}")
-    return _DOMAINS[domain_name]
-
-
-def load(
-    domain_name: str,
-    task_name: str,
-    task_kwargs: dict | None = None,
-    environment_kwargs: dict | None = None,
-    visualize_reward: bool = False,
-) -> control.Environment:
-    """Returns the `control.Environment` for `domain_name`/`task_name`.
-
-    Args:
-      domain_name: "dubins_room" or "half_cheetah".
-      task_name: a task of the domain (see `TASKS_BY_DOMAIN`).
-      task_kwargs: go to the task's factory; ``random`` seeds it, as in dm_control.
-      environment_kwargs: go to `control.Environment` (e.g. ``flat_observation``).
-      visualize_reward: accepted for `dm_control.suite.load`'s signature; these tasks colour
-        nothing by reward, so it has no effect.
-
-    Raises:
-      ValueError: for an unknown domain, task or parameter, or a bad value.
-    """
-    suite = _domain(domain_name).SUITE
-    if task_name not in suite:
-        raise ValueError(
-            f"unknown task {task_name!r} in domain {domain_name!r}; valid tasks: {sorted(suite)}"
-        )
-    if not isinstance(visualize_reward, bool):
-        raise ValueError(f"visualize_reward must be true or false, got {visualize_reward!r}")
-    task_kwargs = dict(task_kwargs or {})
-    seed = task_kwargs.get("random")
-    if not (seed is None or isinstance(seed, np.random.RandomState)
-            or (isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) and 0 <= seed < 2**32)):
-        raise ValueError(f"task_kwargs['random'] must be None, an integer in [0, 2**32) or a "
-                         f"numpy.random.RandomState (as in dm_control), got {seed!r}")
-    if environment_kwargs is not None:
-        task_kwargs["environment_kwargs"] = environment_kwargs
-    factory = suite[task_name]
-    parameters = inspect.signature(factory).parameters
-    if not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters.values()):  # else it checks them
-        unknown = sorted(set(task_kwargs) - set(parameters))
-        if unknown:
-            raise ValueError(
-                f"unknown task_kwargs {unknown} for {domain_name}/{task_name}; valid: {sorted(parameters)}"
-            )
-    return factory(**task_kwargs)
-
-
-def parse_task(name: str) -> tuple[str, str]:
-    """Splits ``"domain/task"`` and checks it names a registered task."""
-    domain, sep, task = str(name).partition("/")
-    known = sep and (domain in _DOMAINS or domain in _installed()) and task in _domain(domain).SUITE
-    if not known:
-        names = [f"{d}/{t}" for d, t in ALL_TASKS] + [f"{d}/..." for d in sorted(set(_installed()) - set(_DOMAINS))]
-        raise ValueError(f"unknown task {name!r}; valid tasks: {', '.join(names)}, or 'module:factory'")
-    return domain, task
-
-
-__all__ = ["ALL_TASKS", "BEYOND", "PAPER", "TASKS_BY_DOMAIN", "ImitationTask", "dubins_room", "half_cheetah", "load",
-           "parse_task", "register"]
+    __all__ = ["ALL_TASKS", "BEYOND", "ENTRY_POINTS", "PAPER", "TASKS_BY_DOMAIN", "ImitationTask", "dubins_room",
+               "half_cheetah", "load", "parse_task", "register"]

@@ -30,9 +30,9 @@ from dm_control.rl import control
 from dm_control.utils import containers
 from dm_env import specs
 
-from tasks.actions import validate_action
-from tasks.base import Environment, ImitationTask
-from tasks.room import Physics, RoomConfig, arc_step, noisy_lidar, positive, wrap_angle
+from .actions import validate_action
+from .base import Environment, ImitationTask
+from .room import Physics, RoomConfig, arc_step, noisy_lidar, positive, wrap_angle
 
 # Lidar noise: Table II gives sigma_1 = 10 m and sigma_2 = 10 m/m; sigma_2 = 10 sends about
 # nine in ten readings to 0 or L, and the package's default is the value closest to the

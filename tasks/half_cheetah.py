@@ -38,8 +38,8 @@ from dm_control import mujoco
 from dm_control.rl import control
 from dm_control.utils import containers
 
-from tasks.actions import validate_action
-from tasks.base import Environment, ImitationTask
+from .actions import validate_action
+from .base import Environment, ImitationTask
 
 _MODEL_PATH = os.path.join(os.path.dirname(__file__), "half_cheetah.xml")
 EPISODE_STEPS = 100

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import torch
 
-import tasks
+from dropdagger import tasks
 from dropdagger import dagger, experts, rollout, rules
 from dropdagger.dagger import DaggerConfig, RunSpec
 from dropdagger.novice import NoviceConfig

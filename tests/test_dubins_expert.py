@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-import tasks
+from dropdagger import tasks
 from dropdagger.experts import dubins_paths
 from dropdagger.experts.dubins import DubinsExpert, drive
-from tasks.dubins_room import RoomConfig
+from dropdagger.tasks.dubins_room import RoomConfig
 
 
 def _env(seed: int = 0, **kwargs):

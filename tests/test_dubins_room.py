@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-import tasks
-from tasks import dubins_room, room
+from dropdagger import tasks
+from dropdagger.tasks import dubins_room, room
 
 
 def _env(**kwargs):
@@ -101,7 +101,7 @@ def test_the_room_falls_back_to_python_without_the_compiled_kernel(monkeypatch) 
 def test_compiled_steps_equal_python_steps_bit_for_bit() -> None:
     """Random steering from random starts until a crash or an exit: poses, flags and scans
     of the compiled step (tasks/room.cpp) equal those of the Python step at every step."""
-    from tasks.room import Physics
+    from dropdagger.tasks.room import Physics
 
     rng = np.random.default_rng(11)
     fast, slow = Physics(), Physics()
@@ -408,7 +408,7 @@ def test_discrete_levels_must_be_two_or_more() -> None:
 def test_skipping_the_sweep_far_from_walls_changes_no_step() -> None:
     """Steps that start farther from every wall than they can move are not swept; every
     crash verdict is the full sweep's."""
-    from tasks.room import Physics
+    from dropdagger.tasks.room import Physics
 
     rng = np.random.default_rng(0)
     fast, full = Physics(), Physics()

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-import tasks
+from dropdagger import tasks
 from dropdagger import experts
 from dropdagger.experts.half_cheetah import (
     WEIGHTS, HalfCheetahExpert, MLPPolicy, load_policy, save_policy, shipped, weights_path,

@@ -9,9 +9,9 @@ import mujoco
 import numpy as np
 import pytest
 
-import tasks
-from tasks import half_cheetah
-from tasks.base import ImitationTask
+from dropdagger import tasks
+from dropdagger.tasks import half_cheetah
+from dropdagger.tasks.base import ImitationTask
 
 
 def test_model_matches_gymnasiums_half_cheetah() -> None:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-import tasks
+from dropdagger import tasks
 from dropdagger import dagger, experts, rules
 from dropdagger.presets import resolve, single_run
 

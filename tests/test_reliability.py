@@ -186,7 +186,7 @@ def test_malformed_presets_are_refused(change: dict, match: str) -> None:
 def test_memory_bounds() -> None:
     with pytest.raises(ValueError, match="n"):
         rules.DropoutDAgger(n=10_000_000)
-    import tasks
+    from dropdagger import tasks
 
     with pytest.raises(ValueError, match="n_rays"):
         tasks.load("dubins_room", "exit", task_kwargs={"n_rays": 100_000_000})
@@ -240,7 +240,7 @@ def test_two_runs_into_one_folder_keep_both_figures(tmp_path: Path) -> None:
 
 
 def test_task_factories_are_keyed_by_qualified_name(tmp_path: Path, expert) -> None:
-    import tasks
+    from dropdagger import tasks
 
     with pytest.raises(ValueError, match="task_name"):
         dagger.run(lambda seed: tasks.load("dubins_room", "exit", task_kwargs={"random": seed}), expert,
@@ -251,7 +251,7 @@ def test_task_factories_are_keyed_by_qualified_name(tmp_path: Path, expert) -> N
 
 
 def _module_factory(seed: int):
-    import tasks
+    from dropdagger import tasks
 
     return tasks.load("dubins_room", "exit", task_kwargs={"random": seed})
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from dm_env import specs, test_utils
 
-import tasks
+from dropdagger import tasks
 
 TASKS = [f"{d}/{t}" for d, t in tasks.ALL_TASKS]
 CONTINUOUS = [name for name in TASKS if not name.endswith("_discrete")]
@@ -174,3 +174,46 @@ def test_unknown_names_list_the_valid_ones() -> None:
 def test_bad_seeds_are_refused_with_the_name(seed: object) -> None:
     with pytest.raises(ValueError, match=r"task_kwargs\['random'\]"):
         tasks.load("dubins_room", "exit", task_kwargs={"random": seed})
+
+
+def test_a_users_own_tasks_module_breaks_nothing_of_dropdagger(tmp_path) -> None:
+    """A `tasks.py` of the user's, first on the path and imported first: experts, the loop and the CLI still work."""
+    import subprocess
+    import sys
+
+    (tmp_path / "tasks.py").write_text("WHOSE = 'mine'\n")
+    script = """
+import tasks
+assert tasks.WHOSE == 'mine'
+from dropdagger import dagger, experts, rules
+from dropdagger import tasks as dd_tasks
+from dropdagger.dagger import DaggerConfig
+from dropdagger.novice import NoviceConfig
+env = dd_tasks.load("dubins_room", "exit", task_kwargs={"random": 0})
+expert = experts.load("dubins_room", env=env)
+config = DaggerConfig(epochs=1, episodes=1, eval_episodes=1, novice=NoviceConfig(train_steps=2))
+records = dagger.run("dubins_room/exit", expert, rules.BehaviorCloning(), config, seed=0)
+assert len(records) == 1, records
+import sys
+assert sys.modules["tasks"].WHOSE == 'mine'
+print("ok")
+"""
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert result.returncode == 0 and "ok" in result.stdout, result.stderr
+    cli = subprocess.run([sys.executable, "-m", "dropdagger.cli", "run", "--task", "dubins_room/exit", "--rule",
+                          "behavior_cloning", "--epochs", "1", "--episodes", "1", "--train-epochs", "1",
+                          "--out", str(tmp_path / "out"), "--quiet"],
+                         capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert cli.returncode == 0, cli.stderr
+    assert list((tmp_path / "out").rglob("results.csv"))
+
+
+def test_import_tasks_is_an_alias_of_dropdagger_tasks() -> None:
+    import importlib
+
+    import dropdagger.tasks
+    import dropdagger.tasks.room
+
+    alias = importlib.import_module("tasks")
+    assert alias is dropdagger.tasks and alias.__name__ == "dropdagger.tasks"
+    assert importlib.import_module("tasks.room") is dropdagger.tasks.room

@@ -46,7 +46,7 @@ import numpy as np
 from dropdagger import compiled
 from dropdagger.experts import dubins_paths
 from dropdagger.experts.base import Expert
-from tasks.dubins_room import RoomConfig
+from dropdagger.tasks.dubins_room import RoomConfig
 
 _SIGNS = np.stack([dubins_paths.word_signs(w) for w in dubins_paths.WORDS])  # (6, 3)
 _CHUNK = 256  # poses per block of path samples, to bound memory

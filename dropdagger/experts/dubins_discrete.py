@@ -7,7 +7,7 @@ import numpy as np
 
 from dropdagger.experts.base import Expert
 from dropdagger.experts.dubins import DubinsExpert
-from tasks.room import RoomConfig
+from dropdagger.tasks.room import RoomConfig
 
 
 class DiscreteDubinsExpert(Expert):

@@ -21,7 +21,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from tasks.room import wrap_angle  # noqa: F401  (re-exported: paths and the task wrap angles alike)
+from dropdagger.tasks.room import wrap_angle  # noqa: F401  (re-exported: paths and the task wrap angles alike)
 
 WORDS: tuple[str, ...] = ("LSL", "RSR", "LSR", "RSL", "RLR", "LRL")
 _TURN_SIGN = {"L": 1.0, "S": 0.0, "R": -1.0}

@@ -33,7 +33,7 @@ from torch import nn
 
 from dropdagger.experts.base import Expert
 from dropdagger.files import atomic_write
-from tasks.half_cheetah import CONVENTIONS, FRAME_SKIP, OBSERVATION_SIZES
+from dropdagger.tasks.half_cheetah import CONVENTIONS, FRAME_SKIP, OBSERVATION_SIZES
 
 DATA_DIR = Path(__file__).resolve().parent.parent / "data"
 WEIGHTS = DATA_DIR / "half_cheetah_expert.pt"

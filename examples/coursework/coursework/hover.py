@@ -14,7 +14,7 @@ from dm_control.rl import control
 from dm_control.utils import containers
 from dm_env import specs
 
-import tasks
+from dropdagger import tasks
 from dropdagger.experts.base import Expert
 
 SUITE = containers.TaggedTasks()
