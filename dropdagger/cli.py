@@ -18,6 +18,28 @@ SHORTCUTS = {  # command-line option -> rule hyperparameter
 }
 DAGGER_OPTIONS = ("epochs", "episodes", "eval_episodes", "eval_policy")
 NOVICE_OPTIONS = ("dropout", "ensemble_size", "train_epochs", "train_steps", "warm_start", "device")
+# Named here, not read from the registries, so that `--help` imports nothing heavy (torch, MuJoCo);
+# a test checks them against `tasks.ALL_TASKS` and `rules.RULES`.
+BUILTIN_TASKS = ("dubins_room/exit", "dubins_room/exit_discrete", "half_cheetah/run", "half_cheetah/run_noisy")
+BUILTIN_RULES = ("behavior_cloning", "dropout_dagger", "ensemble_dagger", "expert_labels_only", "safe_dagger",
+                 "safe_dagger_star", "vanilla_dagger")
+
+
+class _Formatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows an option's default once, and only where it has one (not "(default: None)")."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if any(action.default is empty for empty in (None, False, argparse.SUPPRESS)) or "default" in text:
+            return text
+        return super()._get_help_string(action)
+
+
+def _installed(group: str) -> list[str]:
+    """Names that installed packages register in an entry-point group (read without importing them)."""
+    from importlib import metadata
+
+    return sorted(ep.name for ep in metadata.entry_points(group=group))
 
 
 def _given(args: argparse.Namespace, names: tuple[str, ...]) -> dict:
@@ -104,15 +126,12 @@ def _demo(args: argparse.Namespace) -> None:
 
 
 def _add_run(sub: argparse._SubParsersAction, formatter: type) -> None:
-    from dropdagger import rules
-    from dropdagger import tasks
-
     p = sub.add_parser("run", help="one DAgger run (one task, one rule, one seed)", formatter_class=formatter,
                        description="One DAgger run. Settings not given take the library's defaults (the paper's).")
-    task_names = ", ".join(f"{d}/{t}" for d, t in tasks.ALL_TASKS)
-    p.add_argument("--task", required=True, help=f"DOMAIN/TASK ({task_names}, installed packages' tasks) or "
-                                                 "MODULE:FACTORY")
-    p.add_argument("--rule", required=True, help=f"rule id ({', '.join(rules.available())}) or MODULE:CLASS")
+    task_names = ", ".join([*BUILTIN_TASKS, *(f"{d}/..." for d in _installed("dropdagger.tasks"))])
+    p.add_argument("--task", required=True, help=f"DOMAIN/TASK ({task_names}) or MODULE:FACTORY")
+    rule_names = ", ".join(sorted({*BUILTIN_RULES, *_installed("dropdagger.rules")}))
+    p.add_argument("--rule", required=True, help=f"rule id ({rule_names}) or MODULE:CLASS")
     p.add_argument("--rule-param", action="append", metavar="KEY=VALUE", help="any rule hyperparameter, e.g. n=100")
     p.add_argument("--tau", type=float, help="ball radius (dropout_dagger, safe_dagger_star, ensemble_dagger, safe_dagger)")
     p.add_argument("--p", type=float, help="probability threshold (dropout_dagger)")
@@ -120,16 +139,16 @@ def _add_run(sub: argparse._SubParsersAction, formatter: type) -> None:
     p.add_argument("--beta0", type=float, help="beta_0 (vanilla_dagger)")
     p.add_argument("--decay", type=float, help="lambda (vanilla_dagger)")
     p.add_argument("--chi", type=float, help="spread threshold (ensemble_dagger)")
-    p.add_argument("--dropout", type=float, help="novice dropout probability d (library default 0.05)")
-    p.add_argument("--ensemble-size", type=int, help="novice ensemble members K (library default 1)")
+    p.add_argument("--dropout", type=float, help="novice dropout probability d (default 0.05)")
+    p.add_argument("--ensemble-size", type=int, help="novice ensemble members K (default 1)")
     p.add_argument("--warm-start", action="store_const", const=True, help="continue training instead of retraining")
-    p.add_argument("--epochs", type=int, help="DAgger epochs (library default 10)")
-    p.add_argument("--episodes", type=int, help="combined-system episodes per epoch (library default 50)")
+    p.add_argument("--epochs", type=int, help="DAgger epochs (default 10)")
+    p.add_argument("--episodes", type=int, help="combined-system episodes per epoch (default 50)")
     p.add_argument("--eval-episodes", type=int, help="novice-alone episodes per epoch (default: --episodes)")
     p.add_argument("--eval-policy", choices=["deterministic", "sample", "mean"], help="how the novice acts alone")
-    p.add_argument("--train-epochs", type=int, help="passes over the data per training (library default 100)")
+    p.add_argument("--train-epochs", type=int, help="passes over the data per training (default 100)")
     p.add_argument("--train-steps", type=int, help="minibatch updates per training instead of passes (the presets: 100, with --warm-start)")
-    p.add_argument("--device", choices=["cpu", "cuda"], help="where the novice trains (library default cpu)")
+    p.add_argument("--device", choices=["cpu", "cuda"], help="where the novice trains (default cpu)")
     p.add_argument("--task-kwarg", action="append", metavar="KEY=VALUE", help="task parameter, e.g. sigma_2=10")
     p.add_argument("--expert-option", action="append", metavar="KEY=VALUE",
                    help="expert setting, e.g. replan_distance=2 (dubins_room)")
@@ -181,12 +200,12 @@ def _add_train_expert(sub: argparse._SubParsersAction, formatter: type) -> None:
     p.add_argument("--algorithm", choices=["trpo", "sac", "ars"], default="trpo",
                    help="trpo (sb3-contrib, the paper's), sac (stable-baselines3) or ars (sb3-contrib)")
     p.add_argument("--seed", type=int, default=0, help="training seed")
-    p.add_argument("--steps", dest="total_steps", type=int, help="environment steps (library default 10M)")
+    p.add_argument("--steps", dest="total_steps", type=int, help="environment steps (default 10M)")
     p.add_argument("--learning-rate", type=float)
     p.add_argument("--gamma", type=float, help="discount in (0, 1]")
     p.add_argument("--episode-seconds", type=float, help="training episode length (task time_limit)")
-    p.add_argument("--frame-skip", type=int, help="physics steps per control step (task frame_skip, library default 5)")
-    p.add_argument("--final-eval-episodes", type=int, help="episodes of the final evaluation (library default 50)")
+    p.add_argument("--frame-skip", type=int, help="physics steps per control step (task frame_skip, default 5)")
+    p.add_argument("--final-eval-episodes", type=int, help="episodes of the final evaluation (default 50)")
     p.add_argument("--convention", choices=["rllab", "gym"], help="the task's convention (observation, reward, reset)")
     p.add_argument("--n-envs", type=int, help="TRPO: environments stepped together")
     p.add_argument("--batch-steps", type=int, help="TRPO: steps per iteration")
@@ -216,9 +235,9 @@ def _add_demo(sub: argparse._SubParsersAction, formatter: type) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="dropdagger", description="Safe interactive imitation learning.",
-                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                                     formatter_class=_Formatter)
     sub = parser.add_subparsers(dest="command", required=True)
-    formatter = argparse.ArgumentDefaultsHelpFormatter
+    formatter = _Formatter
     _add_run(sub, formatter)
     _add_reproduce(sub, formatter)
     _add_plot(sub, formatter)
@@ -229,10 +248,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> None:
-    from dropdagger.runs import RunFolderError
-
     parser = build_parser()
     args = parser.parse_args(argv)
+    if os.getcwd() not in sys.path:  # "module:attribute" names from the current folder, as with `python -m`
+        sys.path.insert(0, os.getcwd())
+    from dropdagger.runs import RunFolderError
+
     try:
         args.func(args)
     except KeyboardInterrupt:

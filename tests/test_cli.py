@@ -72,3 +72,24 @@ def test_plot_and_report_gather_run_outputs(tmp_path: Path) -> None:
     assert "| BehaviorCloning |" in report.stdout and "| ExpertLabelsOnly |" in report.stdout
     assert _cli("plot", str(tmp_path)).returncode == 0
     assert (tmp_path / "figures" / "dubins_room-exit.pdf").exists()
+
+
+def test_help_imports_nothing_heavy_and_shows_defaults_once() -> None:
+    script = ("import sys, contextlib, io\nfrom dropdagger import cli\nout = io.StringIO()\n"
+              "with contextlib.redirect_stdout(out), contextlib.suppress(SystemExit):\n    cli.main(['run', '--help'])\n"
+              "heavy = [m for m in ('torch', 'mujoco', 'pymunk', 'dm_control') if m in sys.modules]\n"
+              "print(heavy)\nprint(out.getvalue())")
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith("[]"), result.stdout.splitlines()[0]
+    text = " ".join(result.stdout.split())
+    assert "(default: None)" not in text and "library default" not in text
+    assert "(default: results/run)" in text and "(default 0.05)" in text
+
+
+def test_the_help_lists_every_built_in_task_and_rule() -> None:
+    from dropdagger import cli, rules, tasks
+
+    built_in = [f"{d}/{t}" for d, t in tasks.ALL_TASKS if d in ("dubins_room", "half_cheetah")]
+    assert list(cli.BUILTIN_TASKS) == built_in
+    assert set(cli.BUILTIN_RULES) == {k for k, cls in rules.RULES.items() if cls.__module__ == "dropdagger.rules"}

@@ -53,6 +53,18 @@ def test_module_names_work_without_installing(tmp_path: Path) -> None:
     assert bad.returncode == 2 and "has no attribute 'nothing'" in bad.stderr
 
 
+def test_module_names_from_the_current_folder_work_with_the_console_script(tmp_path: Path) -> None:
+    """`dropdagger run` (the installed script, no PYTHONPATH) finds `module:attribute` names in its folder."""
+    script = Path(sys.executable).parent / "dropdagger"
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"} | {"OMP_NUM_THREADS": "1"}
+    result = subprocess.run([str(script), "run", "--task", "coursework.hover:stay", "--rule",
+                             "coursework.rules:CloseEnough", "--expert", "coursework.hover:expert", "--epochs", "1",
+                             "--episodes", "1", "--train-epochs", "1", "--quiet", "--out", str(tmp_path)],
+                            capture_output=True, text=True, env=env, cwd=EXAMPLE, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert "epoch 0: safety" in result.stdout
+
+
 def test_registering_in_python(monkeypatch) -> None:
     monkeypatch.syspath_prepend(str(EXAMPLE))
     from coursework import hover
