@@ -470,14 +470,25 @@ class Physics(control.Physics):
         return y > self.config.room_size and low < x < high
 
     # --- rendering ----------------------------------------------------------------------
-    def render(self, height: int = 240, width: int = 320, camera_id: int = -1) -> np.ndarray:
+    def render(self, height: int = 240, width: int = 320, camera_id: int | str = -1, overlays: tuple = (),
+               depth: bool = False, segmentation: bool = False, scene_option: object = None,
+               render_flag_overrides: dict | None = None) -> np.ndarray:
         """Top-down RGB image (height, width, 3) uint8: walls, exit, car, heading, lidar.
 
-        There is one camera, top-down over the whole room: `camera_id` -1 or 0 selects it
-        (dm_control's free camera is -1); the lidar drawn is the clean scan at the pose.
+        The signature is dm_control's `Physics.render`, so generic render code (pixel
+        wrappers, video recorders) works unchanged. There is one camera, top-down over the
+        whole room: `camera_id` -1, 0 or "top" selects it (dm_control's free camera is -1); the
+        lidar drawn is the clean scan at the pose. `scene_option` and `render_flag_overrides`
+        set MuJoCo's visual flags and have nothing to act on here. A 2-D room has no depth
+        buffer, segmentation or text overlays: asking for them is a ValueError.
         """
-        if camera_id not in (-1, 0):
-            raise ValueError(f"camera_id must be -1 or 0 (the top-down view), got {camera_id!r}")
+        if depth or segmentation:
+            raise ValueError(f"the Dubins room renders RGB only (a 2-D drawing has no depth or segmentation), "
+                             f"got depth={depth!r}, segmentation={segmentation!r}")
+        if overlays:
+            raise ValueError(f"the Dubins room draws no text overlays, got {overlays!r}")
+        if camera_id not in (-1, 0, "top") or isinstance(camera_id, bool):
+            raise ValueError(f"camera_id must be -1, 0 or 'top' (the top-down view), got {camera_id!r}")
         if not all(isinstance(n, (int, np.integer)) and not isinstance(n, bool) and n >= 1 for n in (height, width)):
             raise ValueError(f"height and width must be integers >= 1, got {height!r} x {width!r}")
         cfg = self.config

@@ -350,6 +350,22 @@ def test_invalid_parameters_name_the_value(kwargs: dict, match: str) -> None:
 
 
 # --- rendering -------------------------------------------------------------------------------
+def test_render_takes_dm_controls_signature() -> None:
+    """Generic dm_control render code (keyword arguments, the pixels wrapper) works on the room."""
+    from dm_control.suite.wrappers import pixels
+
+    env = tasks.load("dubins_room", "exit", task_kwargs={"random": 0})
+    env.reset()
+    image = env.physics.render(height=48, width=64, camera_id="top", overlays=(), depth=False,
+                               segmentation=False, scene_option=None, render_flag_overrides={})
+    assert image.shape == (48, 64, 3) and image.dtype == np.uint8
+    for bad in ({"depth": True}, {"segmentation": True}, {"overlays": ("text",)}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            env.physics.render(**bad)
+    wrapped = pixels.Wrapper(env, pixels_only=False, render_kwargs={"height": 32, "width": 32, "camera_id": 0})
+    assert wrapped.reset().observation["pixels"].shape == (32, 32, 3)
+
+
 def test_render_draws_the_room() -> None:
     env = _env()
     env.reset()

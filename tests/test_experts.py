@@ -111,6 +111,32 @@ def test_expert_matches_the_tasks_frame_skip(tmp_path) -> None:
     assert experts.load("half_cheetah", env=tasks.load("half_cheetah", "run")).record["eval_50"]["mean"] > 150
 
 
+def test_a_users_task_on_the_half_cheetah_physics_gets_the_expert() -> None:
+    """Matched by its physics and control timestep, not by an attribute of the task."""
+    from dm_control.rl import control
+    from dm_control.suite import base
+
+    from dropdagger.tasks import half_cheetah
+
+    class Sprint(base.Task):  # a user's own task: no ImitationTask declarations
+        def initialize_episode(self, physics):
+            pass
+
+        def get_observation(self, physics):
+            return {"position": physics.data.qpos.copy()}
+
+        def get_reward(self, physics):
+            return float(physics.named.data.qvel["rootx"])
+
+    physics = half_cheetah.Physics.from_xml_string(*half_cheetah.get_model_and_assets())
+    for n_sub_steps in (1, 5):
+        env = control.Environment(physics, Sprint(), n_sub_steps=n_sub_steps, time_limit=1.0)
+        assert experts.load("half_cheetah", env=env).record["config"]["frame_skip"] == n_sub_steps
+    room = tasks.load("dubins_room", "exit")
+    with pytest.raises(ValueError, match="half_cheetah physics"):
+        experts.load("half_cheetah", env=room)
+
+
 def test_unknown_domain_lists_the_valid_ones() -> None:
     with pytest.raises(ValueError, match="dubins_room"):
         experts.load("cartpole")

@@ -289,11 +289,21 @@ class HalfCheetahExpert(Expert):
 
     @classmethod
     def for_task(cls, env: object, **options: object) -> "HalfCheetahExpert":
-        """The shipped expert matching `env`'s task (its `frame_skip` and `convention`)."""
-        task = getattr(env, "task", None)
-        if not hasattr(task, "frame_skip"):
-            raise ValueError(f"expected a half_cheetah environment (its task has frame_skip), got {env!r}")
-        return cls.load(frame_skip=task.frame_skip, convention=getattr(task, "convention", "rllab"), **options)
+        """The shipped expert matching `env`, an environment on the half_cheetah physics: its
+        `ImitationTask`'s declared `frame_skip` (and `convention`), or, for a task of your own,
+        the frame skip its control timestep implies (rllab's convention unless it names one)."""
+        from dropdagger.tasks.base import ImitationTask
+        from dropdagger.tasks.half_cheetah import Physics
+
+        task, physics = getattr(env, "task", None), getattr(env, "physics", None)
+        if not isinstance(physics, Physics) or not callable(getattr(env, "control_timestep", None)):
+            raise ValueError(f"expected an environment on the half_cheetah physics "
+                             f"(dropdagger.tasks.half_cheetah.Physics), got {env!r}")
+        if isinstance(task, ImitationTask):
+            frame_skip = task.frame_skip
+        else:
+            frame_skip = round(env.control_timestep() / physics.timestep())
+        return cls.load(frame_skip=frame_skip, convention=getattr(task, "convention", "rllab"), **options)
 
     def reseed(self, seed: int) -> None:
         """Seeds the sampling (stochastic=True); mean actions ignore it."""
