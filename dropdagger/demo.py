@@ -8,7 +8,7 @@ import dm_env
 import matplotlib.pyplot as plt
 import numpy as np
 
-from dropdagger import experts
+from dropdagger import experts, extras
 from dropdagger.drawing import draw_room
 from dropdagger.rollout import Controller, EnvBatch, ExpertController, run_episodes
 from dropdagger import tasks
@@ -52,6 +52,8 @@ def videos(out: Path, seed: int = 0, fmt: str = "mp4") -> list[Path]:
 def demo(out: Path, seed: int = 0, video: bool = False) -> list[Path]:
     """Draws a Dubins-room expert episode and a HalfCheetah filmstrip (and with `video`, both
     as animations); returns the files."""
+    if video:
+        extras.require("notebooks", "dropdagger demo --video", ("imageio", "imageio_ffmpeg"))
     out.mkdir(parents=True, exist_ok=True)
     written = videos(out, seed) if video else []
     env = tasks.load("dubins_room", "exit", task_kwargs={"random": seed})

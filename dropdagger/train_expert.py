@@ -323,6 +323,9 @@ def train(config: TrainConfig, out: Path, export: Path | str | None = None, prog
     Resuming unpickles `out`'s checkpoint.zip, vecnormalize.pkl and replay_buffer.pkl:
     resume only from folders you wrote.
     """
+    from dropdagger import extras
+
+    extras.require("train", "training an expert")
     from stable_baselines3.common.callbacks import BaseCallback
 
     out = Path(out)
