@@ -1,11 +1,6 @@
 """Test-suite settings shared by the tests and the notebooks nbmake runs."""
 
 import os
-import sys
-from pathlib import Path
-
-# The notebooks' support module (notebooks/_support.py) is imported by its tests too.
-sys.path.insert(0, str(Path(__file__).resolve().parent / "notebooks"))
 
 # Notebooks (and anything else that reads it) run at smoke size under the test suite.
 os.environ["DROPDAGGER_QUICK"] = "1"

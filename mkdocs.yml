@@ -1,6 +1,5 @@
 site_name: dropdagger
 site_description: Safe interactive imitation learning - DropoutDAgger and its baselines on dm_control tasks
-repo_url: https://github.com/dropdagger/dropdagger
 docs_dir: docs
 strict: true
 exclude_docs: |
@@ -31,7 +30,7 @@ nav:
       - "For a course: your own rule and task": notebooks/06_course_exercises.ipynb
       - You are the expert: notebooks/07_you_are_the_expert.ipynb
   - API reference:
-      - tasks: api/tasks.md
+      - dropdagger.tasks: api/tasks.md
       - dropdagger.rules: api/rules.md
       - dropdagger.novice: api/novice.md
       - "dagger, rollout, runs": api/dagger.md
@@ -39,6 +38,7 @@ nav:
       - "presets, experiments, claims": api/experiments.md
       - "plotting, report, drawing": api/plotting.md
       - "train_expert, gym_adapter": api/training.md
+      - dropdagger.tutorial: api/tutorial.md
 plugins:
   - search
   - mkdocs-jupyter:

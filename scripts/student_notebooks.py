@@ -9,7 +9,6 @@ from __future__ import annotations
 import argparse
 import json
 import re
-import shutil
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -45,7 +44,6 @@ def main() -> None:
         notebook, replaced = student_version(json.loads(path.read_text()))
         (out / path.name).write_text(json.dumps(notebook, indent=1) + "\n")
         print(f"{out / path.name}: {replaced} solution(s) removed")
-    shutil.copy(ROOT / "notebooks" / "_support.py", out / "_support.py")
 
 
 if __name__ == "__main__":

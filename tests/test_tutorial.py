@@ -1,4 +1,4 @@
-"""The notebooks' support (notebooks/_support.py: quick mode, output folders, analyses) and
+"""The notebooks' support (dropdagger.tutorial: quick mode, output folders, analyses) and
 the library's drawings they use (dropdagger.drawing)."""
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-import _support as tutorial  # noqa: E402  (notebooks/ is on the path: see conftest.py)
+from dropdagger import tutorial  # noqa: E402
 from dropdagger import rules  # noqa: E402
 from dropdagger.dagger import DaggerConfig  # noqa: E402
 from dropdagger.novice import Novice, NoviceConfig  # noqa: E402
@@ -50,8 +50,11 @@ def test_output_dir(tmp_path: Path) -> None:
         tutorial.output_dir("../elsewhere", quick=False, root=tmp_path)
 
 
-def test_outputs_go_to_the_notebooks_checkout() -> None:
-    assert (tutorial.CHECKOUT / "notebooks" / "_support.py").exists()
+def test_outputs_go_to_the_checkout_or_the_current_folder(monkeypatch, tmp_path: Path) -> None:
+    assert tutorial.CHECKOUT is not None and (tutorial.CHECKOUT / "notebooks").is_dir()
+    monkeypatch.setattr(tutorial, "CHECKOUT", None)  # as installed from a wheel
+    monkeypatch.chdir(tmp_path)
+    assert tutorial.output_dir("nb", quick=False) == tmp_path / "results" / "notebooks" / "nb"
 
 
 def test_interact_falls_back_to_one_static_call(monkeypatch) -> None:
@@ -204,7 +207,6 @@ def test_student_notebooks_have_no_solutions(tmp_path: Path) -> None:
     assert not any("Solution to exercise" in s for s in sources)
     assert sum("your solution here" in s for s in sources) == 3
     assert any("check_exercise_1(" in s for s in sources)
-    assert (tmp_path / "_support.py").exists()
 
 
 def test_the_checkers_catch_wrong_answers() -> None:

@@ -1,10 +1,11 @@
-"""Support for the tutorial notebooks (not part of the installed library): the quick-mode
-switch, output folders, widgets, videos, and small analyses of result tables.
+"""Support for the tutorial notebooks: the quick-mode switch, output folders, widgets, videos,
+and small analyses of result tables. It ships with the package, so a notebook downloaded from
+the documentation site runs against a plain ``pip install 'dropdagger[notebooks]'``.
 
 The notebooks run at the paper's size by default and at a smoke-test size when
 ``DROPDAGGER_QUICK=1`` is set (the test suite sets it)::
 
-    import _support as tutorial
+    from dropdagger import tutorial
     tutorial.setup()                       # one torch thread, prints the mode
     EPISODES = tutorial.size(8, 50)        # 8 in quick mode, the paper's 50 otherwise
 """
@@ -33,8 +34,9 @@ from dropdagger.rules import DropoutDAgger  # noqa: E402
 
 T = TypeVar("T")
 _FALSE = ("", "0", "false", "no", "off")
-CHECKOUT = Path(__file__).resolve().parent.parent
-"""The checkout these notebooks live in (their outputs go under its results/)."""
+_SOURCE = Path(__file__).resolve().parent.parent
+CHECKOUT: Path | None = _SOURCE if (_SOURCE / "notebooks").is_dir() and (_SOURCE / "pyproject.toml").is_file() else None
+"""The source checkout dropdagger runs from, if any (notebooks' outputs then go under its results/)."""
 
 
 # --- quick mode -----------------------------------------------------------------------------
@@ -76,7 +78,8 @@ def output_dir(name: str, quick: bool | None = None, root: str | Path | None = N
         raise ValueError(f"name must be a plain folder name, got {name!r}")
     if QUICK if quick is None else quick:
         return Path(tempfile.mkdtemp(prefix=f"dropdagger-{name}-"))
-    out = Path(root if root is not None else CHECKOUT) / "results" / "notebooks" / name
+    base = root if root is not None else (CHECKOUT or Path.cwd())
+    out = Path(base) / "results" / "notebooks" / name
     out.mkdir(parents=True, exist_ok=True)
     return out
 
