@@ -42,6 +42,12 @@ def _installed(group: str) -> list[str]:
     return sorted(ep.name for ep in metadata.entry_points(group=group))
 
 
+def _say(args: argparse.Namespace, text: str) -> None:
+    """One line on stderr of what a command is doing (stdout keeps its results), unless --quiet."""
+    if not getattr(args, "quiet", False):
+        print(f"dropdagger {args.command}: {text}", file=sys.stderr, flush=True)
+
+
 def _given(args: argparse.Namespace, names: tuple[str, ...]) -> dict:
     return {name: getattr(args, name) for name in names if getattr(args, name) is not None}
 
@@ -86,15 +92,17 @@ def _reproduce(args: argparse.Namespace) -> None:
 
 
 def _plot(args: argparse.Namespace) -> None:
+    out = Path(args.out) if args.out else Path(args.dir) / "figures"
+    _say(args, f"reading {args.dir} and drawing its figures into {out}")
     from dropdagger.experiments import results_rows
     from dropdagger.plotting import plot_results
 
-    out = Path(args.out) if args.out else Path(args.dir) / "figures"
     for path in plot_results(results_rows(args.dir), out):
         print(f"{path} (and .pdf)")
 
 
 def _report(args: argparse.Namespace) -> None:
+    _say(args, f"reading {args.dir}")
     from dropdagger.experiments import results_rows
     from dropdagger.report import checks_markdown, markdown
 
@@ -114,6 +122,8 @@ def _train_expert(args: argparse.Namespace) -> None:
             "(the dubins_room expert is a Dubins-path planner and needs no training)"
         )
     options = {k: v for k, v in vars(args).items() if k in TrainConfig.__dataclass_fields__ and v is not None}
+    _say(args, f"setting up {options.get('algorithm', 'trpo').upper()} on half_cheetah in {args.out} "
+               "(the progress bar starts with the first steps)")
     record = train(TrainConfig(**options), Path(args.out), export=args.export, progress=not args.quiet)
     print(record["eval_50"])
 
@@ -121,7 +131,7 @@ def _train_expert(args: argparse.Namespace) -> None:
 def _demo(args: argparse.Namespace) -> None:
     from dropdagger.demo import demo
 
-    for path in demo(Path(args.out), seed=args.seed, video=args.video):
+    for path in demo(Path(args.out), seed=args.seed, video=args.video, say=lambda text: _say(args, text)):
         print(path)
 
 
@@ -180,6 +190,7 @@ def _add_plot(sub: argparse._SubParsersAction, formatter: type) -> None:
     p = sub.add_parser("plot", help="redraw the figures from DIR's results", formatter_class=formatter)
     p.add_argument("dir", help="a reproduce or run output folder")
     p.add_argument("--out", help="figure folder (default DIR/figures)")
+    p.add_argument("--quiet", action="store_true", help="no status lines on stderr")
     p.set_defaults(func=_plot)
 
 
@@ -188,6 +199,7 @@ def _add_report(sub: argparse._SubParsersAction, formatter: type) -> None:
                        formatter_class=formatter)
     p.add_argument("dir", help="a reproduce or run output folder (nothing is written there)")
     p.add_argument("--claims", action="store_true", help="only the paper's claims, checked")
+    p.add_argument("--quiet", action="store_true", help="no status line on stderr")
     p.set_defaults(func=_report)
 
 
@@ -230,6 +242,7 @@ def _add_demo(sub: argparse._SubParsersAction, formatter: type) -> None:
     p.add_argument("--seed", type=int, default=0, help="episode seed")
     p.add_argument("--video", action="store_true", help="also write mp4 animations (a quick DropoutDAgger novice "
                                                           "in the room, the HalfCheetah expert), who acted on each frame")
+    p.add_argument("--quiet", action="store_true", help="no status lines on stderr")
     p.set_defaults(func=_demo)
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import dm_env
@@ -30,7 +31,11 @@ def film(env: dm_env.Environment, controller: Controller, frames_every: int = 0,
     return observations, frames, float(result.returns[0])
 
 
-def videos(out: Path, seed: int = 0, fmt: str = "mp4") -> list[Path]:
+def _silent(text: str) -> None:
+    """The default `say`: no status lines."""
+
+
+def videos(out: Path, seed: int = 0, fmt: str = "mp4", say: Callable[[str], None] = _silent) -> list[Path]:
     """Animations of both tasks, who acted drawn on each frame: on the Dubins room a novice
     trained for two quick DAgger epochs under DropoutDAgger (its p_hat gauge beside the
     threshold p), on HalfCheetah the expert. Returns the files."""
@@ -40,8 +45,10 @@ def videos(out: Path, seed: int = 0, fmt: str = "mp4") -> list[Path]:
     config = dagger.DaggerConfig(epochs=2, episodes=6, eval_episodes=2, novice=NoviceConfig(train_epochs=20))
     expert = experts.load("dubins_room")
     rule = rules.DropoutDAgger()
+    say(f"training a quick DropoutDAgger novice in the room for the video ({config.epochs} epochs)")
     dagger.run("dubins_room/exit", expert, rule, config, seed=seed, out=out / "dubins_run")
     novice = dagger.load_run(out / "dubins_run")["novice"]
+    say("filming the room and the HalfCheetah expert")
     room = animation.record("dubins_room/exit", expert, novice, rule, seed=seed, epoch=config.epochs)
     env = tasks.load("half_cheetah", "run")
     cheetah = animation.record("half_cheetah/run", experts.load("half_cheetah", env=env), seed=seed)
@@ -49,13 +56,14 @@ def videos(out: Path, seed: int = 0, fmt: str = "mp4") -> list[Path]:
             animation.animate(out / f"half_cheetah.{fmt}", cheetah, fps=int(round(1 / env.control_timestep())))]
 
 
-def demo(out: Path, seed: int = 0, video: bool = False) -> list[Path]:
+def demo(out: Path, seed: int = 0, video: bool = False, say: Callable[[str], None] = _silent) -> list[Path]:
     """Draws a Dubins-room expert episode and a HalfCheetah filmstrip (and with `video`, both
-    as animations); returns the files."""
+    as animations); returns the files. `say` hears a line before each step that takes a while."""
     if video:
         extras.require("notebooks", "dropdagger demo --video", ("imageio", "imageio_ffmpeg"))
     out.mkdir(parents=True, exist_ok=True)
-    written = videos(out, seed) if video else []
+    written = videos(out, seed, say=say) if video else []
+    say("drawing a Dubins-room expert episode")
     env = tasks.load("dubins_room", "exit", task_kwargs={"random": seed})
     observations, _, total = film(env, ExpertController(experts.load("dubins_room", env=env)))
     poses = np.array([o["pose"] for o in observations])
@@ -75,6 +83,7 @@ def demo(out: Path, seed: int = 0, video: bool = False) -> list[Path]:
     fig.savefig(written[-1], dpi=110)
     plt.close(fig)
 
+    say("filming the HalfCheetah expert")
     env = tasks.load("half_cheetah", "run", task_kwargs={"random": seed})
     _, frames, total = film(env, ExpertController(experts.load("half_cheetah", env=env)), frames_every=20)
     dt = env.control_timestep()

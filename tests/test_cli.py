@@ -93,3 +93,13 @@ def test_the_help_lists_every_built_in_task_and_rule() -> None:
     built_in = [f"{d}/{t}" for d, t in tasks.ALL_TASKS if d in ("dubins_room", "half_cheetah")]
     assert list(cli.BUILTIN_TASKS) == built_in
     assert set(cli.BUILTIN_RULES) == {k for k, cls in rules.RULES.items() if cls.__module__ == "dropdagger.rules"}
+
+
+def test_slow_commands_say_what_they_do_on_stderr(tmp_path: Path) -> None:
+    root = Path(__file__).resolve().parent.parent
+    table = root / "docs" / "results" / "sigma2_1"
+    report = _cli("report", str(table))
+    assert report.returncode == 0, report.stderr
+    assert report.stderr.startswith(f"dropdagger report: reading {table}") and report.stdout.startswith("#")
+    quiet = _cli("report", str(table), "--quiet")
+    assert quiet.returncode == 0 and quiet.stderr == "" and quiet.stdout == report.stdout
