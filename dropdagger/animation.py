@@ -14,7 +14,7 @@ from pathlib import Path
 
 import dm_env
 import numpy as np
-from PIL import Image, ImageDraw
+from PIL import Image, ImageDraw, ImageFont
 
 from dropdagger.drawing import write_video
 from dropdagger.experts.base import Expert
@@ -53,24 +53,60 @@ class Recorder(Controller):
         return step
 
 
+def _fitting_caption(room: int, size: int, captions: list[str]) -> tuple[ImageFont.FreeTypeFont, str]:
+    """The first of `captions` (longest first) that fits `room` pixels at `size` points or a
+    little smaller (down to 11); else the last one at 9 points."""
+    for caption in captions:
+        for points in range(size, min(size, 11) - 1, -1):
+            font = ImageFont.load_default(size=points)
+            if font.getlength(caption) <= room:
+                return font, caption
+    return ImageFont.load_default(size=9), captions[-1]
+
+
+def stamp(frame: np.ndarray, text: str) -> np.ndarray:
+    """The frame with `text` in its lower-left corner, white on a dark box (readable on any
+    background, sized to the frame)."""
+    image = Image.fromarray(np.asarray(frame, dtype=np.uint8)).convert("RGB")
+    draw = ImageDraw.Draw(image)
+    width, height = image.size
+    font, text = _fitting_caption(width - 12, min(18, max(10, height // 14)), [text])
+    left, top, right, bottom = draw.textbbox((6, height - 6), text, font=font, anchor="ld")
+    draw.rectangle([left - 4, top - 3, right + 4, bottom + 3], fill=(20, 20, 20))
+    draw.text((6, height - 6), text, fill=(255, 255, 255), font=font, anchor="ld")
+    return np.asarray(image)
+
+
 def annotate(frame: np.ndarray, acted: str, step: int, total: float, p_hat: float | None, p: float | None) -> np.ndarray:
-    """The frame with a band in the colour of who acted, a caption, and the p_hat gauge."""
+    """The frame with a band in the colour of who acted carrying the caption (white on the band,
+    so it reads on any background, sized to the frame), and below it the p_hat gauge."""
     image = Image.fromarray(np.asarray(frame, dtype=np.uint8)).convert("RGB")
     draw = ImageDraw.Draw(image)
     width, height = image.size
     colour = {"expert": EXPERT_RGB, "novice": NOVICE_RGB}.get(acted, (128, 128, 128))
-    band = max(4, height // 30)
+    points = min(18, max(10, height // 16))
+    font, caption = _fitting_caption(width - 12, points,
+                                     [f"{acted} acts   step {step}   return {total:+.1f}", f"{acted}  {step}  {total:+.0f}",
+                                      acted])
+    band = font.getbbox(caption)[3] + 6
     draw.rectangle([0, 0, width, band], fill=colour)
-    draw.rectangle([0, height - band, width, height], fill=colour)
-    draw.text((6, band + 2), f"{acted} acts  step {step}  return {total:+.1f}", fill=colour)
+    draw.rectangle([0, height - max(4, band // 4), width, height], fill=colour)
+    draw.text((6, 3), caption, fill=(255, 255, 255), font=font)
     if p_hat is not None:
-        x0, y0, x1 = width - 70, band + 4, width - 8
-        draw.rectangle([x0, y0, x1, y0 + 8], outline=(60, 60, 60))
-        draw.rectangle([x0, y0, x0 + (x1 - x0) * p_hat, y0 + 8], fill=NOVICE_RGB)
+        labels = [f"p_hat {p_hat:.2f}" + (f"  (p = {p:.2f})" if p is not None else ""), f"p_hat {p_hat:.2f}",
+                  f"{p_hat:.2f}"]
+        font, label = _fitting_caption(width // 2, points, labels)
+        text_width, text_height = font.getbbox(label)[2:]
+        x0, y0 = width - text_width - 10, band + 4
+        bar = max(6, text_height // 2)
+        draw.rectangle([x0 - 4, y0 - 2, width - 2, y0 + bar + text_height + 8], fill=(255, 255, 255))
+        x1 = width - 8
+        draw.rectangle([x0, y0, x1, y0 + bar], outline=(60, 60, 60))
+        draw.rectangle([x0, y0, x0 + (x1 - x0) * p_hat, y0 + bar], fill=NOVICE_RGB)
         if p is not None:
             xp = x0 + (x1 - x0) * p
-            draw.line([xp, y0 - 2, xp, y0 + 10], fill=(0, 0, 0), width=2)
-        draw.text((x0, y0 + 10), f"p_hat {p_hat:.2f}", fill=(40, 40, 40))
+            draw.line([xp, y0 - 2, xp, y0 + bar + 2], fill=(0, 0, 0), width=2)
+        draw.text((x0, y0 + bar + 3), label, fill=(40, 40, 40), font=font)
     return np.asarray(image)
 
 

@@ -10,22 +10,26 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from dropdagger import experts, extras
+from dropdagger.animation import stamp
 from dropdagger.drawing import draw_room
 from dropdagger.rollout import Controller, EnvBatch, ExpertController, run_episodes
 from dropdagger import tasks
 
 
 def film(env: dm_env.Environment, controller: Controller, frames_every: int = 0,
-         size: tuple[int, int] = (240, 320)) -> tuple[list, list, float]:
+         size: tuple[int, int] = (240, 320),
+         caption: Callable[[dm_env.Environment], str] | None = None) -> tuple[list, list, float]:
     """Runs one episode of `env` (as it is seeded) under `controller`; returns (observations,
-    frames every `frames_every` steps, the last one included, total return)."""
+    frames every `frames_every` steps, the last one included, total return). `caption(env)`,
+    where given, is written on each frame (say, how far a tracked body has gone)."""
     observations, frames = [], []
 
     def record(episode: int, env: dm_env.Environment, timestep: dm_env.TimeStep) -> None:
         step = len(observations)
         observations.append(timestep.observation)
         if frames_every and (step % frames_every == 0 or timestep.last()):
-            frames.append(env.physics.render(*size, camera_id=0))
+            frame = env.physics.render(*size, camera_id=0)
+            frames.append(frame if caption is None else stamp(frame, caption(env)))
 
     result = run_episodes(EnvBatch.of([env]), [None], controller, on_step=record)
     return observations, frames, float(result.returns[0])
@@ -85,14 +89,16 @@ def demo(out: Path, seed: int = 0, video: bool = False, say: Callable[[str], Non
 
     say("filming the HalfCheetah expert")
     env = tasks.load("half_cheetah", "run", task_kwargs={"random": seed})
-    _, frames, total = film(env, ExpertController(experts.load("half_cheetah", env=env)), frames_every=20)
+    _, frames, total = film(env, ExpertController(experts.load("half_cheetah", env=env)), frames_every=20,
+                            caption=lambda env: f"x = {env.physics.root_x():.1f} m")
     dt = env.control_timestep()
     fig, axes = plt.subplots(1, len(frames), figsize=(2.2 * len(frames), 2.2))
     for i, (ax, frame) in enumerate(zip(axes, frames)):
         ax.imshow(frame)
         ax.set_title(f"t = {min(20 * i, 100) * dt:.1f} s", fontsize=8)
         ax.axis("off")
-    fig.suptitle(f"HalfCheetah, the expert: return {total:.0f} in 100 steps", fontsize=10)
+    fig.suptitle(f"HalfCheetah, the expert: return {total:.0f} in 100 steps (the camera follows the body; "
+                 "x: its position, from 0 at the start)", fontsize=10)
     fig.tight_layout()
     written.append(out / "half_cheetah.png")
     fig.savefig(written[-1], dpi=110)

@@ -48,3 +48,27 @@ def test_demo_videos(tmp_path: Path) -> None:
 
     assert imageio.get_reader(tmp_path / "half_cheetah.mp4").count_frames() == 101
     assert np.asarray(imageio.get_reader(tmp_path / "dubins_room.mp4").get_data(0)).ndim == 3
+
+
+@pytest.mark.parametrize("height, width", [(60, 80), (96, 128), (240, 320), (480, 640)])
+def test_captions_fit_the_frame_and_read_on_any_background(height: int, width: int) -> None:
+    """White caption on the band of who acted, clear of the picture and of the frame's edge."""
+    from dropdagger.animation import NOVICE_RGB, annotate
+
+    sky = np.full((height, width, 3), (235, 240, 255), np.uint8)  # a pale sky, as behind the cheetah
+    frame = annotate(sky, "novice", 123, -45.6, 0.42, 0.6)
+    in_band = (frame[:, 0] == NOVICE_RGB).all(axis=1)
+    band = frame[: int(np.argmin(in_band))]  # the rows down to the first one the band does not reach
+    assert len(band) >= 12  # the caption's band is at least 12 px high
+    assert (band > 200).all(axis=-1).any()  # white text on it
+    assert (band[:, -3:] == NOVICE_RGB).all()  # nothing runs off the right edge
+
+
+def test_stamp_writes_its_text_in_the_lower_left_corner() -> None:
+    from dropdagger.animation import stamp
+
+    frame = stamp(np.full((120, 160, 3), 230, np.uint8), "x = 12.5 m")
+    changed = (frame != 230).any(axis=-1)
+    rows, cols = np.nonzero(changed)
+    assert rows.min() > 120 // 2 and cols.max() < 160 // 2  # only the lower-left corner
+    assert (frame[changed] > 200).all(axis=-1).any() and (frame[changed] < 40).all(axis=-1).any()  # white on dark
