@@ -29,12 +29,16 @@ NAMES = {
 }
 COLORS = dict(zip(NAMES, plt.get_cmap("tab10").colors))
 PANEL_TITLES = {
-    "safety": ("Safety performance", "avg. total return (combined system)"),
-    "learning": ("Learning performance", "avg. total return (novice alone)"),
+    "safety": ("Safety: the combined system", "avg. total return (combined system)"),
+    "learning": ("Learning: the novice alone", "avg. total return (novice alone)"),
     "novice_fraction": ("Novice's share of actions", "fraction of steps"),
     "dropout_rate": ("Learned dropout rate", "Concrete Dropout rate (mean over layers)"),
 }
 DEFAULT_PANELS = {"fig6": ("learning", "novice_fraction")}
+READING = ("Safety: the return of the combined system, in which the rule picks at each step whether the expert or "
+           "the novice acts (labels always come from the expert). Learning: the return of the novice driving alone. "
+           "Dotted: the paper's published run; dashed grey: the expert.")
+"""The one-line key to the panels written under every figure, for readers who have not read the paper."""
 
 
 def paper_curves() -> dict:
@@ -160,7 +164,7 @@ def plot_figure(rows: Sequence[Mapping], figure: str, panels: Sequence[str] | No
                                            info[line][1]))
     styles = _styles(order, info, per_setting)
     last_epoch = max(float(r["epoch"]) for r in rows)
-    offsets = {line: 0.05 * (i - (len(order) - 1) / 2) for i, line in enumerate(order)}  # lines side by side
+    offsets = {line: 0.08 * (i - (len(order) - 1) / 2) for i, line in enumerate(order)}  # lines side by side
     seeds = 0
     paper_marks = {}
     for ax, panel in zip(axes[0], panels):
@@ -186,6 +190,7 @@ def plot_figure(rows: Sequence[Mapping], figure: str, panels: Sequence[str] | No
         if panel == "learning" and all(r.get("expert_return") not in ("", None) for r in rows):
             ceiling = aggregate([{**r, "setting": "expert"} for r in rows], "expert_return")["expert"]
             ax.plot(ceiling[0], ceiling[1], color="0.4", lw=1.0, ls="--", zorder=1, label="expert, same starts")
+        _note_coinciding(ax, stats, order, info)
         heading, ylabel = PANEL_TITLES.get(panel, (panel, panel))
         ax.set_title(heading)
         ax.set_xlabel("DAgger epoch")
@@ -209,8 +214,33 @@ def plot_figure(rows: Sequence[Mapping], figure: str, panels: Sequence[str] | No
     fig.legend(handles, labels, loc="center left", bbox_to_anchor=(right, 0.5), fontsize=8, frameon=False)
     suffix = f" - mean of {seeds} seed{'s' if seeds != 1 else ''}" + (", band +-1 sd" if seeds > 1 else "")
     fig.suptitle(figure_title(figure, title, quick) + suffix, fontsize=11)
-    fig.tight_layout(rect=(0, 0, right, 1))
+    fig.text(0.01, 0.01, READING, fontsize=7.5, color="0.25", ha="left", va="bottom", wrap=True)
+    fig.tight_layout(rect=(0, 0.06, right, 1))
     return fig
+
+
+def coinciding(stats: Mapping[str, tuple], order: Sequence[str]) -> list[list[str]]:
+    """Groups of two or more lines whose means are equal at every epoch (drawn on top of each other)."""
+    groups: list[list[str]] = []
+    for line in (line for line in order if line in stats):
+        epochs, mean = stats[line][0], stats[line][1]
+        for group in groups:
+            other = stats[group[0]]
+            if np.array_equal(other[0], epochs) and np.allclose(other[1], mean, rtol=0, atol=1e-9):
+                group.append(line)
+                break
+        else:
+            groups.append([line])
+    return [group for group in groups if len(group) > 1]
+
+
+def _note_coinciding(ax: plt.Axes, stats: Mapping[str, tuple], order: Sequence[str],
+                     info: Mapping[str, tuple[str, str, str]]) -> None:
+    """Names, inside the panel, the lines that lie on top of each other (so none looks missing)."""
+    notes = [" = ".join(info[line][1] for line in group) for group in coinciding(stats, order)]
+    if notes:
+        ax.text(0.02, 0.02, "on top of each other:\n" + "\n".join(notes), transform=ax.transAxes, fontsize=7,
+                color="0.2", va="bottom", ha="left", bbox={"facecolor": "white", "alpha": 0.8, "lw": 0})
 
 
 def plot_results(results: str | Path | Sequence[Mapping], out: str | Path,

@@ -1,0 +1,29 @@
+"""Figures a reader who has not read the paper can read: coinciding lines named, the panels explained."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from dropdagger import plotting  # noqa: E402
+
+
+def _rows(rule: str, safety: list[float], learning_offset: float) -> list[dict]:
+    return [{"figure": "fig5", "rule": rule, "tau": "", "p": "", "dropout": "0.05", "seed": 0, "epoch": e,
+             "safety_return": s, "learning_return": 0.1 * e + learning_offset, "novice_fraction": 0.0, "setting": rule}
+            for e, s in enumerate(safety)]
+
+
+def test_lines_on_top_of_each_other_are_named_in_the_panel() -> None:
+    rows = (_rows("dropout_dagger", [1.0, 1.0, 1.0], 0.0) + _rows("behavior_cloning", [1.0, 1.0, 1.0], 0.1)
+            + _rows("vanilla_dagger", [1.0, 0.8, 0.6], 0.2))
+    stats = plotting.aggregate(rows, "safety_return")
+    assert plotting.coinciding(stats, sorted(stats)) == [["behavior_cloning", "dropout_dagger"]]
+    fig = plotting.plot_figure(rows, "fig5", panels=("safety", "learning"))
+    texts = [t.get_text() for ax in fig.axes for t in ax.texts]
+    assert any("DropoutDAgger" in t and "BehaviorCloning" in t for t in texts if t.startswith("on top"))
+    assert not any(t.get_text().startswith("on top") for t in fig.axes[1].texts)  # the learning lines differ
+    assert any(plotting.READING in t.get_text() for t in fig.texts)
+    plt.close(fig)
