@@ -74,6 +74,12 @@ def _plot(args: argparse.Namespace) -> None:
 
 def _report(args: argparse.Namespace) -> None:
     from dropdagger.experiments import results_rows
+
+    if args.per_seed:
+        from dropdagger.seeds import markdown as per_seed
+
+        print(per_seed(results_rows(args.dir), claims_only=args.claims))
+        return
     from dropdagger.report import checks_markdown, markdown
 
     rows = results_rows(args.dir)
@@ -169,6 +175,9 @@ def _add_report(sub: argparse._SubParsersAction, formatter: type) -> None:
                        formatter_class=formatter)
     p.add_argument("dir", help="a reproduce or run output folder (nothing is written there)")
     p.add_argument("--claims", action="store_true", help="only the paper's claims, checked")
+    p.add_argument("--per-seed", action="store_true",
+                   help="instead, each published point's percentile among the single seeds, and on how many seeds "
+                        "each claim holds (with --claims, only the claims)")
     p.set_defaults(func=_report)
 
 
