@@ -68,6 +68,12 @@ def _plot(args: argparse.Namespace) -> None:
     from dropdagger.plotting import plot_results
 
     out = Path(args.out) if args.out else Path(args.dir) / "figures"
+    if args.fans:
+        from dropdagger.fans import plot_fans
+
+        for path in plot_fans(results_rows(args.dir), out):
+            print(path)
+        return
     for path in plot_results(results_rows(args.dir), out):
         print(f"{path} (and .pdf)")
 
@@ -167,6 +173,8 @@ def _add_plot(sub: argparse._SubParsersAction, formatter: type) -> None:
     p = sub.add_parser("plot", help="redraw the figures from DIR's results", formatter_class=formatter)
     p.add_argument("dir", help="a reproduce or run output folder")
     p.add_argument("--out", help="figure folder (default DIR/figures)")
+    p.add_argument("--fans", action="store_true", help="instead, per figure FIG_fans.png: each line's single seeds, "
+                                                       "their 10-90%% band and the published run on top")
     p.set_defaults(func=_plot)
 
 

@@ -1,4 +1,4 @@
-"""Single seeds against the published run: percentiles and claim shares on hand-made
+"""Single seeds against the published run: percentiles, claim shares and fans on hand-made
 tables whose answers are known."""
 
 from __future__ import annotations
@@ -6,6 +6,7 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from dropdagger import seeds
@@ -117,6 +118,25 @@ def test_report_per_seed_from_the_command_line(tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_:
         main(["report", str(tmp_path), "--per-seed"])
     assert exit_.value.code == 2 and "percentiles need at least 2 seeds" in capsys.readouterr().err
+
+
+def test_fans_draw_every_seed_and_the_published_run_on_top(tmp_path):
+    from dropdagger.cli import main
+    from dropdagger.fans import fan_figure
+
+    rows = _around_published(OFFSETS)
+    fig = fan_figure(rows, "fig5")
+    safety, learning = fig.axes[:2]
+    assert [safety.get_title(), learning.get_title()] == ["Safety performance", "Learning performance"]
+    published = [line for line in learning.get_lines() if line.get_linewidth() == 2.0]
+    faint = [line for line in learning.get_lines() if line.get_alpha() == 0.35]
+    assert len(faint) == 5 * 4 and len(published) == 5
+    assert min(line.get_zorder() for line in published) > max(line.get_zorder() for line in faint)
+    dd = next(line for line in published if line.get_label() == "DropoutDAgger")
+    assert np.allclose(dd.get_ydata(), PUBLISHED[DD]["learning"][:EPOCHS])
+    write_csv(tmp_path / "results.csv", rows)
+    main(["plot", str(tmp_path), "--fans"])
+    assert (tmp_path / "figures" / "fig5_fans.png").stat().st_size > 10_000
 
 
 def test_the_text_module_needs_no_torch():

@@ -1,0 +1,92 @@
+"""Fan figures: each line's single seeds drawn faintly, their 10-90% band, and the paper's one
+published run on top, so a reader sees whether the published run looks like one of ours.
+
+`dropdagger plot DIR --fans` writes ``FIG_fans.png`` per figure; the numbers behind the
+picture are `dropdagger report DIR --per-seed` (`dropdagger.seeds`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import matplotlib.ticker
+import numpy as np
+
+from dropdagger.plotting import DEFAULT_PANELS, NAMES, PANEL_TITLES, _styles, by_setting, figure_title, paper_curves
+from dropdagger.seeds import METRICS, Fan, fans
+
+BAND = (10, 90)
+"""The band's percentiles over seeds at each epoch."""
+
+
+def _draw_line(ax: plt.Axes, fan: Fan, metric: str, style: Mapping, published: Sequence[float] | None) -> None:
+    """One line on one panel: its seeds thin and faint, the band, the published run bold."""
+    epochs = np.asarray(fan.epochs)
+    values = fan.values[metric]
+    for seed_curve in values:
+        ax.plot(epochs, seed_curve, color=style["color"], lw=0.7, alpha=0.35, zorder=1)
+    if len(values) > 1:
+        low, high = np.percentile(values, BAND, axis=0)
+        ax.fill_between(epochs, low, high, color=style["color"], alpha=0.15, lw=0, zorder=0)
+    if published:
+        shown = list(published)[: int(epochs.max()) + 1]
+        ax.plot(range(len(shown)), shown, color=style["color"], linestyle=style["linestyle"], lw=2.0,
+                marker=style["marker"], ms=4, mec="black", mew=0.5, zorder=4, label=fan.label)
+    else:
+        ax.plot([], [], color=style["color"], lw=2.0, marker=style["marker"], label=f"{fan.label} (no published run)")
+
+
+def _legend(fig: plt.Figure, ax: plt.Axes, right: float) -> None:
+    """The lines, then what faint, band and bold mean."""
+    handles, labels = ax.get_legend_handles_labels()
+    handles += [plt.Line2D([], [], color="grey", lw=0.7, alpha=0.6),
+                plt.Rectangle((0, 0), 1, 1, color="grey", alpha=0.25, lw=0),
+                plt.Line2D([], [], color="grey", lw=2.0, marker="o", mec="black", mew=0.5)]
+    labels += ["one of our seeds (faint)", f"{BAND[0]}-{BAND[1]}% of our seeds (band)", "published run (bold)"]
+    fig.legend(handles, labels, loc="center left", bbox_to_anchor=(right, 0.5), fontsize=8, frameon=False)
+
+
+def fan_figure(rows: Sequence[Mapping], figure: str, title: str = "") -> plt.Figure:
+    """One figure's safety and learning panels (those its published curves have) as fans."""
+    lines = fans(rows)[figure]
+    panels = [p for p in DEFAULT_PANELS.get(figure, METRICS) if p in METRICS]
+    published = paper_curves().get(figure, {})
+    order = sorted(lines, key=lambda k: (list(NAMES).index(lines[k].rule) if lines[k].rule in NAMES else 99,
+                                         lines[k].label))
+    styles = _styles(order, {k: (lines[k].rule, lines[k].label, k) for k in order}, by_setting(rows))
+    legend_width = 2.6
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.4 * len(panels) + legend_width, 3.8), squeeze=False)
+    for ax, panel in zip(axes[0], panels):
+        for key in order:
+            _draw_line(ax, lines[key], panel, styles[key], published.get(key, {}).get(panel))
+        heading, ylabel = PANEL_TITLES[panel]
+        ax.set(title=heading, xlabel="DAgger epoch", ylabel=ylabel)
+        ax.grid(alpha=0.3)
+        ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
+    right = 1 - legend_width / fig.get_figwidth()
+    _legend(fig, axes[0][0], right)
+    seeds = max(len(fan.seeds) for fan in lines.values())
+    fig.suptitle(f"{figure_title(figure, title)}\n{seeds} single seed{'s' if seeds != 1 else ''} "
+                 "and the published run", fontsize=10)
+    fig.tight_layout(rect=(0, 0, right, 1))
+    return fig
+
+
+def plot_fans(rows: Sequence[Mapping], out: str | Path) -> list[Path]:
+    """Writes ``out/FIG_fans.png`` for every figure of the rows; returns the paths."""
+    from dropdagger.presets import load_preset, preset_names
+
+    if not rows:
+        raise ValueError("the results table holds no rows")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for figure in sorted({r["figure"] for r in rows}):
+        title = load_preset(figure).get("title", "") if figure in preset_names() else ""
+        fig = fan_figure([r for r in rows if r["figure"] == figure], figure, title)
+        fig.savefig(out / f"{figure}_fans.png", dpi=130)
+        plt.close(fig)
+        written.append(out / f"{figure}_fans.png")
+    return written
