@@ -27,6 +27,8 @@ collect() {  # collect NAME OUT ARGS...: run (or read) a reproduction, copy its 
 
 collect paper results/paper all
 "$BIN/dropdagger" report results/paper --claims > docs/results/paper/claims.md
+"$BIN/dropdagger" report results/paper --per-seed > docs/results/paper/per_seed.md
+"$BIN/dropdagger" plot results/paper --fans --out docs/results/paper
 "$BIN/python" scripts/tau_ball.py results/paper/runs/half_cheetah-run*/dropout_dagger_*/seed* \
   results/paper/runs/dubins_room-exit/dropout_dagger_*p0.6_tau0.3_d0.05*/seed* > docs/results/paper/tau_ball.md
 collect literal results/literal all --set task_kwargs.sigma_2=10.0 "${LITERAL[@]}"
