@@ -97,6 +97,12 @@ def _plot(args: argparse.Namespace) -> None:
     from dropdagger.experiments import results_rows
     from dropdagger.plotting import plot_results
 
+    if args.fans:
+        from dropdagger.fans import plot_fans
+
+        for path in plot_fans(results_rows(args.dir), out):
+            print(path)
+        return
     for path in plot_results(results_rows(args.dir), out):
         print(f"{path} (and .pdf)")
 
@@ -104,6 +110,12 @@ def _plot(args: argparse.Namespace) -> None:
 def _report(args: argparse.Namespace) -> None:
     _say(args, f"reading {args.dir}")
     from dropdagger.experiments import results_rows
+
+    if args.per_seed:
+        from dropdagger.seeds import markdown as per_seed
+
+        print(per_seed(results_rows(args.dir), claims_only=args.claims))
+        return
     from dropdagger.report import checks_markdown, markdown
 
     rows = results_rows(args.dir)
@@ -191,6 +203,8 @@ def _add_plot(sub: argparse._SubParsersAction, formatter: type) -> None:
     p.add_argument("dir", help="a reproduce or run output folder")
     p.add_argument("--out", help="figure folder (default DIR/figures)")
     p.add_argument("--quiet", action="store_true", help="no status lines on stderr")
+    p.add_argument("--fans", action="store_true", help="instead, per figure FIG_fans.png: each line's single seeds, "
+                                                       "their 10-90%% band and the published run on top")
     p.set_defaults(func=_plot)
 
 
@@ -200,6 +214,9 @@ def _add_report(sub: argparse._SubParsersAction, formatter: type) -> None:
     p.add_argument("dir", help="a reproduce or run output folder (nothing is written there)")
     p.add_argument("--claims", action="store_true", help="only the paper's claims, checked")
     p.add_argument("--quiet", action="store_true", help="no status line on stderr")
+    p.add_argument("--per-seed", action="store_true",
+                   help="instead, each published point's percentile among the single seeds, and on how many seeds "
+                        "each claim holds (with --claims, only the claims)")
     p.set_defaults(func=_report)
 
 
