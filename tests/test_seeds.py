@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from dropdagger import seeds
+from dropdagger import plotting
 from dropdagger.plotting import paper_curves
 from dropdagger.tables import write_csv
 
@@ -127,7 +128,7 @@ def test_fans_draw_every_seed_and_the_published_run_on_top(tmp_path):
     rows = _around_published(OFFSETS)
     fig = fan_figure(rows, "fig5")
     safety, learning = fig.axes[:2]
-    assert [safety.get_title(), learning.get_title()] == ["Safety performance", "Learning performance"]
+    assert [safety.get_title(), learning.get_title()] == [plotting.PANEL_TITLES[p][0] for p in ("safety", "learning")]
     published = [line for line in learning.get_lines() if line.get_linewidth() == 2.0]
     faint = [line for line in learning.get_lines() if line.get_alpha() == 0.35]
     assert len(faint) == 5 * 4 and len(published) == 5
