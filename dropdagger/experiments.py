@@ -48,18 +48,18 @@ def expert_for(task: str, task_kwargs: Mapping, options: Mapping = ()):
 def run_unit(entries: Sequence[RunEntry], out: str, threads: int = 1,
              progress: bool = False) -> list[tuple[RunEntry, list[dict]]]:
     """Runs entries that share a task and expert as one group (a worker's unit of work)."""
-    import torch
+    from dropdagger.threads import torch_threads
 
-    torch.set_num_threads(threads)
-    expert = expert_for(entries[0].task, entries[0].task_kwargs, entries[0].expert)
-    specs = [
-        RunSpec(e.task, expert, make_rule(e.rule, **e.rule_params), DaggerConfig.from_dict(e.config), e.seed,
-                e.directory(Path(out)), label=e.setting())
-        for e in entries
-    ]
-    tic = time.perf_counter()
-    records = run_group(specs, progress=progress)
-    seconds = time.perf_counter() - tic
+    with torch_threads(threads):
+        expert = expert_for(entries[0].task, entries[0].task_kwargs, entries[0].expert)
+        specs = [
+            RunSpec(e.task, expert, make_rule(e.rule, **e.rule_params), DaggerConfig.from_dict(e.config), e.seed,
+                    e.directory(Path(out)), label=e.setting())
+            for e in entries
+        ]
+        tic = time.perf_counter()
+        records = run_group(specs, progress=progress)
+        seconds = time.perf_counter() - tic
     return [(e, [{**r, "unit_seconds": seconds} for r in rec]) for e, rec in zip(entries, records)]
 
 

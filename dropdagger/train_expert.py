@@ -323,6 +323,14 @@ def train(config: TrainConfig, out: Path, export: Path | str | None = None, prog
     Resuming unpickles `out`'s checkpoint.zip, vecnormalize.pkl and replay_buffer.pkl:
     resume only from folders you wrote.
     """
+    from dropdagger.threads import torch_threads
+
+    with torch_threads(config.threads):  # the caller's setting comes back afterwards
+        return _train(config, out, export, progress)
+
+
+def _train(config: TrainConfig, out: Path, export: Path | str | None, progress: bool) -> dict:
+    """`train`'s work, with torch's threads already set."""
     from dropdagger import extras
 
     extras.require("train", "training an expert")
@@ -330,7 +338,6 @@ def train(config: TrainConfig, out: Path, export: Path | str | None = None, prog
 
     out = Path(out)
     export = export_path(export, config, out)  # refuse a bad export before training
-    torch.set_num_threads(config.threads)
     as_dict = _claim_folder(config, out)
     model, normalizer = _build(config, out)
     curve_path, state_path = out / "learning_curve.csv", out / "state.json"

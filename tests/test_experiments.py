@@ -142,3 +142,22 @@ def test_a_malformed_preset_names_its_file(tmp_path) -> None:
     bad.write_text("figure = \n")
     with pytest.raises(ValueError, match="bad.toml is not valid TOML"):
         load_preset(str(bad))
+
+
+def test_a_run_leaves_the_callers_torch_threads_as_they_were(tmp_path) -> None:
+    import torch
+
+    from dropdagger import experiments
+    from dropdagger.threads import torch_threads
+
+    small = ["dagger.epochs=1", "dagger.episodes=1", "dagger.eval_episodes=1", "novice.train_steps=5"]
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        experiments.reproduce(["fig5"], [0], tmp_path, overrides=small, progress=False, plot=False, threads=1)
+        assert torch.get_num_threads() == 2
+        with torch_threads(1):
+            assert torch.get_num_threads() == 1
+        assert torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(before)
