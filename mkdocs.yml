@@ -21,6 +21,7 @@ nav:
   - Results you can trust: trust.md
   - For teaching: teaching.md
   - Specification: specification.md
+  - Architecture: architecture.md
   - Tutorials:
       - The tasks: notebooks/01_tasks.ipynb
       - Uncertainty from dropout: notebooks/02_dropout_uncertainty.ipynb
