@@ -105,3 +105,13 @@ def test_a_novice_network_of_ones_own(tmp_path: Path, monkeypatch) -> None:
     assert loaded.act(loaded.obs_mean[None].numpy()).shape == (1, 1)
     with pytest.raises(ValueError, match="module"):
         NoviceConfig(module="no_colon")
+
+
+def test_both_kinds_of_novice_implement_the_novice_interface(monkeypatch) -> None:
+    monkeypatch.syspath_prepend(str(EXAMPLE))
+    from dropdagger.novice import NoviceConfig, NovicePolicy, make_novice
+
+    built_in = make_novice(4, 2, NoviceConfig())
+    module = make_novice(4, 2, NoviceConfig(module="coursework.novices:wide_net"))
+    assert isinstance(built_in, NovicePolicy) and isinstance(module, NovicePolicy)
+    assert not isinstance(object(), NovicePolicy)

@@ -8,22 +8,24 @@
   native    the CPU training kernel (kernel.cpp), compiled and cached on first use
   gradients, concrete   the torch trainer's gradients; Concrete Dropout
   custom    a torch module of your own as the novice
+  protocol  NovicePolicy, the interface both kinds implement
 """
 
 from dropdagger.novice.config import LOSSES, NoviceConfig, optimiser_key
 from dropdagger.novice.custom import ModuleNovice
 from dropdagger.novice.gradients import loss_gradient
 from dropdagger.novice.model import Novice
+from dropdagger.novice.protocol import NovicePolicy
 from dropdagger.novice.training import fit_many, trainer_for
 
 
-def make_novice(obs_size: int, act_size: int, config: NoviceConfig = NoviceConfig(), seed: int = 0):
+def make_novice(obs_size: int, act_size: int, config: NoviceConfig = NoviceConfig(), seed: int = 0) -> NovicePolicy:
     """The novice `config` describes: the batched MLP (`Novice`), or a module of your own."""
     cls = ModuleNovice if config.module is not None else Novice
     return cls(obs_size, act_size, config, seed=seed)
 
 
-def novice_from_state(state: dict):
+def novice_from_state(state: dict) -> NovicePolicy:
     """A novice restored from its `state_dict()` (either kind)."""
     config = NoviceConfig.from_dict(state["config"])
     if config.module is None:
@@ -33,5 +35,5 @@ def novice_from_state(state: dict):
     return novice
 
 
-__all__ = ["LOSSES", "ModuleNovice", "Novice", "NoviceConfig", "fit_many", "loss_gradient", "make_novice",
+__all__ = ["LOSSES", "ModuleNovice", "Novice", "NoviceConfig", "NovicePolicy", "fit_many", "loss_gradient", "make_novice",
            "novice_from_state", "optimiser_key", "trainer_for"]
