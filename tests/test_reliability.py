@@ -325,3 +325,21 @@ def test_an_experts_settings_are_part_of_a_runs_identity(tmp_path: Path) -> None
     dagger.run(TASK, plain, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
     with pytest.raises(RunFolderError, match="another configuration"):
         dagger.run(TASK, following, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
+
+
+@pytest.mark.parametrize("mask, mode", [(0o022, 0o644), (0o077, 0o600), (0o002, 0o664)])
+def test_written_files_honour_the_umask(tmp_path: Path, mask: int, mode: int) -> None:
+    from dropdagger.experts.half_cheetah import MLPPolicy, save_policy
+    from dropdagger.files import atomic_write
+
+    old = os.umask(mask)
+    try:
+        atomic_write(tmp_path / "table.csv", b"a\n")
+        with RunFolder(tmp_path / "run", {"run": 1}) as folder:
+            folder.save({"epoch": 1}, [{"epoch": 1}])
+        save_policy(MLPPolicy(17, 6, (4,)), tmp_path / "expert.pt", {})
+    finally:
+        os.umask(old)
+    written = [tmp_path / "table.csv", tmp_path / "expert.pt", tmp_path / "expert.json",
+               *(tmp_path / "run" / name for name in ("config.json", "checkpoint.pt", "checkpoint.sha256", "results.csv"))]
+    assert {p.name: oct(p.stat().st_mode & 0o777) for p in written} == {p.name: oct(mode) for p in written}
