@@ -239,6 +239,23 @@ def write_table(rows: Sequence[dict], out: Path, merge: bool = True) -> Path:
     return path
 
 
+def distinct_figures(presets: Sequence[Mapping]) -> list[Mapping]:
+    """The presets with each figure once: a figure named twice (``fig5 fig5``, or ``all fig5``)
+    is one figure, not its rows twice.
+
+    Raises:
+      ValueError: for two different presets that give one figure name (their rows would mix).
+    """
+    chosen: dict[str, Mapping] = {}
+    for preset in presets:
+        figure = preset.get("figure", "custom")
+        if figure in chosen and chosen[figure] != preset:
+            raise ValueError(f"two different presets are both named figure {figure!r}; give each its own "
+                             "`figure = ...` name (it names the figure's rows and files)")
+        chosen.setdefault(figure, preset)
+    return list(chosen.values())
+
+
 def reproduce(
     figures: Sequence[str | Mapping],
     seeds: Sequence[int],
@@ -273,7 +290,7 @@ def reproduce(
     names = [name for figure in figures for name in (groups.get(figure, [figure]) if isinstance(figure, str) else [figure])]
     presets = [dict(name) if isinstance(name, Mapping) else load_preset(name) for name in names]
     # --set applies after --quick's shrinking, so an explicit setting wins.
-    presets = [apply_overrides(shrink(p) if quick else p, overrides) for p in presets]
+    presets = distinct_figures([apply_overrides(shrink(p) if quick else p, overrides) for p in presets])
     entries = [e for preset in presets for e in resolve(preset, list(seeds))]
     tic = time.perf_counter()
     results = execute(entries, out, workers, scheduler, executor=executor, progress=progress, threads=threads)

@@ -343,3 +343,15 @@ def test_written_files_honour_the_umask(tmp_path: Path, mask: int, mode: int) ->
     written = [tmp_path / "table.csv", tmp_path / "expert.pt", tmp_path / "expert.json",
                *(tmp_path / "run" / name for name in ("config.json", "checkpoint.pt", "checkpoint.sha256", "results.csv"))]
     assert {p.name: oct(p.stat().st_mode & 0o777) for p in written} == {p.name: oct(mode) for p in written}
+
+
+SMALL = ["dagger.epochs=1", "dagger.episodes=1", "dagger.eval_episodes=1", "novice.train_steps=10"]
+
+
+def test_a_figure_named_twice_is_one_figure(tmp_path: Path) -> None:
+    experiments.reproduce(["fig5", "fig5"], [0], tmp_path, overrides=SMALL, progress=False, plot=False)
+    rows = read_results(tmp_path / "results.csv")
+    assert len(rows) == len(resolve(load_preset("fig5"), [0]))  # one row per setting (one epoch, one seed)
+    other = {**load_preset("fig5"), "title": "another"}
+    with pytest.raises(ValueError, match="both named figure 'fig5'"):
+        experiments.reproduce(["fig5", other], [0], tmp_path, overrides=SMALL, progress=False, plot=False)
