@@ -27,7 +27,7 @@ from dropdagger.presets import (FIGURES, RunEntry, apply_overrides, load_preset,
 from dropdagger.rules import make_rule
 from dropdagger.files import atomic_write
 from dropdagger.runs import prepare_folder
-from dropdagger.tables import REQUIRED, RESULT_COLUMNS, read_csv, read_results, write_csv
+from dropdagger.tables import REQUIRED, RESULT_COLUMNS, check_results, placed_rows, read_results, write_csv
 
 read_table = read_results
 
@@ -205,13 +205,13 @@ def results_rows(out: str | Path) -> list[dict]:
         return rows
     if (out / "checkpoint.pt").exists() and table.exists():  # one run's folder
         identity = json.loads((out / "config.json").read_text()) if (out / "config.json").exists() else {}
-        return [{"figure": str(identity.get("task", "run")).replace("/", "-"), **row}
-                for row in read_csv(table, REQUIRED[1:])]
-    rows = []
+        return check_results(*placed_rows(table, REQUIRED[1:], figure=str(identity.get("task", "run")).replace("/", "-")))
+    rows, places = [], []
     for path in sorted(out.glob("runs/*/*/seed*/results.csv")):
         setting_dir = path.parent.parent
-        rows += [{"figure": setting_dir.parent.name, **row, "setting": setting_dir.name}
-                 for row in read_csv(path, REQUIRED[1:])]
+        more, where = placed_rows(path, REQUIRED[1:], figure=setting_dir.parent.name, setting=setting_dir.name)
+        rows, places = rows + more, places + where
+    rows = check_results(rows, places)
     if not rows and table.exists():  # a results table on its own
         rows = read_table(table)
     if not rows:

@@ -17,6 +17,8 @@ import matplotlib.pyplot as plt
 import matplotlib.ticker
 import numpy as np
 
+from dropdagger.tables import check_results, line_of, read_results  # noqa: F401 - line_of is part of this API
+
 PAPER_CURVES = Path(__file__).resolve().parent / "data" / "paper_curves.json"
 NAMES = {
     "dropout_dagger": "DropoutDAgger",
@@ -67,12 +69,6 @@ def by_setting(rows: Sequence[Mapping]) -> bool:
     for row in rows:
         settings[row["rule"]].add((row.get("tau"), row.get("p"), row["dropout"]))
     return any(row.get("figure") == "fig6" for row in rows) or any(len(v) > 1 for v in settings.values())
-
-
-def line_of(row: Mapping) -> str:
-    """What makes a row part of one line: its setting column (the rule's full settings and
-    the configuration's hash) where the table has one, else rule, tau, p and d."""
-    return str(row.get("setting") or f"{row['rule']}|{row.get('tau')}|{row.get('p')}|{row['dropout']}")
 
 
 def lines(rows: Sequence[Mapping]) -> dict[str, tuple[str, str, str]]:
@@ -218,9 +214,8 @@ def plot_results(results: str | Path | Sequence[Mapping], out: str | Path,
     """Draws every figure of a results table (a path, or its rows) as PNG and PDF under `out`;
     returns the PNG paths."""
     from dropdagger.presets import load_preset, preset_names
-    from dropdagger.tables import read_results
 
-    rows = read_results(Path(results)) if isinstance(results, (str, Path)) else list(results)
+    rows = read_results(Path(results)) if isinstance(results, (str, Path)) else check_results(results)
     if not rows:
         raise ValueError(f"{results if isinstance(results, (str, Path)) else 'the table'} holds no results")
     out = Path(out)

@@ -21,7 +21,7 @@ import numpy as np
 
 from dropdagger import claims
 from dropdagger.plotting import line_of, lines, paper_curves, rate_label
-from dropdagger.tables import read_results
+from dropdagger.tables import check_results, read_results
 
 
 def summarise(rows: Sequence[Mapping]) -> dict[str, list[dict]]:
@@ -127,7 +127,7 @@ def _cell(value: float | None, sd: float | None = None, digits: int = 2) -> str:
 
 def markdown(results: str | Path | Sequence[Mapping]) -> str:
     """The report's tables as Markdown, from a results table (a path, or its rows)."""
-    rows = read_results(Path(results)) if isinstance(results, (str, Path)) else list(results)
+    rows = read_results(Path(results)) if isinstance(results, (str, Path)) else check_results(results)
     if not rows:
         raise ValueError("the results table holds no rows")
     summaries = summarise(rows)

@@ -355,3 +355,53 @@ def test_a_figure_named_twice_is_one_figure(tmp_path: Path) -> None:
     other = {**load_preset("fig5"), "title": "another"}
     with pytest.raises(ValueError, match="both named figure 'fig5'"):
         experiments.reproduce(["fig5", other], [0], tmp_path, overrides=SMALL, progress=False, plot=False)
+
+
+def _damaged(kind: str) -> list[dict]:
+    rows = _rows(task=TASK)  # seeds 0 and 1, epochs 0..2: lines 2-4 and 5-7
+    if kind == "duplicated row":
+        rows.insert(2, dict(rows[1]))
+    elif kind == "row of another figure":
+        rows.append({**rows[0], "seed": 2, "task": "half_cheetah/run"})
+    elif kind == "inf":
+        rows[1]["safety_return"] = math.inf
+    elif kind == "duplicated seed":
+        rows[3:] = [{**r, "seed": 0} for r in rows[3:]]
+    elif kind == "share above 1":
+        rows[1]["novice_fraction"] = 1.5
+    elif kind == "fractional epoch":
+        rows[1]["epoch"] = 1.5
+    elif kind == "negative epoch":
+        rows[1]["epoch"] = -1
+    elif kind == "missing epoch":
+        del rows[1]
+    return rows
+
+
+@pytest.mark.parametrize("kind, message", [
+    ("duplicated row", r"line 4: a second row of figure fig5, .* seed 0, epoch 1 \(the first is .*line 3\)"),
+    ("row of another figure", r"line 8: a row of task 'half_cheetah/run' in figure fig5"),
+    ("inf", r"line 3: column 'safety_return' is inf"),
+    ("duplicated seed", r"line 5: a second row .* seed 0, epoch 0"),
+    ("share above 1", r"line 3: column 'novice_fraction' is 1.5 \(a share in \[0, 1\] expected\)"),
+    ("fractional epoch", r"line 3: column 'epoch' is 1.5 \(an integer >= 0 expected\)"),
+    ("negative epoch", r"line 3: column 'epoch' is -1.0"),
+    ("missing epoch", r"line 3: figure fig5, .* seed 0 holds the epochs \[0, 2\]"),
+])
+def test_a_damaged_table_is_refused_alike_by_report_and_plot(tmp_path: Path, kind: str, message: str) -> None:
+    path = write_csv(tmp_path / "results.csv", _damaged(kind))
+    (tmp_path / "reproduce.json").write_text("{}")
+    for read in (read_results, report.markdown, lambda p: plotting.plot_results(p, tmp_path / "figures"),
+                 lambda p: report.markdown(experiments.results_rows(p.parent))):
+        with pytest.raises(ValueError, match="results.csv, " + message):
+            read(path)
+    assert not (tmp_path / "figures").exists()
+
+
+def test_a_repeated_column_is_refused(tmp_path: Path) -> None:
+    path = write_csv(tmp_path / "results.csv", _rows())
+    lines = path.read_text().splitlines()
+    path.write_text("\n".join([lines[0].replace("learning_return", "safety_return")] + lines[1:]) + "\n")
+    with pytest.raises(ValueError, match=r"results.csv, line 1: the columns \['safety_return'\] appear more than once"):
+        read_results(path)
+    assert report.markdown(_rows(task=TASK))  # the undamaged table reads
