@@ -41,3 +41,31 @@ def boolean(name: str, value: object) -> bool:
     if not isinstance(value, (bool, np.bool_)):
         raise ValueError(f"{name} must be true or false, got {value!r}")
     return bool(value)
+
+
+
+def _array(name: str, value: object, shape: tuple[int, ...], kinds: str, expected: str) -> np.ndarray:
+    """`value` as an array if its dtype kind is one of `kinds` and its shape `shape`, else ValueError."""
+    try:
+        array = np.asarray(value)
+    except (TypeError, ValueError, RuntimeError):  # ragged lists, objects numpy cannot read
+        array = None
+    if array is None or array.dtype.kind not in kinds or array.shape != tuple(shape):
+        got = f"an array of shape {array.shape} and dtype {array.dtype}" if array is not None else repr(value)[:80]
+        raise ValueError(f"{name} must be {expected} of shape {tuple(shape)}, got {got}")
+    return array
+
+
+def finite_array(name: str, value: object, shape: tuple[int, ...]) -> np.ndarray:
+    """Returns `value` as an array if it holds finite numbers (not booleans) of `shape`, else
+    raises ValueError (a plugin's answer checked before it acts, so its fault names it)."""
+    array = _array(name, value, shape, "iuf", "finite numbers")
+    if not np.isfinite(array).all():
+        raise ValueError(f"{name} must be finite numbers, got {array[~np.isfinite(array)][0]} among them")
+    return array
+
+
+def boolean_array(name: str, value: object, shape: tuple[int, ...]) -> np.ndarray:
+    """Returns `value` as an array if it holds booleans of `shape`, else raises ValueError
+    (0.5 or NaN is not a decision: cast to bool, both would read as True)."""
+    return _array(name, value, shape, "b", "booleans")

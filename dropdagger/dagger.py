@@ -24,10 +24,11 @@ import torch
 from tqdm.auto import tqdm
 
 from dropdagger import checks
-from dropdagger.experts.base import Expert
+from dropdagger.experts.base import CheckedExpert, Expert
 from dropdagger.novice import NoviceConfig, fit_many, make_novice, novice_from_state, optimiser_key
 from dropdagger.rollout import (EVAL_POLICIES, CombinedController, EnvBatch, EnvFactory, ExpertController,
-                                NoviceController, env_factory, episode_seeds, rollout, run_episodes, stream)
+                                NoviceController, Rollouts, env_factory, episode_seeds, rollout, run_episodes,
+                                stream)
 from dropdagger.rules import DecisionRule, DiscreteActions
 from dropdagger.runs import RunFolder, open_runs
 
@@ -152,6 +153,7 @@ class _Run:
 
     def __init__(self, spec: RunSpec, batch: EnvBatch, folder: RunFolder | None) -> None:
         self.spec, self.batch, self.folder = spec, batch, folder
+        self.expert = CheckedExpert(spec.expert)  # its answers checked before they act
         view = batch.view
         config = spec.config.novice
         if isinstance(view.space, DiscreteActions) and config.loss != "cross_entropy":
@@ -199,9 +201,9 @@ class _Run:
         rng = np.random.default_rng(stream(spec.seed, epoch, "rule"))
         self.novice.reseed(stream(spec.seed, epoch, "samples"))
         spec.expert.reseed(stream(spec.seed, epoch, "expert"))
-        controller = CombinedController(spec.expert, self.novice, spec.rule, epoch, rng, self.batch.view.space)
-        rollouts = run_episodes(self.batch, episode_seeds(spec.seed, epoch, 0, spec.config.episodes), controller,
-                                on_episode=on_episode)
+        controller = CombinedController(self.expert, self.novice, spec.rule, epoch, rng, self.batch.view.space)
+        rollouts = finite_returns(run_episodes(self.batch, episode_seeds(spec.seed, epoch, 0, spec.config.episodes),
+                                               controller, on_episode=on_episode), spec, "combined-system")
         obs, labels = rollouts.observations, rollouts.labels
         holdout = spec.rule.holdout_share()
         if holdout > 0 and len(obs):
@@ -240,8 +242,8 @@ class _Run:
         fit_seconds = time.perf_counter() - tic
         tic = time.perf_counter()
         controller = NoviceController(self.novice, spec.config.eval_policy, self.batch.view.space)
-        evaluation = run_episodes(self.batch, episode_seeds(spec.seed, epoch, 1, spec.config.eval_episodes),
-                                  controller, on_episode=on_episode)
+        evaluation = finite_returns(run_episodes(self.batch, episode_seeds(spec.seed, epoch, 1, spec.config.eval_episodes),
+                                                 controller, on_episode=on_episode), spec, "novice-alone")
         rates = self.novice.dropout_rates().mean(0) if self.novice.config.concrete else []
         self.records.append({
             **self.pending,
@@ -328,8 +330,19 @@ def _expert_return(run: _Run, epoch: int, cache: dict[tuple, float]) -> float:
     if key not in cache:
         spec.expert.reseed(stream(spec.seed, epoch, "expert_eval"))
         starts = episode_seeds(spec.seed, epoch, 1, spec.config.eval_episodes)
-        cache[key] = float(run_episodes(run.batch, starts, ExpertController(spec.expert)).returns.mean())
+        rollouts = run_episodes(run.batch, starts, ExpertController(run.expert))
+        cache[key] = float(finite_returns(rollouts, spec, "expert-alone").returns.mean())
     return cache[key]
+
+
+def finite_returns(rollouts: Rollouts, spec: RunSpec, phase: str) -> Rollouts:
+    """`rollouts` if every episode's return is finite, else ValueError naming the task (a NaN
+    reward would be averaged into the results)."""
+    bad = rollouts.returns[~np.isfinite(rollouts.returns)]
+    if len(bad):
+        raise ValueError(f"task {task_identity(spec.task, spec.task_name)!r} gave non-finite rewards: {len(bad)} of "
+                         f"{len(rollouts.returns)} {phase} episodes returned {bad[0]}; rewards must be finite numbers")
+    return rollouts
 
 
 def _check_expert(expert: Expert, view) -> None:

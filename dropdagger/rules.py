@@ -149,10 +149,27 @@ class DecisionRule(abc.ABC):
         return 0.0
 
     def decide(self, q: Query) -> Decision:
-        acts = np.asarray(self.novice_acts(q), dtype=bool)
+        """Who acts and with what, every answer of the rule checked before it acts (a rule of
+        a plugin that answers 0.5 or NaN, or raises, is refused by name)."""
+        name = f"rule {self.id!r} ({type(self).__module__}.{type(self).__qualname__})"
         expert = np.asarray(q.expert_action)
-        action = np.where(acts.reshape(acts.shape + (1,) * (expert.ndim - 1)), self.novice_action(q), expert)
-        return Decision(action=action, novice_acted=acts, expert_queried=self.expert_queried(q, acts))
+        if len(expert) != len(q.novice_observation):
+            raise ValueError(f"{name} was given {len(expert)} expert actions for {len(q.novice_observation)} states")
+        checks.finite_array(f"the expert's actions given to {name}", expert, expert.shape)
+        batch = (len(expert),)
+        acts = checks.boolean_array(f"{name}: novice_acts", self._answer(name, self.novice_acts, q), batch)
+        novice = checks.finite_array(f"{name}: novice_action", self._answer(name, self.novice_action, q), expert.shape)
+        queried = checks.boolean_array(f"{name}: expert_queried", self._answer(name, self.expert_queried, q, acts), batch)
+        action = np.where(acts.reshape(acts.shape + (1,) * (expert.ndim - 1)), novice, expert)
+        return Decision(action=action, novice_acted=acts, expert_queried=queried)
+
+    @staticmethod
+    def _answer(name: str, method: Callable, *args: object) -> object:
+        """`method(*args)`, an error it raises named after the rule."""
+        try:
+            return method(*args)
+        except Exception as err:  # noqa: BLE001 - any fault of a rule's code, named
+            raise ValueError(f"{name}: {method.__name__} raised {type(err).__name__}: {err}") from err
 
     def params(self) -> dict:
         """Hyperparameters, for configs and result tables."""

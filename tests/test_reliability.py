@@ -405,3 +405,62 @@ def test_a_repeated_column_is_refused(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match=r"results.csv, line 1: the columns \['safety_return'\] appear more than once"):
         read_results(path)
     assert report.markdown(_rows(task=TASK))  # the undamaged table reads
+
+
+class _Answers(rules.DecisionRule):
+    """A rule of a plugin whose answers are wrong in a given way."""
+
+    id = "answers"
+
+    def __init__(self, answer) -> None:
+        self.answer = answer
+
+    def novice_acts(self, q: rules.Query):
+        return self.answer(len(q.expert_action))
+
+
+def _raises(n: int):
+    raise KeyError("oops")
+
+
+@pytest.mark.parametrize("answer, match", [
+    (lambda n: np.full(n, np.nan), r"novice_acts must be booleans of shape \(2,\), got .*float64"),
+    (lambda n: np.full(n, 0.5), r"novice_acts must be booleans"),
+    (lambda n: np.ones(n + 1, dtype=bool), r"novice_acts must be booleans of shape \(2,\), got .*shape \(3,\)"),
+    (lambda n: True, r"novice_acts must be booleans of shape \(2,\), got .*shape \(\)"),
+    (_raises, r"novice_acts raised KeyError: 'oops'"),
+])
+def test_a_rules_answers_are_checked_and_named(expert, answer, match: str) -> None:
+    with pytest.raises(ValueError, match=r"rule 'answers' \(.*_Answers\): " + match):
+        dagger.run(TASK, expert, _Answers(answer), TINY, seed=0)
+
+
+class _BadExpert(experts.base.Expert):
+    """An expert of a plugin whose actions are wrong in a given way."""
+
+    def __init__(self, inner, wrong) -> None:
+        self.inner, self.wrong = inner, wrong
+        self.observation_shapes, self.action_shape = inner.observation_shapes, inner.action_shape
+
+    def _act(self, observations):
+        return self.wrong(self.inner._act(observations))
+
+
+@pytest.mark.parametrize("wrong, match", [
+    (lambda a: np.full_like(a, np.nan), r"its actions must be finite numbers, got nan"),
+    (lambda a: a[:, None], r"its actions must be finite numbers of shape \(2, 1\), got an array of shape \(2, 1, 1\)"),
+    (lambda a: a[:1], r"its actions must be finite numbers of shape \(2, 1\)"),
+    (lambda a: 1 / 0, r"failed on a batch of 2 states: ZeroDivisionError"),
+])
+def test_an_experts_answers_are_checked_and_named(expert, wrong, match: str) -> None:
+    with pytest.raises(ValueError, match=r"expert .*_BadExpert:? " + match):
+        dagger.run(TASK, _BadExpert(expert, wrong), rules.BehaviorCloning(), TINY, seed=0)
+
+
+def test_a_non_finite_reward_names_the_task(expert, monkeypatch, tmp_path: Path) -> None:
+    from dropdagger.tasks import dubins_room
+
+    monkeypatch.setattr(dubins_room.DubinsExit, "get_reward", lambda self, physics: math.nan)
+    with pytest.raises(ValueError, match=r"task 'dubins_room/exit' gave non-finite rewards: 2 of 2 combined-system"):
+        dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
+    assert not (tmp_path / "results.csv").exists()

@@ -103,3 +103,45 @@ class Expert(abc.ABC):
                 raise ValueError(f"observation[{key!r}] must be finite")
             out[key] = value
         return out
+
+
+class CheckedExpert(Expert):
+    """An expert whose every answer is checked before it acts: one finite action and label of
+    its `action_shape` per state, and any error it raises named after it (the DAgger loop
+    queries experts through this, so a plugin's NaN or wrongly shaped action names the
+    expert rather than surfacing as a bad observation or numpy's broadcast error)."""
+
+    def __init__(self, expert: Expert) -> None:
+        self.expert = expert
+        self.domain = getattr(expert, "domain", "")
+        self.observation_shapes = expert.observation_shapes
+        self.action_shape = tuple(expert.action_shape)
+        self.name = f"expert {type(expert).__module__}.{type(expert).__qualname__}"
+
+    def _act(self, observations: Mapping[str, np.ndarray]) -> np.ndarray:  # pragma: no cover - propose is used
+        return self.propose(observations)[0]
+
+    def propose(self, observations: Mapping[str, np.ndarray],
+                episodes: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        from dropdagger import checks
+
+        batch = len(episodes) if episodes is not None else len(next(iter(observations.values()), ()))
+        try:
+            actions, labels = self.expert.propose(observations, episodes)
+        except Exception as err:  # noqa: BLE001 - any fault of an expert's code, named
+            raise ValueError(f"{self.name} failed on a batch of {batch} states: {type(err).__name__}: {err}") from err
+        shape = (batch, *self.action_shape)
+        return (checks.finite_array(f"{self.name}: its actions", actions, shape),
+                checks.finite_array(f"{self.name}: its labels", labels, shape))
+
+    def identity(self) -> dict:
+        return self.expert.identity()
+
+    def begin_episodes(self, episodes: np.ndarray, observations: Mapping[str, np.ndarray]) -> None:
+        self.expert.begin_episodes(episodes, observations)
+
+    def end_episodes(self, episodes: np.ndarray) -> None:
+        self.expert.end_episodes(episodes)
+
+    def reseed(self, seed: int) -> None:
+        self.expert.reseed(seed)
