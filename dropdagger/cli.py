@@ -20,6 +20,14 @@ DAGGER_OPTIONS = ("epochs", "episodes", "eval_episodes", "eval_policy")
 NOVICE_OPTIONS = ("dropout", "ensemble_size", "train_epochs", "train_steps", "warm_start", "device")
 
 
+INTERRUPTED = {  # what an interrupted command leaves behind
+    "run": "finished DAgger epochs are kept: rerun the same command to resume",
+    "reproduce": "finished DAgger epochs are kept: rerun the same command to resume",
+    "train-expert": "the last checkpoint (checkpoint.zip, saved every checkpoint_every steps) and best_policy.pt are "
+                    "kept in --out: rerun the same command to resume from the checkpoint",
+}
+
+
 def _given(args: argparse.Namespace, names: tuple[str, ...]) -> dict:
     return {name: getattr(args, name) for name in names if getattr(args, name) is not None}
 
@@ -236,7 +244,7 @@ def main(argv: list[str] | None = None) -> None:
     try:
         args.func(args)
     except KeyboardInterrupt:
-        parser.exit(130, f"dropdagger {args.command}: interrupted; finished DAgger epochs are kept and resume\n")
+        parser.exit(130, f"dropdagger {args.command}: interrupted; {INTERRUPTED.get(args.command, 'files already written are kept')}\n")
     except (ValueError, TypeError, KeyError, OSError, RunFolderError, ImportError) as err:
         if os.environ.get("DROPDAGGER_DEBUG"):
             raise

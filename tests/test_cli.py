@@ -72,3 +72,20 @@ def test_plot_and_report_gather_run_outputs(tmp_path: Path) -> None:
     assert "| BehaviorCloning |" in report.stdout and "| ExpertLabelsOnly |" in report.stdout
     assert _cli("plot", str(tmp_path)).returncode == 0
     assert (tmp_path / "figures" / "dubins_room-exit.pdf").exists()
+
+
+@pytest.mark.parametrize("command, kept", [
+    (["train-expert", "half_cheetah"], "the last checkpoint (checkpoint.zip"),
+    (["run", "--task", "dubins_room/exit", "--rule", "behavior_cloning"], "finished DAgger epochs are kept"),
+])
+def test_an_interrupt_says_what_is_kept(monkeypatch, capsys, command: list[str], kept: str) -> None:
+    from dropdagger import cli
+
+    def interrupted(args) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, {"train-expert": "_train_expert", "run": "_run"}[command[0]], interrupted)
+    with pytest.raises(SystemExit) as stop:
+        cli.main(command)
+    message = capsys.readouterr().err
+    assert stop.value.code == 130 and kept in message and len(message.splitlines()) == 1
