@@ -219,7 +219,12 @@ def plot_results(results: str | Path | Sequence[Mapping], out: str | Path,
     if not rows:
         raise ValueError(f"{results if isinstance(results, (str, Path)) else 'the table'} holds no results")
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"figure folder {out} is a file; choose a folder (--out)")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ValueError(f"cannot create figure folder {out}: {err.strerror or err}; choose another (--out)") from err
     written = []
     for figure in sorted({r["figure"] for r in rows}):
         preset = (presets or {}).get(figure)

@@ -48,11 +48,13 @@ def test_run_quick_writes_results(tmp_path: Path) -> None:
     (["reproduce", "fig5", "--set", "foo=1"], "unknown setting"),
     (["reproduce", "fig5", "--seeds", "1", "1"], "distinct"),
     (["train-expert", "dubins_room"], "valid"),
+    (["reproduce", "fig5", "--threads", "-3"], "threads must be an integer in [1, 1024], got -3"),
+    (["run", "--task", "dubins_room/exit", "--rule", "behavior_cloning", "--threads", "0"], "threads must be"),
 ])
 def test_bad_input_is_refused(tmp_path: Path, args: list[str], message: str) -> None:
     result = _cli(*args, "--out", str(tmp_path / "out"))
-    assert result.returncode != 0
-    assert message in result.stderr
+    assert result.returncode == 2
+    assert message in result.stderr.splitlines()[-1] and "Traceback" not in result.stderr, result.stderr
     assert not (tmp_path / "out" / "runs").exists()
 
 
@@ -89,3 +91,24 @@ def test_an_interrupt_says_what_is_kept(monkeypatch, capsys, command: list[str],
         cli.main(command)
     message = capsys.readouterr().err
     assert stop.value.code == 130 and kept in message and len(message.splitlines()) == 1
+
+
+@pytest.mark.skipif(__import__("torch").cuda.is_available(), reason="this machine has CUDA")
+def test_cuda_without_a_cuda_device_is_one_line(tmp_path: Path) -> None:
+    result = _cli("run", "--task", "dubins_room/exit", "--rule", "behavior_cloning", "--device", "cuda", "--out",
+                  str(tmp_path / "out"))
+    assert result.returncode == 2 and "no CUDA device" in result.stderr and len(result.stderr.splitlines()) == 1
+    assert not (tmp_path / "out").exists()
+
+
+def test_plot_into_a_file_is_one_line(tmp_path: Path) -> None:
+    from dropdagger.tables import write_csv
+
+    write_csv(tmp_path / "results.csv", [{"figure": "fig5", "rule": "behavior_cloning", "dropout": 0.05, "seed": 0,
+                                          "epoch": 0, "safety_return": 1.0, "learning_return": 1.0,
+                                          "novice_fraction": 0.0}])
+    (tmp_path / "reproduce.json").write_text("{}")
+    (tmp_path / "taken").write_text("")
+    result = _cli("plot", str(tmp_path), "--out", str(tmp_path / "taken"))
+    assert result.returncode == 2 and result.stderr.splitlines() == [
+        f"dropdagger plot: error: figure folder {tmp_path / 'taken'} is a file; choose a folder (--out)"]
