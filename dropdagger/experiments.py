@@ -26,8 +26,8 @@ from dropdagger.presets import (FIGURES, RunEntry, apply_overrides, load_preset,
                                 shrink)
 from dropdagger.rules import make_rule
 from dropdagger.files import atomic_write
-from dropdagger.runs import prepare_folder
-from dropdagger.tables import REQUIRED, RESULT_COLUMNS, check_results, placed_rows, read_results, write_csv
+from dropdagger.runs import folder_lock, in_progress, prepare_folder
+from dropdagger.tables import REQUIRED, RESULT_COLUMNS, check_results, line_of, placed_rows, read_results, write_csv
 
 read_table = read_results
 
@@ -137,6 +137,16 @@ def default_threads(workers: int) -> int:
     return max(1, (os.cpu_count() or 1) // max(1, workers))
 
 
+def _check_devices(entries: Sequence[RunEntry]) -> None:
+    """Refuses novices to be trained on CUDA here where torch finds no CUDA device."""
+    import torch
+
+    cuda = sorted({e.config["novice"]["device"] for e in entries if e.config["novice"]["device"] != "cpu"})
+    if cuda and not torch.cuda.is_available():
+        raise ValueError(f"device {cuda[0]!r}: torch finds no CUDA device on this machine (torch.cuda.is_available() "
+                         "is False); train on device 'cpu'")
+
+
 def execute(
     entries: Sequence[RunEntry],
     out: Path,
@@ -148,6 +158,10 @@ def execute(
 ) -> dict[Path, list[dict]]:
     """Runs every distinct entry; returns records by run directory (relative to `out`)."""
     checks.integer("workers", workers, 1, 1024)
+    if threads is not None:
+        checks.integer("threads", threads, 1, 1024)
+    if executor is None and scheduler is None:
+        _check_devices(entries)
     out = prepare_folder(Path(out))
     units = plan_units(entries, workers if executor is None else max(workers, 2))
     threads = threads or default_threads(workers)
@@ -205,10 +219,11 @@ def results_rows(out: str | Path) -> list[dict]:
         return rows
     if (out / "checkpoint.pt").exists() and table.exists():  # one run's folder
         identity = json.loads((out / "config.json").read_text()) if (out / "config.json").exists() else {}
-        return check_results(*placed_rows(table, REQUIRED[1:], figure=str(identity.get("task", "run")).replace("/", "-")))
+        return check_results(*placed_rows(_final(table), REQUIRED[1:],
+                                          figure=str(identity.get("task", "run")).replace("/", "-")))
     rows, places = [], []
     for path in sorted(out.glob("runs/*/*/seed*/results.csv")):
-        setting_dir = path.parent.parent
+        setting_dir = _final(path).parent.parent
         more, where = placed_rows(path, REQUIRED[1:], figure=setting_dir.parent.name, setting=setting_dir.name)
         rows, places = rows + more, places + where
     rows = check_results(rows, places)
@@ -220,23 +235,55 @@ def results_rows(out: str | Path) -> list[dict]:
     return rows
 
 
+def _final(table: Path) -> Path:
+    """`table`, a run's own, if no process is writing its run (else its rows are not final).
+
+    Raises:
+      ValueError: for the table of a run in progress.
+    """
+    if in_progress(table.parent):
+        raise ValueError(f"{table.parent} is a run in progress (another process holds its lock): its table holds "
+                         "only the epochs finished so far, not final results; wait for the run to finish")
+    return table
+
+
 def write_table(rows: Sequence[dict], out: Path, merge: bool = True) -> Path:
     """Writes DIR/results.csv (and results.parquet when pandas and pyarrow are installed);
     with `merge`, rows of other figures already in the table are kept."""
     out = prepare_folder(Path(out))
     path = out / "results.csv"
-    if merge and path.exists():
-        figures = {r["figure"] for r in rows}
-        rows = [r for r in read_table(path) if r["figure"] not in figures] + list(rows)
-    write_csv(path, rows, RESULT_COLUMNS)
-    try:
-        import pandas as pd
+    with folder_lock(out, wait=True):  # two reproductions finishing together both keep their rows
+        if merge and path.exists():
+            runs = {_run_of(r) for r in rows}
+            rows = [r for r in read_table(path) if _run_of(r) not in runs] + list(rows)
+        write_csv(path, rows, RESULT_COLUMNS)
+        try:
+            import pandas as pd
 
-        table = pd.read_csv(path, dtype={"tau": str, "p": str, "dropout": str}, keep_default_na=False)
-        table.to_parquet(out / "results.parquet")
-    except ImportError:
-        pass
+            table = pd.read_csv(path, dtype={"tau": str, "p": str, "dropout": str}, keep_default_na=False)
+            table.to_parquet(out / "results.parquet")
+        except ImportError:
+            pass
     return path
+
+
+def _run_of(row: Mapping) -> tuple:
+    """The run a table row belongs to: its figure, line and seed."""
+    return row["figure"], line_of(row), float(row["seed"])
+
+
+def log_invocation(out: Path, invocation: Mapping) -> None:
+    """Appends `invocation` to DIR/reproduce.json (under the folder's lock: none is lost)."""
+    log = out / "reproduce.json"
+    with folder_lock(out, wait=True):
+        history = []
+        if log.exists():
+            try:
+                history = json.loads(log.read_text()).get("invocations", [])
+            except (json.JSONDecodeError, UnicodeDecodeError, RecursionError, AttributeError):
+                history = []
+        history = history if isinstance(history, list) else []
+        atomic_write(log, (json.dumps({"invocations": [*history, dict(invocation)]}, indent=2) + "\n").encode())
 
 
 def distinct_figures(presets: Sequence[Mapping]) -> list[Mapping]:
@@ -295,17 +342,9 @@ def reproduce(
     tic = time.perf_counter()
     results = execute(entries, out, workers, scheduler, executor=executor, progress=progress, threads=threads)
     table = write_table(result_rows(entries, results), out)
-    log = out / "reproduce.json"
-    history = []
-    if log.exists():
-        try:
-            history = json.loads(log.read_text()).get("invocations", [])
-        except (json.JSONDecodeError, AttributeError):
-            history = []
-    history.append({"figures": [p.get("figure", "custom") for p in presets], "seeds": list(seeds), "quick": quick,
-                    "overrides": list(overrides), "workers": workers,
-                    "wall_seconds": round(time.perf_counter() - tic, 1)})
-    atomic_write(log, (json.dumps({"invocations": history}, indent=2) + "\n").encode())
+    log_invocation(out, {"figures": [p.get("figure", "custom") for p in presets], "seeds": list(seeds), "quick": quick,
+                         "overrides": list(overrides), "workers": workers,
+                         "wall_seconds": round(time.perf_counter() - tic, 1)})
     if plot:
         from dropdagger.plotting import plot_results
 

@@ -67,6 +67,37 @@ def prepare_folder(out: Path) -> Path:
     return out
 
 
+@contextlib.contextmanager
+def folder_lock(folder: Path, wait: bool = False) -> Iterator[None]:
+    """Holds `folder`'s exclusive lock (its `.lock` file) while open: with `wait`, waiting for
+    another process to let go; else refusing at once.
+
+    Raises:
+      RunFolderError: without `wait`, where another process holds the lock.
+    """
+    with open(Path(folder) / ".lock", "a+") as handle:  # closing it releases the lock
+        if fcntl is not None:
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+            except OSError as err:
+                raise RunFolderError(f"{folder} is being written by another process; wait for it to finish or "
+                                     "choose another output folder") from err
+        yield
+
+
+def in_progress(folder: Path) -> bool:
+    """Whether a process holds `folder`'s lock now (a run is writing it: its table is not final)."""
+    path = Path(folder) / ".lock"
+    if fcntl is None or not path.exists():
+        return False
+    with open(path) as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except OSError:
+            return True
+    return False
+
+
 class RunFolder:
     """One run's folder, locked while open (use as a context manager)."""
 
@@ -74,7 +105,7 @@ class RunFolder:
         self.out = Path(out)
         self.identity = json.loads(json.dumps(identity, default=str))
         self.hash = identity_hash(self.identity)
-        self._lock = None
+        self._lock = contextlib.ExitStack()
         self._verified: str | None = None  # checksum of the checkpoint on disk, once verified or written
 
     @property
@@ -83,22 +114,14 @@ class RunFolder:
 
     def __enter__(self) -> RunFolder:
         prepare_folder(self.out)
-        self._lock = open(self.out / ".lock", "a+")
-        if fcntl is not None:
-            try:
-                fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError as err:
-                self._lock.close()
-                self._lock = None
-                raise RunFolderError(f"{self.out} is being written by another process; wait for it to finish or "
-                                     "choose another output folder") from err
-        self._check_identity()
+        with contextlib.ExitStack() as stack:  # a refused identity lets go of the lock
+            stack.enter_context(folder_lock(self.out))
+            self._check_identity()
+            self._lock = stack.pop_all()
         return self
 
     def __exit__(self, *exc: object) -> None:
-        if self._lock is not None:
-            self._lock.close()  # releases the lock
-            self._lock = None
+        self._lock.close()  # releases the lock
 
     def _check_identity(self) -> None:
         config = self.out / "config.json"

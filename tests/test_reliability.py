@@ -464,3 +464,42 @@ def test_a_non_finite_reward_names_the_task(expert, monkeypatch, tmp_path: Path)
     with pytest.raises(ValueError, match=r"task 'dubins_room/exit' gave non-finite rewards: 2 of 2 combined-system"):
         dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
     assert not (tmp_path / "results.csv").exists()
+
+
+def test_a_run_in_progress_is_not_reported_as_final(tmp_path: Path, expert) -> None:
+    from dropdagger.runs import folder_lock
+
+    run = tmp_path / "runs" / "dubins_room-exit" / "behavior_cloning" / "seed0"  # as `dropdagger run` lays it out
+    dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=run)
+    with folder_lock(run):  # as a process writing the run holds it
+        for folder in (run, tmp_path):
+            with pytest.raises(ValueError, match=f"{run} is a run in progress"):
+                experiments.results_rows(folder)
+    assert experiments.results_rows(run) and experiments.results_rows(tmp_path)
+
+
+def test_seeds_run_one_at_a_time_end_up_in_one_table(tmp_path: Path) -> None:
+    one = [{**r, "setting": "behavior_cloning_d0.05-aaaa"} for r in _rows(seeds=(0,))]
+    experiments.write_table(one, tmp_path)
+    experiments.write_table([{**r, "seed": 1} for r in one], tmp_path)
+    experiments.write_table(one, tmp_path)  # seed 0 again: replaced, not doubled
+    rows = read_results(tmp_path / "results.csv")
+    assert sorted((r["seed"], r["epoch"]) for r in rows) == [(s, e) for s in (0, 1) for e in range(3)]
+
+
+def test_the_tables_merge_waits_for_the_folders_lock(tmp_path: Path) -> None:
+    import threading
+
+    from dropdagger.runs import folder_lock
+
+    experiments.write_table(_rows(seeds=(0,)), tmp_path)
+    other = [{**r, "figure": "fig6"} for r in _rows(seeds=(0,))]
+    with folder_lock(tmp_path):  # another reproduction merging its rows
+        writer = threading.Thread(target=experiments.write_table, args=(other, tmp_path))
+        writer.start()
+        writer.join(1.0)
+        assert writer.is_alive()
+        write_csv(tmp_path / "results.csv", _rows(seeds=(0, 1)))  # what the other one wrote
+    writer.join(30)
+    rows = read_results(tmp_path / "results.csv")
+    assert {(r["figure"], r["seed"]) for r in rows} == {("fig5", 0), ("fig5", 1), ("fig6", 0)}
