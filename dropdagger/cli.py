@@ -237,6 +237,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> None:
+    from dropdagger.experiments import WorkerDied
     from dropdagger.runs import RunFolderError
 
     parser = build_parser()
@@ -245,7 +246,7 @@ def main(argv: list[str] | None = None) -> None:
         args.func(args)
     except KeyboardInterrupt:
         parser.exit(130, f"dropdagger {args.command}: interrupted; {INTERRUPTED.get(args.command, 'files already written are kept')}\n")
-    except (ValueError, TypeError, KeyError, OSError, RunFolderError, ImportError) as err:
+    except (ValueError, TypeError, KeyError, OSError, RunFolderError, ImportError, WorkerDied) as err:
         if os.environ.get("DROPDAGGER_DEBUG"):
             raise
         message = str(err).splitlines()[0] if str(err) else type(err).__name__

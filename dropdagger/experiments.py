@@ -13,6 +13,7 @@ different configurations are never mixed.
 from __future__ import annotations
 
 import concurrent.futures
+import concurrent.futures.process
 import json
 import os
 import time
@@ -30,6 +31,10 @@ from dropdagger.runs import folder_lock, in_progress, prepare_folder
 from dropdagger.tables import REQUIRED, RESULT_COLUMNS, check_results, line_of, placed_rows, read_results, write_csv
 
 read_table = read_results
+
+
+class WorkerDied(RuntimeError):
+    """A worker process of `reproduce --workers N` ended abruptly (its finished epochs are kept)."""
 
 
 def expert_for(task: str, task_kwargs: Mapping, options: Mapping = ()):
@@ -179,9 +184,13 @@ def execute(
                 bar.update(1)
         else:
             futures = [executor.submit(run_unit, unit, str(out), threads) for unit in units]
-            for future in concurrent.futures.as_completed(futures):
-                outputs.append(future.result())
-                bar.update(1)
+            try:
+                for future in concurrent.futures.as_completed(futures):
+                    outputs.append(future.result())
+                    bar.update(1)
+            except concurrent.futures.process.BrokenProcessPool as err:
+                raise WorkerDied(f"a worker process died (killed, or out of memory) while running {out}; every finished "
+                                 "DAgger epoch is kept: rerun the same command to resume exactly") from err
     finally:
         bar.close()
         release()

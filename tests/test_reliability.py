@@ -503,3 +503,18 @@ def test_the_tables_merge_waits_for_the_folders_lock(tmp_path: Path) -> None:
     writer.join(30)
     rows = read_results(tmp_path / "results.csv")
     assert {(r["figure"], r["seed"]) for r in rows} == {("fig5", 0), ("fig5", 1), ("fig6", 0)}
+
+
+def test_a_dead_worker_is_one_message_that_says_to_rerun(tmp_path: Path) -> None:
+    import concurrent.futures
+    import concurrent.futures.process
+
+    class DeadPool(concurrent.futures.Executor):
+        def submit(self, fn, *args, **kwargs):
+            future = concurrent.futures.Future()
+            future.set_exception(concurrent.futures.process.BrokenProcessPool("terminated abruptly"))
+            return future
+
+    entries = resolve(load_preset("fig5"), [0])
+    with pytest.raises(experiments.WorkerDied, match="a worker process died .* rerun the same command to resume"):
+        experiments.execute(entries, tmp_path, executor=DeadPool(), progress=False)
