@@ -25,6 +25,7 @@ from tqdm.auto import tqdm
 
 from dropdagger import checks
 from dropdagger.experts.base import CheckedExpert, Expert
+from dropdagger.files import read_json
 from dropdagger.novice import NoviceConfig, fit_many, make_novice, novice_from_state, optimiser_key
 from dropdagger.rollout import (EVAL_POLICIES, CombinedController, EnvBatch, EnvFactory, ExpertController,
                                 NoviceController, Rollouts, env_factory, episode_seeds, rollout, run_episodes,
@@ -408,10 +409,8 @@ def load_run(out: str | Path) -> dict:
     config = out / "config.json"
     if not (out / "checkpoint.pt").exists() or not config.exists():
         raise FileNotFoundError(f"no checkpoint at {out / 'checkpoint.pt'}; pass the folder a run wrote (`out=`)")
-    try:
-        identity = {k: v for k, v in json.loads(config.read_text()).items() if k not in ("version", "identity_hash")}
-    except json.JSONDecodeError as err:
-        raise ValueError(f"{config} is not valid JSON: {err}") from err
+    saved = read_json(config, f"delete the folder {out} to rerun")
+    identity = {k: v for k, v in saved.items() if k not in ("version", "identity_hash")}
     state = RunFolder(out, identity).load()
     novice = novice_from_state(state["novice"])
     return {"records": list(state["records"]), "novice": novice, "epoch": int(state["epoch"]),

@@ -23,10 +23,10 @@ from pathlib import Path
 from dropdagger import checks
 from dropdagger.dagger import DaggerConfig, RunSpec, identity_columns, run_group
 from dropdagger.novice import NoviceConfig
-from dropdagger.presets import (FIGURES, RunEntry, apply_overrides, load_preset, preset_names, resolve,  # noqa: F401
-                                shrink)
+from dropdagger.presets import (FIGURES, RunEntry, apply_overrides, check_preset, load_preset,  # noqa: F401
+                                preset_names, resolve, shrink)
 from dropdagger.rules import make_rule
-from dropdagger.files import atomic_write
+from dropdagger.files import atomic_write, read_json
 from dropdagger.runs import folder_lock, in_progress, prepare_folder
 from dropdagger.tables import REQUIRED, RESULT_COLUMNS, check_results, line_of, placed_rows, read_results, write_csv
 
@@ -227,7 +227,8 @@ def results_rows(out: str | Path) -> list[dict]:
             raise ValueError(f"{table} holds no results (only a header)")
         return rows
     if (out / "checkpoint.pt").exists() and table.exists():  # one run's folder
-        identity = json.loads((out / "config.json").read_text()) if (out / "config.json").exists() else {}
+        config = out / "config.json"
+        identity = read_json(config, "rerun the run that wrote it") if config.exists() else {}
         return check_results(*placed_rows(_final(table), REQUIRED[1:],
                                           figure=str(identity.get("task", "run")).replace("/", "-")))
     rows, places = [], []
@@ -285,12 +286,10 @@ def log_invocation(out: Path, invocation: Mapping) -> None:
     """Appends `invocation` to DIR/reproduce.json (under the folder's lock: none is lost)."""
     log = out / "reproduce.json"
     with folder_lock(out, wait=True):
-        history = []
-        if log.exists():
-            try:
-                history = json.loads(log.read_text()).get("invocations", [])
-            except (json.JSONDecodeError, UnicodeDecodeError, RecursionError, AttributeError):
-                history = []
+        try:  # a damaged log is started afresh: it records, nothing reads it back
+            history = read_json(log, "").get("invocations", []) if log.exists() else []
+        except ValueError:
+            history = []
         history = history if isinstance(history, list) else []
         atomic_write(log, (json.dumps({"invocations": [*history, dict(invocation)]}, indent=2) + "\n").encode())
 
@@ -345,6 +344,8 @@ def reproduce(
     groups = {"all": list(FIGURES), "beyond": [n for n in preset_names() if n not in FIGURES]}
     names = [name for figure in figures for name in (groups.get(figure, [figure]) if isinstance(figure, str) else [figure])]
     presets = [dict(name) if isinstance(name, Mapping) else load_preset(name) for name in names]
+    for preset in presets:
+        check_preset(preset)  # before shrinking and overrides read its sections
     # --set applies after --quick's shrinking, so an explicit setting wins.
     presets = distinct_figures([apply_overrides(shrink(p) if quick else p, overrides) for p in presets])
     entries = [e for preset in presets for e in resolve(preset, list(seeds))]

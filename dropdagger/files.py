@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import tempfile
 from pathlib import Path
@@ -41,3 +42,24 @@ def atomic_write(path: str | Path, data: bytes) -> None:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+
+
+def read_json(path: str | Path, advice: str, error: type[ValueError] = ValueError) -> dict:
+    """The JSON object in `path`.
+
+    Raises:
+      `error` (a ValueError): for a file that cannot be read, is not JSON, nests too deeply
+        to read, or holds something other than an object; naming the file, then `advice`.
+    """
+    try:
+        data = json.loads(Path(path).read_text())
+    except OSError as err:
+        raise error(f"{path} cannot be read ({err.strerror or err}); {advice}") from err
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise error(f"{path} is not valid JSON ({err}); {advice}") from err
+    except RecursionError as err:
+        raise error(f"{path} is not valid JSON for this package (nested too deeply); {advice}") from err
+    if not isinstance(data, dict):
+        raise error(f"{path} is not valid JSON for this package (a {type(data).__name__} where an object belongs); "
+                    f"{advice}")
+    return data

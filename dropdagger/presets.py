@@ -55,9 +55,16 @@ def load_preset(name_or_path: str | Path) -> dict:
                          "'beyond' (the rest), or a preset .toml file")
     with path.open("rb") as f:
         try:
-            return tomllib.load(f)
+            preset = tomllib.load(f)
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
             raise ValueError(f"preset {path} is not valid TOML: {err}") from err
+        except RecursionError as err:
+            raise ValueError(f"preset {path} nests too deeply to be a preset") from err
+    try:
+        check_preset(preset)
+    except ValueError as err:
+        raise ValueError(f"preset {path}: {err}") from err
+    return preset
 
 
 def parse_value(raw: str) -> object:
@@ -66,6 +73,8 @@ def parse_value(raw: str) -> object:
         return tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
         return raw
+    except RecursionError as err:
+        raise ValueError(f"the value {raw[:40]!r}... nests too deeply") from err
 
 
 def parse_assignments(items: Iterable[str], option: str) -> list[tuple[str, object]]:
@@ -173,10 +182,8 @@ def valid_seed(seed: object) -> bool:
 
 
 def _table(preset: Mapping, section: str) -> dict:
-    value = preset.get(section, {})
-    if not isinstance(value, Mapping):
-        raise ValueError(f"[{section}] must be a table of settings, got {value!r}")
-    return dict(value)
+    """A copy of a section (`check_preset` has checked that it is a table)."""
+    return dict(preset.get(section, {}))
 
 
 def check_preset(preset: Mapping) -> None:
@@ -186,6 +193,9 @@ def check_preset(preset: Mapping) -> None:
     unknown = sorted(set(preset) - PLAIN - SECTIONS - {"runs", "quick_size"})
     if unknown:
         raise ValueError(f"unknown preset settings {unknown}; valid: {sorted(PLAIN | SECTIONS | {'runs'})}")
+    for section in sorted(SECTIONS & set(preset)):
+        if not isinstance(preset[section], Mapping):
+            raise ValueError(f"[{section}] must be a table of settings, got {preset[section]!r}")
     figure = preset.get("figure", "custom")
     if not isinstance(figure, str) or not NAME.match(figure):
         raise ValueError(f"figure must be a plain name (letters, digits, '_', '.', '-'), got {figure!r}: "

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import torch
 
-from dropdagger.files import atomic_write
+from dropdagger.files import atomic_write, read_json
 from dropdagger.tables import csv_text
 
 try:
@@ -126,11 +126,8 @@ class RunFolder:
     def _check_identity(self) -> None:
         config = self.out / "config.json"
         if config.exists():
-            try:
-                saved = json.loads(config.read_text())
-            except (json.JSONDecodeError, UnicodeDecodeError) as err:
-                raise RunFolderError(f"{config} is not valid JSON ({err}); delete the folder {self.out} to rerun") from err
-            if not isinstance(saved, dict) or {k: saved.get(k) for k in self.identity} != self.identity:
+            saved = read_json(config, f"delete the folder {self.out} to rerun", RunFolderError)
+            if {k: saved.get(k) for k in self.identity} != self.identity:
                 raise RunFolderError(
                     f"{self.out} holds results of another configuration ({config}); refusing to mix them with "
                     f"this one: choose another output folder")
@@ -151,13 +148,10 @@ class RunFolder:
             return None
         sidecar = self.out / "checkpoint.sha256"
         data = self.checkpoint.read_bytes()
-        try:
-            record = json.loads(sidecar.read_text())
-        except (OSError, json.JSONDecodeError, UnicodeDecodeError) as err:
-            raise RunFolderError(f"{sidecar} is missing or unreadable, so {self.checkpoint} cannot be verified; "
-                                 f"delete {self.checkpoint} to recompute the run") from err
+        record = read_json(sidecar, f"so {self.checkpoint} cannot be verified: delete it to recompute the run",
+                           RunFolderError)
         digest = hashlib.sha256(data).hexdigest()
-        if not isinstance(record, dict) or digest not in (record.get("sha256"), record.get("replaces")):
+        if digest not in (record.get("sha256"), record.get("replaces")):
             raise RunFolderError(f"{self.checkpoint} is damaged (its checksum does not match {sidecar}); "
                                  f"delete it to recompute the run")
         if record.get("identity_hash") != self.hash:
@@ -165,7 +159,8 @@ class RunFolder:
         try:
             state = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
         except Exception as err:  # noqa: BLE001 - torch raises many kinds for a bad file
-            raise RunFolderError(f"cannot read {self.checkpoint}: {err}; delete it to recompute the run") from err
+            raise RunFolderError(f"cannot read {self.checkpoint} as plain tensors and data ({type(err).__name__}; "
+                                 "pickled code is never loaded): delete it to recompute the run") from err
         if not isinstance(state, dict) or state.get("identity_hash") != self.hash:
             raise RunFolderError(f"{self.checkpoint} belongs to another configuration; delete it to recompute the run")
         self._verified = digest

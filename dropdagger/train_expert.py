@@ -21,8 +21,10 @@ import numpy as np
 import torch
 
 from dropdagger import tasks
+from dropdagger.files import read_json
 from dropdagger.experts.half_cheetah import (
-    DATA_DIR, HalfCheetahExpert, MLPPolicy, policy_from_payload, policy_payload, save_policy, weights_path,
+    DATA_DIR, HalfCheetahExpert, MLPPolicy, load_payload, policy_from_payload, policy_payload, save_policy,
+    weights_path,
 )
 from dropdagger.tasks.half_cheetah import CONVENTIONS, FRAME_SKIP
 
@@ -281,7 +283,7 @@ def export_path(export: Path | str | None, config: TrainConfig, out: Path) -> Pa
 
 def _load_best(policy: MLPPolicy, path: Path) -> MLPPolicy:
     """The best evaluated policy saved in `path` (a payload; older runs saved a bare state dict)."""
-    saved = torch.load(path, weights_only=True)
+    saved = load_payload(path)
     if "format" in saved:
         return policy_from_payload(saved, path)
     policy.load_state_dict(saved)
@@ -294,7 +296,7 @@ def _claim_folder(config: TrainConfig, out: Path) -> dict:
     config_path = out / "config.json"
     as_dict = json.loads(json.dumps(dataclasses.asdict(config)))
     if config_path.exists():  # resuming: everything but the step budget must match
-        before = json.loads(config_path.read_text())
+        before = read_json(config_path, f"delete the folder {out} to train afresh")
         defaults = json.loads(json.dumps(dataclasses.asdict(TrainConfig(algorithm=config.algorithm))))
         # A setting the saved run predates counts as its default.
         changed = sorted(k for k in as_dict if k != "total_steps" and before.get(k, defaults[k]) != as_dict[k])
@@ -331,7 +333,7 @@ def train(config: TrainConfig, out: Path, export: Path | str | None = None, prog
     as_dict = _claim_folder(config, out)
     model, normalizer = _build(config, out)
     curve_path, state_path = out / "learning_curve.csv", out / "state.json"
-    state = json.loads(state_path.read_text()) if state_path.exists() else {"best": -np.inf, "wall": 0.0}
+    state = read_json(state_path, f"delete the folder {out} to train afresh") if state_path.exists() else {"best": -np.inf, "wall": 0.0}
     _trim_curve(curve_path, model.num_timesteps)
     started = time.perf_counter() - state["wall"]
     marks = {"eval": model.num_timesteps // config.eval_every, "save": model.num_timesteps // config.checkpoint_every}

@@ -518,3 +518,76 @@ def test_a_dead_worker_is_one_message_that_says_to_rerun(tmp_path: Path) -> None
     entries = resolve(load_preset("fig5"), [0])
     with pytest.raises(experiments.WorkerDied, match="a worker process died .* rerun the same command to resume"):
         experiments.execute(entries, tmp_path, executor=DeadPool(), progress=False)
+
+
+DEEP = "[" * 100_000 + "]" * 100_000
+
+
+@pytest.mark.parametrize("name, text, match", [
+    ("config.json", DEEP, "config.json is not valid JSON for this package \\(nested too deeply\\)"),
+    ("config.json", "[1, 2]", "config.json is not valid JSON for this package \\(a list where an object belongs\\)"),
+    ("checkpoint.sha256", DEEP, "checkpoint.sha256 is not valid JSON for this package \\(nested too deeply\\)"),
+    ("checkpoint.sha256", '"abc"', "checkpoint.sha256 is not valid JSON for this package \\(a str"),
+])
+def test_deep_or_wrongly_shaped_json_in_a_run_folder_names_the_file(tmp_path: Path, expert, name, text, match) -> None:
+    dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
+    (tmp_path / name).write_text(text)
+    with pytest.raises(RunFolderError, match=match):
+        dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
+    with pytest.raises(ValueError, match=match):
+        experiments.results_rows(tmp_path) if name == "config.json" else dagger.load_run(tmp_path)
+
+
+def test_a_damaged_reproduce_log_is_started_afresh(tmp_path: Path) -> None:
+    for text in (DEEP, '{"invocations": {"a": 1}}', "[]"):
+        (tmp_path / "reproduce.json").write_text(text)
+        experiments.log_invocation(tmp_path, {"figures": ["fig5"]})
+        assert json.loads((tmp_path / "reproduce.json").read_text()) == {"invocations": [{"figures": ["fig5"]}]}
+
+
+def test_a_pickled_checkpoint_is_refused_without_advising_to_unpickle(tmp_path: Path, expert) -> None:
+    import hashlib
+    import pickle
+
+    dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
+    data = pickle.dumps(Path("code"))  # unpickling it would import and call pathlib
+    (tmp_path / "checkpoint.pt").write_bytes(data)
+    sidecar = json.loads((tmp_path / "checkpoint.sha256").read_text())
+    (tmp_path / "checkpoint.sha256").write_text(json.dumps({**sidecar, "sha256": hashlib.sha256(data).hexdigest()}))
+    with pytest.raises(RunFolderError, match="checkpoint.pt as plain tensors and data") as refused:
+        dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
+    assert "weights_only" not in str(refused.value)
+
+
+@pytest.mark.parametrize("payload, match", [
+    (torch.zeros(3), "hold a Tensor, not the weights file of an expert"),
+    (Path("code"), "cannot be read as plain tensors and data"),
+])
+def test_expert_weights_that_are_not_an_experts_are_named(tmp_path: Path, payload, match: str) -> None:
+    import hashlib
+
+    from dropdagger.experts.half_cheetah import load_policy
+
+    path = tmp_path / "expert.pt"
+    torch.save(payload, path)
+    (tmp_path / "expert.json").write_text(json.dumps({"sha256": hashlib.sha256(path.read_bytes()).hexdigest()}))
+    with pytest.raises(ValueError, match=f"expert weights {path} " + match) as refused:
+        load_policy(path)
+    assert "weights_only" not in str(refused.value)
+    (tmp_path / "expert.json").write_text(DEEP)
+    with pytest.raises(ValueError, match="expert.json is not valid JSON for this package"):
+        load_policy(path)
+
+
+@pytest.mark.parametrize("text, match", [
+    ("a = " + "[" * 100_000 + "]" * 100_000, "nests too deeply"),
+    ('task = "dubins_room/exit"\nnovice = 3\n[[runs]]\nrule = "behavior_cloning"\n', r"\[novice\] must be a table"),
+    ('task = "dubins_room/exit"\nquick = 3\n[[runs]]\nrule = "behavior_cloning"\n', r"\[quick\] must be a table"),
+])
+def test_a_deep_or_wrongly_shaped_preset_names_its_file(tmp_path: Path, text: str, match: str) -> None:
+    path = tmp_path / "mine.toml"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=f"preset {path}.*{match}"):
+        load_preset(path)
+    with pytest.raises(ValueError, match="nests too deeply"):
+        experiments.apply_overrides(load_preset("fig5"), ["dagger.epochs=" + "[" * 100_000])

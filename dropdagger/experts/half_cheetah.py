@@ -32,7 +32,7 @@ import torch
 from torch import nn
 
 from dropdagger.experts.base import Expert
-from dropdagger.files import atomic_write
+from dropdagger.files import atomic_write, read_json
 from dropdagger.tasks.half_cheetah import CONVENTIONS, FRAME_SKIP, OBSERVATION_SIZES
 
 DATA_DIR = Path(__file__).resolve().parent.parent / "data"
@@ -178,6 +178,24 @@ def save_policy(policy: MLPPolicy, path: Path, metadata: Mapping) -> None:
     atomic_write(path.with_suffix(".json"), (json.dumps(sidecar, indent=2) + "\n").encode())
 
 
+def load_payload(path: Path) -> dict:
+    """The dict of tensors and plain data saved in `path` (no pickled code is ever loaded).
+
+    Raises:
+      ValueError: for a file torch cannot read that way, or one that holds no dict (a bare
+        tensor), naming the file.
+    """
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # noqa: BLE001 - torch raises many kinds for a bad file
+        raise ValueError(f"expert weights {path} cannot be read as plain tensors and data ({type(err).__name__}; "
+                         "pickled code is never loaded)") from err
+    if not isinstance(payload, dict):
+        raise ValueError(f"expert weights {path} hold a {type(payload).__name__}, not the weights file of an expert "
+                         "(save_policy writes one)")
+    return payload
+
+
 def load_policy(path: Path = WEIGHTS) -> tuple[MLPPolicy, dict]:
     """Loads a policy saved by `save_policy`, verifying checksum and shape."""
     path = Path(path)
@@ -187,19 +205,14 @@ def load_policy(path: Path = WEIGHTS) -> tuple[MLPPolicy, dict]:
             f"expert weights {path} or their record {sidecar_path} are missing; "
             "reinstall the package or run `dropdagger train-expert half_cheetah`"
         )
-    try:
-        sidecar = json.loads(sidecar_path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise ValueError(f"expert record {sidecar_path} is not valid JSON ({err}); reinstall the package") from err
-    if not isinstance(sidecar, dict):
-        raise ValueError(f"expert record {sidecar_path} is not a JSON object; reinstall the package")
+    sidecar = read_json(sidecar_path, "the expert's record is damaged: reinstall the package or retrain the expert")
     digest = sha256(path)
     if digest != sidecar.get("sha256"):
         raise ValueError(
             f"expert weights {path} are corrupt or do not match their record: sha256 {digest}, "
             f"expected {sidecar.get('sha256')}"
         )
-    payload = torch.load(path, map_location="cpu", weights_only=True)
+    payload = load_payload(path)
     if payload.get("format") != FORMAT:
         raise ValueError(f"expert weights {path} have format {payload.get('format')!r}, expected {FORMAT!r}")
     if payload["obs_size"] not in OBSERVATION_SIZES.values() or payload["act_size"] != ACT_SIZE:
