@@ -438,9 +438,9 @@ def rule_class(rule_id: str) -> type[DecisionRule]:
         return RULES[rule_id]
     installed = plugins.entry_points("dropdagger.rules")
     if rule_id in installed:
-        cls = installed[rule_id].load()
+        cls = plugins.load_entry_point(installed[rule_id], "rule", DecisionRule)
     elif plugins.is_spec(rule_id):
-        cls = plugins.import_object(rule_id, "rule")
+        cls = plugins.import_object(rule_id, "rule", DecisionRule)
     else:
         raise ValueError(f"unknown rule {rule_id!r}; valid rules: {available()}, or 'module:Class'")
     if not (isinstance(cls, type) and issubclass(cls, DecisionRule) and dataclasses.is_dataclass(cls)):

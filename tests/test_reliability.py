@@ -591,3 +591,25 @@ def test_a_deep_or_wrongly_shaped_preset_names_its_file(tmp_path: Path, text: st
         load_preset(path)
     with pytest.raises(ValueError, match="nests too deeply"):
         experiments.apply_overrides(load_preset("fig5"), ["dagger.epochs=" + "[" * 100_000])
+
+
+def test_only_plugins_are_loaded_by_name_and_checked_before_a_call(tmp_path: Path, monkeypatch, capsys) -> None:
+    from dropdagger import plugins
+
+    with pytest.raises(ValueError, match="novice module factory 'builtins:print' must be a class or a function of your own, got <built-in"):
+        dagger.run(TASK, experts.load("dubins_room"), rules.BehaviorCloning(),
+                   DaggerConfig(epochs=1, episodes=1, eval_episodes=1, novice=NoviceConfig(module="builtins:print")))
+    assert capsys.readouterr().out == ""  # print was never called
+    for spec, kind, match in [("os:system", None, "must be a class or a function of your own"),
+                              ("subprocess:call", None, "of the standard library"),
+                              ("dropdagger.runs:RunFolder", rules.DecisionRule, "must be a subclass of DecisionRule")]:
+        with pytest.raises(ValueError, match=match):
+            plugins.import_object(spec, "plugin", kind)
+    with pytest.raises(ValueError, match=r"rule 'collections:OrderedDict' is .* of the standard library"):
+        rules.make_rule("collections:OrderedDict")
+    with pytest.raises(ValueError, match="expert loader 'builtins:print'"):
+        experts.load("mine", load="builtins:print")
+    (tmp_path / "broken_plugin.py").write_text("raise RuntimeError('boom')\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    with pytest.raises(ValueError, match=r"rule 'broken_plugin:Rule': importing 'broken_plugin' raised RuntimeError: boom"):
+        rules.make_rule("broken_plugin:Rule")

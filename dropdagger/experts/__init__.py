@@ -42,7 +42,7 @@ def load(domain_name: str, env: object | None = None, load: str | None = None, *
       ValueError: for an unknown domain, or a loader that does not give an Expert.
     """
     if load is not None:
-        expert = plugins.import_object(load, "expert loader")(env=env, **options)
+        expert = plugins.import_object(load, "expert loader", Expert)(env=env, **options)
     elif domain_name == "dubins_room":
         from dropdagger.experts.dubins import DubinsExpert
         from dropdagger.experts.dubins_discrete import DiscreteDubinsExpert
@@ -61,7 +61,7 @@ def load(domain_name: str, env: object | None = None, load: str | None = None, *
     else:
         installed = plugins.entry_points(ENTRY_POINTS)
         if domain_name not in _LOADERS and domain_name in installed:
-            register(domain_name, installed[domain_name].load())
+            register(domain_name, plugins.load_entry_point(installed[domain_name], "expert loader", Expert))
         if domain_name not in _LOADERS:
             valid = sorted(set(DOMAINS) | set(_LOADERS) | set(installed))
             raise ValueError(f"unknown domain {domain_name!r}; valid domains: {valid}, or load='module:function'")
