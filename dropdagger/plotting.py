@@ -17,7 +17,7 @@ import matplotlib.pyplot as plt
 import matplotlib.ticker
 import numpy as np
 
-from dropdagger.tables import check_results, line_of, read_results  # noqa: F401 - line_of is part of this API
+from dropdagger.tables import check_results, line_of, read_results
 
 PAPER_CURVES = Path(__file__).resolve().parent / "data" / "paper_curves.json"
 NAMES = {

@@ -89,7 +89,11 @@ def line_of(row: Mapping) -> str:
 
 
 def _check_cells(row: Mapping, where: str) -> None:
-    """Refuses a non-finite number, a count that is not an integer >= 0 and a share outside [0, 1]."""
+    """Refuses an empty required cell, a non-finite number, a count that is not an integer >= 0
+    and a share outside [0, 1]."""
+    for key in REQUIRED:
+        if row.get(key, "") in ("", None):
+            raise ValueError(f"{where}: column {key!r} is empty or missing")
     for key, value in row.items():
         if isinstance(value, float) and not math.isfinite(value):
             raise ValueError(f"{where}: column {key!r} is {value} (a finite number expected)")
