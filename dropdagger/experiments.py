@@ -266,6 +266,7 @@ def write_table(rows: Sequence[dict], out: Path, merge: bool = True) -> Path:
         if merge and path.exists():
             runs = {_run_of(r) for r in rows}
             rows = [r for r in read_table(path) if _run_of(r) not in runs] + list(rows)
+        check_results(rows, [f"{path} as merged, row {i + 1}" for i in range(len(rows))])  # never write what readers refuse
         write_csv(path, rows, RESULT_COLUMNS)
         try:
             import pandas as pd

@@ -135,7 +135,8 @@ def check_results(rows: Sequence[Mapping], places: Sequence[str] | None = None) 
         task = tasks.setdefault(figure, i)
         if row.get("task", "") != rows[task].get("task", ""):
             raise ValueError(f"{places[i]}: a row of task {row.get('task')!r} in figure {figure}, whose rows are of task "
-                             f"{rows[task].get('task')!r} ({places[task]}): a row pasted from another figure")
+                             f"{rows[task].get('task')!r} ({places[task]}): a row pasted from another figure, or two "
+                             "experiments of one figure name")
         runs.setdefault((figure, line, row["seed"]), []).append(i)
     counts: dict[tuple, tuple[int, int]] = {}
     for (figure, line, seed), members in runs.items():
