@@ -203,7 +203,8 @@ def plot_figure(rows: Sequence[Mapping], figure: str, panels: Sequence[str] | No
         labels.append(f"paper, d={rate} (dotted)" if marker else "paper (published, dotted)")
     right = 1 - legend_width / fig.get_figwidth()
     fig.legend(handles, labels, loc="center left", bbox_to_anchor=(right, 0.5), fontsize=8, frameon=False)
-    suffix = f" - mean of {seeds} seed{'s' if seeds != 1 else ''}" + (", band +-1 sd" if seeds > 1 else "")
+    held = ", ".join(f"{s:g}" for s in sorted({float(r["seed"]) for r in rows}))  # which seeds, not only how many
+    suffix = f" - mean of {seeds} seed{'s' if seeds != 1 else ''} ({held})" + (", band +-1 sd" if seeds > 1 else "")
     fig.suptitle(figure_title(figure, title, quick) + suffix, fontsize=11)
     fig.tight_layout(rect=(0, 0, right, 1))
     return fig

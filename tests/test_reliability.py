@@ -485,6 +485,7 @@ def test_seeds_run_one_at_a_time_end_up_in_one_table(tmp_path: Path) -> None:
     experiments.write_table(one, tmp_path)  # seed 0 again: replaced, not doubled
     rows = read_results(tmp_path / "results.csv")
     assert sorted((r["seed"], r["epoch"]) for r in rows) == [(s, e) for s in (0, 1) for e in range(3)]
+    assert "mean of 2 seeds (0, 1)" in plotting.plot_figure(rows, "fig5")._suptitle.get_text()
     elsewhere = [{**r, "task": "half_cheetah/run", "setting": "behavior_cloning_d0.05-bbbb"} for r in one]
     with pytest.raises(ValueError, match="results.csv as merged, row 7: a row of task 'half_cheetah/run'"):
         experiments.write_table(elsewhere, tmp_path)  # another experiment under the name fig5
