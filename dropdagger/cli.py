@@ -48,6 +48,14 @@ def _say(args: argparse.Namespace, text: str) -> None:
         print(f"dropdagger {args.command}: {text}", file=sys.stderr, flush=True)
 
 
+INTERRUPTED = {  # what an interrupted command leaves behind
+    "run": "finished DAgger epochs are kept: rerun the same command to resume",
+    "reproduce": "finished DAgger epochs are kept: rerun the same command to resume",
+    "train-expert": "the last checkpoint (checkpoint.zip, saved every checkpoint_every steps) and best_policy.pt are "
+                    "kept in --out: rerun the same command to resume from the checkpoint",
+}
+
+
 def _given(args: argparse.Namespace, names: tuple[str, ...]) -> dict:
     return {name: getattr(args, name) for name in names if getattr(args, name) is not None}
 
@@ -282,14 +290,16 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     if os.getcwd() not in sys.path:  # "module:attribute" names from the current folder, as with `python -m`
         sys.path.insert(0, os.getcwd())
-    from dropdagger.runs import RunFolderError
-
     try:
         args.func(args)
     except KeyboardInterrupt:
-        parser.exit(130, f"dropdagger {args.command}: interrupted; finished DAgger epochs are kept and resume\n")
-    except (ValueError, TypeError, KeyError, OSError, RunFolderError, ImportError) as err:
-        if os.environ.get("DROPDAGGER_DEBUG"):
+        parser.exit(130, f"dropdagger {args.command}: interrupted; {INTERRUPTED.get(args.command, 'files already written are kept')}\n")
+    except Exception as err:  # the library's errors are one line; anything else is a bug, shown whole
+        from dropdagger.experiments import WorkerDied  # imported here: the command has loaded them by now
+        from dropdagger.runs import RunFolderError
+
+        expected = (ValueError, TypeError, KeyError, OSError, RunFolderError, ImportError, WorkerDied)
+        if not isinstance(err, expected) or os.environ.get("DROPDAGGER_DEBUG"):
             raise
         message = str(err).splitlines()[0] if str(err) else type(err).__name__
         parser.exit(2, f"dropdagger {args.command}: error: {message}\n")

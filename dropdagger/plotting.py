@@ -17,6 +17,8 @@ import matplotlib.pyplot as plt
 import matplotlib.ticker
 import numpy as np
 
+from dropdagger.tables import check_results, line_of, read_results
+
 PAPER_CURVES = Path(__file__).resolve().parent / "data" / "paper_curves.json"
 NAMES = {
     "dropout_dagger": "DropoutDAgger",
@@ -71,12 +73,6 @@ def by_setting(rows: Sequence[Mapping]) -> bool:
     for row in rows:
         settings[row["rule"]].add((row.get("tau"), row.get("p"), row["dropout"]))
     return any(row.get("figure") == "fig6" for row in rows) or any(len(v) > 1 for v in settings.values())
-
-
-def line_of(row: Mapping) -> str:
-    """What makes a row part of one line: its setting column (the rule's full settings and
-    the configuration's hash) where the table has one, else rule, tau, p and d."""
-    return str(row.get("setting") or f"{row['rule']}|{row.get('tau')}|{row.get('p')}|{row['dropout']}")
 
 
 def lines(rows: Sequence[Mapping]) -> dict[str, tuple[str, str, str]]:
@@ -212,7 +208,8 @@ def plot_figure(rows: Sequence[Mapping], figure: str, panels: Sequence[str] | No
         labels.append(f"paper, d={rate} (dotted)" if marker else "paper (published, dotted)")
     right = 1 - legend_width / fig.get_figwidth()
     fig.legend(handles, labels, loc="center left", bbox_to_anchor=(right, 0.5), fontsize=8, frameon=False)
-    suffix = f" - mean of {seeds} seed{'s' if seeds != 1 else ''}" + (", band +-1 sd" if seeds > 1 else "")
+    held = ", ".join(f"{s:g}" for s in sorted({float(r["seed"]) for r in rows}))  # which seeds, not only how many
+    suffix = f" - mean of {seeds} seed{'s' if seeds != 1 else ''} ({held})" + (", band +-1 sd" if seeds > 1 else "")
     fig.suptitle(figure_title(figure, title, quick) + suffix, fontsize=11)
     fig.text(0.01, 0.01, READING, fontsize=7.5, color="0.25", ha="left", va="bottom", wrap=True)
     fig.tight_layout(rect=(0, 0.06, right, 1))
@@ -248,13 +245,17 @@ def plot_results(results: str | Path | Sequence[Mapping], out: str | Path,
     """Draws every figure of a results table (a path, or its rows) as PNG and PDF under `out`;
     returns the PNG paths."""
     from dropdagger.presets import load_preset, preset_names
-    from dropdagger.tables import read_results
 
-    rows = read_results(Path(results)) if isinstance(results, (str, Path)) else list(results)
+    rows = read_results(Path(results)) if isinstance(results, (str, Path)) else check_results(results)
     if not rows:
         raise ValueError(f"{results if isinstance(results, (str, Path)) else 'the table'} holds no results")
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"figure folder {out} is a file; choose a folder (--out)")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ValueError(f"cannot create figure folder {out}: {err.strerror or err}; choose another (--out)") from err
     written = []
     for figure in sorted({r["figure"] for r in rows}):
         preset = (presets or {}).get(figure)

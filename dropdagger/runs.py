@@ -29,7 +29,7 @@ from pathlib import Path
 
 import torch
 
-from dropdagger.files import atomic_write
+from dropdagger.files import atomic_write, read_json
 from dropdagger.tables import csv_text
 
 try:
@@ -67,6 +67,37 @@ def prepare_folder(out: Path) -> Path:
     return out
 
 
+@contextlib.contextmanager
+def folder_lock(folder: Path, wait: bool = False) -> Iterator[None]:
+    """Holds `folder`'s exclusive lock (its `.lock` file) while open: with `wait`, waiting for
+    another process to let go; else refusing at once.
+
+    Raises:
+      RunFolderError: without `wait`, where another process holds the lock.
+    """
+    with open(Path(folder) / ".lock", "a+") as handle:  # closing it releases the lock
+        if fcntl is not None:
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+            except OSError as err:
+                raise RunFolderError(f"{folder} is being written by another process; wait for it to finish or "
+                                     "choose another output folder") from err
+        yield
+
+
+def in_progress(folder: Path) -> bool:
+    """Whether a process holds `folder`'s lock now (a run is writing it: its table is not final)."""
+    path = Path(folder) / ".lock"
+    if fcntl is None or not path.exists():
+        return False
+    with open(path) as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except OSError:
+            return True
+    return False
+
+
 class RunFolder:
     """One run's folder, locked while open (use as a context manager)."""
 
@@ -74,7 +105,7 @@ class RunFolder:
         self.out = Path(out)
         self.identity = json.loads(json.dumps(identity, default=str))
         self.hash = identity_hash(self.identity)
-        self._lock = None
+        self._lock = contextlib.ExitStack()
         self._verified: str | None = None  # checksum of the checkpoint on disk, once verified or written
 
     @property
@@ -83,31 +114,20 @@ class RunFolder:
 
     def __enter__(self) -> RunFolder:
         prepare_folder(self.out)
-        self._lock = open(self.out / ".lock", "a+")
-        if fcntl is not None:
-            try:
-                fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError as err:
-                self._lock.close()
-                self._lock = None
-                raise RunFolderError(f"{self.out} is being written by another process; wait for it to finish or "
-                                     "choose another output folder") from err
-        self._check_identity()
+        with contextlib.ExitStack() as stack:  # a refused identity lets go of the lock
+            stack.enter_context(folder_lock(self.out))
+            self._check_identity()
+            self._lock = stack.pop_all()
         return self
 
     def __exit__(self, *exc: object) -> None:
-        if self._lock is not None:
-            self._lock.close()  # releases the lock
-            self._lock = None
+        self._lock.close()  # releases the lock
 
     def _check_identity(self) -> None:
         config = self.out / "config.json"
         if config.exists():
-            try:
-                saved = json.loads(config.read_text())
-            except (json.JSONDecodeError, UnicodeDecodeError) as err:
-                raise RunFolderError(f"{config} is not valid JSON ({err}); delete the folder {self.out} to rerun") from err
-            if not isinstance(saved, dict) or {k: saved.get(k) for k in self.identity} != self.identity:
+            saved = read_json(config, f"delete the folder {self.out} to rerun", RunFolderError)
+            if {k: saved.get(k) for k in self.identity} != self.identity:
                 raise RunFolderError(
                     f"{self.out} holds results of another configuration ({config}); refusing to mix them with "
                     f"this one: choose another output folder")
@@ -128,13 +148,10 @@ class RunFolder:
             return None
         sidecar = self.out / "checkpoint.sha256"
         data = self.checkpoint.read_bytes()
-        try:
-            record = json.loads(sidecar.read_text())
-        except (OSError, json.JSONDecodeError, UnicodeDecodeError) as err:
-            raise RunFolderError(f"{sidecar} is missing or unreadable, so {self.checkpoint} cannot be verified; "
-                                 f"delete {self.checkpoint} to recompute the run") from err
+        record = read_json(sidecar, f"so {self.checkpoint} cannot be verified: delete it to recompute the run",
+                           RunFolderError)
         digest = hashlib.sha256(data).hexdigest()
-        if not isinstance(record, dict) or digest not in (record.get("sha256"), record.get("replaces")):
+        if digest not in (record.get("sha256"), record.get("replaces")):
             raise RunFolderError(f"{self.checkpoint} is damaged (its checksum does not match {sidecar}); "
                                  f"delete it to recompute the run")
         if record.get("identity_hash") != self.hash:
@@ -142,7 +159,8 @@ class RunFolder:
         try:
             state = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
         except Exception as err:  # noqa: BLE001 - torch raises many kinds for a bad file
-            raise RunFolderError(f"cannot read {self.checkpoint}: {err}; delete it to recompute the run") from err
+            raise RunFolderError(f"cannot read {self.checkpoint} as plain tensors and data ({type(err).__name__}; "
+                                 "pickled code is never loaded): delete it to recompute the run") from err
         if not isinstance(state, dict) or state.get("identity_hash") != self.hash:
             raise RunFolderError(f"{self.checkpoint} belongs to another configuration; delete it to recompute the run")
         self._verified = digest

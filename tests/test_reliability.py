@@ -325,3 +325,296 @@ def test_an_experts_settings_are_part_of_a_runs_identity(tmp_path: Path) -> None
     dagger.run(TASK, plain, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
     with pytest.raises(RunFolderError, match="another configuration"):
         dagger.run(TASK, following, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
+
+
+@pytest.mark.parametrize("mask, mode", [(0o022, 0o644), (0o077, 0o600), (0o002, 0o664)])
+def test_written_files_honour_the_umask(tmp_path: Path, mask: int, mode: int) -> None:
+    from dropdagger.experts.half_cheetah import MLPPolicy, save_policy
+    from dropdagger.files import atomic_write
+
+    old = os.umask(mask)
+    try:
+        atomic_write(tmp_path / "table.csv", b"a\n")
+        with RunFolder(tmp_path / "run", {"run": 1}) as folder:
+            folder.save({"epoch": 1}, [{"epoch": 1}])
+        save_policy(MLPPolicy(17, 6, (4,)), tmp_path / "expert.pt", {})
+    finally:
+        os.umask(old)
+    written = [tmp_path / "table.csv", tmp_path / "expert.pt", tmp_path / "expert.json",
+               *(tmp_path / "run" / name for name in ("config.json", "checkpoint.pt", "checkpoint.sha256", "results.csv"))]
+    assert {p.name: oct(p.stat().st_mode & 0o777) for p in written} == {p.name: oct(mode) for p in written}
+
+
+SMALL = ["dagger.epochs=1", "dagger.episodes=1", "dagger.eval_episodes=1", "novice.train_steps=10"]
+
+
+def test_a_figure_named_twice_is_one_figure(tmp_path: Path) -> None:
+    experiments.reproduce(["fig5", "fig5"], [0], tmp_path, overrides=SMALL, progress=False, plot=False)
+    rows = read_results(tmp_path / "results.csv")
+    assert len(rows) == len(resolve(load_preset("fig5"), [0]))  # one row per setting (one epoch, one seed)
+    other = {**load_preset("fig5"), "title": "another"}
+    with pytest.raises(ValueError, match="both named figure 'fig5'"):
+        experiments.reproduce(["fig5", other], [0], tmp_path, overrides=SMALL, progress=False, plot=False)
+
+
+def _damaged(kind: str) -> list[dict]:
+    rows = _rows(task=TASK)  # seeds 0 and 1, epochs 0..2: lines 2-4 and 5-7
+    if kind == "duplicated row":
+        rows.insert(2, dict(rows[1]))
+    elif kind == "row of another figure":
+        rows.append({**rows[0], "seed": 2, "task": "half_cheetah/run"})
+    elif kind == "inf":
+        rows[1]["safety_return"] = math.inf
+    elif kind == "duplicated seed":
+        rows[3:] = [{**r, "seed": 0} for r in rows[3:]]
+    elif kind == "share above 1":
+        rows[1]["novice_fraction"] = 1.5
+    elif kind == "fractional epoch":
+        rows[1]["epoch"] = 1.5
+    elif kind == "negative epoch":
+        rows[1]["epoch"] = -1
+    elif kind == "missing epoch":
+        del rows[1]
+    return rows
+
+
+@pytest.mark.parametrize("kind, message", [
+    ("duplicated row", r"line 4: a second row of figure fig5, .* seed 0, epoch 1 \(the first is .*line 3\)"),
+    ("row of another figure", r"line 8: a row of task 'half_cheetah/run' in figure fig5"),
+    ("inf", r"line 3: column 'safety_return' is inf"),
+    ("duplicated seed", r"line 5: a second row .* seed 0, epoch 0"),
+    ("share above 1", r"line 3: column 'novice_fraction' is 1.5 \(a share in \[0, 1\] expected\)"),
+    ("fractional epoch", r"line 3: column 'epoch' is 1.5 \(an integer >= 0 expected\)"),
+    ("negative epoch", r"line 3: column 'epoch' is -1.0"),
+    ("missing epoch", r"line 3: figure fig5, .* seed 0 holds the epochs \[0, 2\]"),
+])
+def test_a_damaged_table_is_refused_alike_by_report_and_plot(tmp_path: Path, kind: str, message: str) -> None:
+    path = write_csv(tmp_path / "results.csv", _damaged(kind))
+    (tmp_path / "reproduce.json").write_text("{}")
+    for read in (read_results, report.markdown, lambda p: plotting.plot_results(p, tmp_path / "figures"),
+                 lambda p: report.markdown(experiments.results_rows(p.parent))):
+        with pytest.raises(ValueError, match="results.csv, " + message):
+            read(path)
+    assert not (tmp_path / "figures").exists()
+
+
+def test_a_repeated_column_is_refused(tmp_path: Path) -> None:
+    path = write_csv(tmp_path / "results.csv", _rows())
+    lines = path.read_text().splitlines()
+    path.write_text("\n".join([lines[0].replace("learning_return", "safety_return")] + lines[1:]) + "\n")
+    with pytest.raises(ValueError, match=r"results.csv, line 1: the columns \['safety_return'\] appear more than once"):
+        read_results(path)
+    assert report.markdown(_rows(task=TASK))  # the undamaged table reads
+
+
+class _Answers(rules.DecisionRule):
+    """A rule of a plugin whose answers are wrong in a given way."""
+
+    id = "answers"
+
+    def __init__(self, answer) -> None:
+        self.answer = answer
+
+    def novice_acts(self, q: rules.Query):
+        return self.answer(len(q.expert_action))
+
+
+def _raises(n: int):
+    raise KeyError("oops")
+
+
+@pytest.mark.parametrize("answer, match", [
+    (lambda n: np.full(n, np.nan), r"novice_acts must be booleans of shape \(2,\), got .*float64"),
+    (lambda n: np.full(n, 0.5), r"novice_acts must be booleans"),
+    (lambda n: np.ones(n + 1, dtype=bool), r"novice_acts must be booleans of shape \(2,\), got .*shape \(3,\)"),
+    (lambda n: True, r"novice_acts must be booleans of shape \(2,\), got .*shape \(\)"),
+    (_raises, r"novice_acts raised KeyError: 'oops'"),
+])
+def test_a_rules_answers_are_checked_and_named(expert, answer, match: str) -> None:
+    with pytest.raises(ValueError, match=r"rule 'answers' \(.*_Answers\): " + match):
+        dagger.run(TASK, expert, _Answers(answer), TINY, seed=0)
+
+
+class _BadExpert(experts.base.Expert):
+    """An expert of a plugin whose actions are wrong in a given way."""
+
+    def __init__(self, inner, wrong) -> None:
+        self.inner, self.wrong = inner, wrong
+        self.observation_shapes, self.action_shape = inner.observation_shapes, inner.action_shape
+
+    def _act(self, observations):
+        return self.wrong(self.inner._act(observations))
+
+
+@pytest.mark.parametrize("wrong, match", [
+    (lambda a: np.full_like(a, np.nan), r"its actions must be finite numbers, got nan"),
+    (lambda a: a[:, None], r"its actions must be finite numbers of shape \(2, 1\), got an array of shape \(2, 1, 1\)"),
+    (lambda a: a[:1], r"its actions must be finite numbers of shape \(2, 1\)"),
+    (lambda a: 1 / 0, r"failed on a batch of 2 states: ZeroDivisionError"),
+])
+def test_an_experts_answers_are_checked_and_named(expert, wrong, match: str) -> None:
+    with pytest.raises(ValueError, match=r"expert .*_BadExpert:? " + match):
+        dagger.run(TASK, _BadExpert(expert, wrong), rules.BehaviorCloning(), TINY, seed=0)
+
+
+def test_a_non_finite_reward_names_the_task(expert, monkeypatch, tmp_path: Path) -> None:
+    from dropdagger.tasks import dubins_room
+
+    monkeypatch.setattr(dubins_room.DubinsExit, "get_reward", lambda self, physics: math.nan)
+    with pytest.raises(ValueError, match=r"task 'dubins_room/exit' gave non-finite rewards: 2 of 2 combined-system"):
+        dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
+    assert not (tmp_path / "results.csv").exists()
+
+
+def test_a_run_in_progress_is_not_reported_as_final(tmp_path: Path, expert) -> None:
+    from dropdagger.runs import folder_lock
+
+    run = tmp_path / "runs" / "dubins_room-exit" / "behavior_cloning" / "seed0"  # as `dropdagger run` lays it out
+    dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=run)
+    with folder_lock(run):  # as a process writing the run holds it
+        for folder in (run, tmp_path):
+            with pytest.raises(ValueError, match=f"{run} is a run in progress"):
+                experiments.results_rows(folder)
+    assert experiments.results_rows(run) and experiments.results_rows(tmp_path)
+
+
+def test_seeds_run_one_at_a_time_end_up_in_one_table(tmp_path: Path) -> None:
+    one = [{**r, "setting": "behavior_cloning_d0.05-aaaa"} for r in _rows(seeds=(0,))]
+    experiments.write_table(one, tmp_path)
+    experiments.write_table([{**r, "seed": 1} for r in one], tmp_path)
+    experiments.write_table(one, tmp_path)  # seed 0 again: replaced, not doubled
+    rows = read_results(tmp_path / "results.csv")
+    assert sorted((r["seed"], r["epoch"]) for r in rows) == [(s, e) for s in (0, 1) for e in range(3)]
+    assert "mean of 2 seeds (0, 1)" in plotting.plot_figure(rows, "fig5")._suptitle.get_text()
+    elsewhere = [{**r, "task": "half_cheetah/run", "setting": "behavior_cloning_d0.05-bbbb"} for r in one]
+    with pytest.raises(ValueError, match="results.csv as merged, row 7: a row of task 'half_cheetah/run'"):
+        experiments.write_table(elsewhere, tmp_path)  # another experiment under the name fig5
+    assert read_results(tmp_path / "results.csv") == rows
+
+
+def test_the_tables_merge_waits_for_the_folders_lock(tmp_path: Path) -> None:
+    import threading
+
+    from dropdagger.runs import folder_lock
+
+    experiments.write_table(_rows(seeds=(0,)), tmp_path)
+    other = [{**r, "figure": "fig6"} for r in _rows(seeds=(0,))]
+    with folder_lock(tmp_path):  # another reproduction merging its rows
+        writer = threading.Thread(target=experiments.write_table, args=(other, tmp_path))
+        writer.start()
+        writer.join(1.0)
+        assert writer.is_alive()
+        write_csv(tmp_path / "results.csv", _rows(seeds=(0, 1)))  # what the other one wrote
+    writer.join(30)
+    rows = read_results(tmp_path / "results.csv")
+    assert {(r["figure"], r["seed"]) for r in rows} == {("fig5", 0), ("fig5", 1), ("fig6", 0)}
+
+
+def test_a_dead_worker_is_one_message_that_says_to_rerun(tmp_path: Path) -> None:
+    import concurrent.futures
+    import concurrent.futures.process
+
+    class DeadPool(concurrent.futures.Executor):
+        def submit(self, fn, *args, **kwargs):
+            future = concurrent.futures.Future()
+            future.set_exception(concurrent.futures.process.BrokenProcessPool("terminated abruptly"))
+            return future
+
+    entries = resolve(load_preset("fig5"), [0])
+    with pytest.raises(experiments.WorkerDied, match="a worker process died .* rerun the same command to resume"):
+        experiments.execute(entries, tmp_path, executor=DeadPool(), progress=False)
+
+
+DEEP = "[" * 100_000 + "]" * 100_000
+
+
+@pytest.mark.parametrize("name, text, match", [
+    ("config.json", DEEP, "config.json is not valid JSON for this package \\(nested too deeply\\)"),
+    ("config.json", "[1, 2]", "config.json is not valid JSON for this package \\(a list where an object belongs\\)"),
+    ("checkpoint.sha256", DEEP, "checkpoint.sha256 is not valid JSON for this package \\(nested too deeply\\)"),
+    ("checkpoint.sha256", '"abc"', "checkpoint.sha256 is not valid JSON for this package \\(a str"),
+])
+def test_deep_or_wrongly_shaped_json_in_a_run_folder_names_the_file(tmp_path: Path, expert, name, text, match) -> None:
+    dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
+    (tmp_path / name).write_text(text)
+    with pytest.raises(RunFolderError, match=match):
+        dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
+    with pytest.raises(ValueError, match=match):
+        experiments.results_rows(tmp_path) if name == "config.json" else dagger.load_run(tmp_path)
+
+
+def test_a_damaged_reproduce_log_is_started_afresh(tmp_path: Path) -> None:
+    for text in (DEEP, '{"invocations": {"a": 1}}', "[]"):
+        (tmp_path / "reproduce.json").write_text(text)
+        experiments.log_invocation(tmp_path, {"figures": ["fig5"]})
+        assert json.loads((tmp_path / "reproduce.json").read_text()) == {"invocations": [{"figures": ["fig5"]}]}
+
+
+def test_a_pickled_checkpoint_is_refused_without_advising_to_unpickle(tmp_path: Path, expert) -> None:
+    import hashlib
+    import pickle
+
+    dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
+    data = pickle.dumps(Path("code"))  # unpickling it would import and call pathlib
+    (tmp_path / "checkpoint.pt").write_bytes(data)
+    sidecar = json.loads((tmp_path / "checkpoint.sha256").read_text())
+    (tmp_path / "checkpoint.sha256").write_text(json.dumps({**sidecar, "sha256": hashlib.sha256(data).hexdigest()}))
+    with pytest.raises(RunFolderError, match="checkpoint.pt as plain tensors and data") as refused:
+        dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
+    assert "weights_only" not in str(refused.value)
+
+
+@pytest.mark.parametrize("payload, match", [
+    (torch.zeros(3), "hold a Tensor, not the weights file of an expert"),
+    (Path("code"), "cannot be read as plain tensors and data"),
+])
+def test_expert_weights_that_are_not_an_experts_are_named(tmp_path: Path, payload, match: str) -> None:
+    import hashlib
+
+    from dropdagger.experts.half_cheetah import load_policy
+
+    path = tmp_path / "expert.pt"
+    torch.save(payload, path)
+    (tmp_path / "expert.json").write_text(json.dumps({"sha256": hashlib.sha256(path.read_bytes()).hexdigest()}))
+    with pytest.raises(ValueError, match=f"expert weights {path} " + match) as refused:
+        load_policy(path)
+    assert "weights_only" not in str(refused.value)
+    (tmp_path / "expert.json").write_text(DEEP)
+    with pytest.raises(ValueError, match="expert.json is not valid JSON for this package"):
+        load_policy(path)
+
+
+@pytest.mark.parametrize("text, match", [
+    ("a = " + "[" * 100_000 + "]" * 100_000, "nests too deeply"),
+    ('task = "dubins_room/exit"\nnovice = 3\n[[runs]]\nrule = "behavior_cloning"\n', r"\[novice\] must be a table"),
+    ('task = "dubins_room/exit"\nquick = 3\n[[runs]]\nrule = "behavior_cloning"\n', r"\[quick\] must be a table"),
+])
+def test_a_deep_or_wrongly_shaped_preset_names_its_file(tmp_path: Path, text: str, match: str) -> None:
+    path = tmp_path / "mine.toml"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=f"preset {path}.*{match}"):
+        load_preset(path)
+    with pytest.raises(ValueError, match="nests too deeply"):
+        experiments.apply_overrides(load_preset("fig5"), ["dagger.epochs=" + "[" * 100_000])
+
+
+def test_only_plugins_are_loaded_by_name_and_checked_before_a_call(tmp_path: Path, monkeypatch, capsys) -> None:
+    from dropdagger import plugins
+
+    with pytest.raises(ValueError, match="novice module factory 'builtins:print' must be a class or a function of your own, got <built-in"):
+        dagger.run(TASK, experts.load("dubins_room"), rules.BehaviorCloning(),
+                   DaggerConfig(epochs=1, episodes=1, eval_episodes=1, novice=NoviceConfig(module="builtins:print")))
+    assert capsys.readouterr().out == ""  # print was never called
+    for spec, kind, match in [("os:system", None, "must be a class or a function of your own"),
+                              ("subprocess:call", None, "of the standard library"),
+                              ("dropdagger.runs:RunFolder", rules.DecisionRule, "must be a subclass of DecisionRule")]:
+        with pytest.raises(ValueError, match=match):
+            plugins.import_object(spec, "plugin", kind)
+    with pytest.raises(ValueError, match=r"rule 'collections:OrderedDict' is .* of the standard library"):
+        rules.make_rule("collections:OrderedDict")
+    with pytest.raises(ValueError, match="expert loader 'builtins:print'"):
+        experts.load("mine", load="builtins:print")
+    (tmp_path / "broken_plugin.py").write_text("raise RuntimeError('boom')\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    with pytest.raises(ValueError, match=r"rule 'broken_plugin:Rule': importing 'broken_plugin' raised RuntimeError: boom"):
+        rules.make_rule("broken_plugin:Rule")
