@@ -1,25 +1,49 @@
 """C++ sources compiled once per machine and cached, loaded through ctypes.
 
 The package's hot loops (novice training, the room's lidar, the Dubins expert's path checks)
-are small C++ files built with the system's compiler the first time they are used; a changed
-source, flag or compiler builds a fresh library, and concurrent processes never load a
-half-written one. Callers keep a pure-Python path for machines without a compiler.
+are small C++ files built with the system's compiler the first time they are used. A library
+is cached under a name that hashes its source, flags and defines, the compiler's version, the
+target the flags resolve to on this CPU (what `-march=native` means here, and the machine's
+architecture) and `ABI`: a cache shared by machines with other CPUs (a shared home, a copied
+~/.cache, a container image) builds a library for each instead of loading one that uses
+instructions this CPU lacks.
+
+A build holds a lock on its cache entry (concurrent first builds compile once), writes to a
+temporary file, flushes it to disk, records its SHA-256 beside it and renames both into place.
+A library is loaded only if its checksum matches: a truncated file (a crash or a full disk
+after a first build) or one that fails to load is rebuilt once; callers keep a Python path for
+machines without a compiler (`optional`).
 """
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import functools
 import hashlib
 import os
+import platform
+import shlex
 import shutil
 import subprocess
 import tempfile
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
-OPTIMISE = ("-O3", "-march=native", "-fno-math-errno", "-std=c++17", "-shared", "-fPIC")
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - not POSIX: builds are not locked
+    fcntl = None
+
+ABI = 2
+"""Bumped whenever the way libraries are built or called changes: older cache entries are then ignored."""
+
+X86 = platform.machine().lower() in ("x86_64", "amd64", "i386", "i686")
+ARM = platform.machine().lower() in ("aarch64", "arm64")
+
+OPTIMISE = ("-O3", *(("-march=native",) if X86 else ("-mcpu=native",) if ARM else ()), "-fno-math-errno",
+            "-std=c++17", "-shared", "-fPIC")
 
 
 def cache_dir() -> Path:
@@ -42,28 +66,147 @@ def _compiler_version(cxx: str) -> str:
     return subprocess.run([cxx, "--version"], capture_output=True, text=True, check=False).stdout
 
 
-def build(source: Path, flags: Sequence[str] = OPTIMISE, defines: Sequence[str] = ()) -> ctypes.CDLL:
-    """The shared library of `source` built with `flags` and `defines` (cached by their hash).
+@functools.cache
+def resolved_target(cxx: str, flags: tuple[str, ...] = OPTIMISE) -> str:
+    """What `flags` mean on this machine: its architecture and the target options the compiler
+    derives from them (for `-march=native`: the CPU's name, every instruction set it enables or
+    disables, its cache sizes), from the compiler's driver (`-###`), as one string."""
+    target_flags = [f for f in flags if f.startswith(("-march", "-mcpu", "-mtune", "-m"))]
+    result = subprocess.run([cxx, *target_flags, "-###", "-E", "-x", "c++", os.devnull], capture_output=True,
+                            text=True, check=False)
+    kept = []
+    for line in (result.stderr + result.stdout).splitlines():
+        if "cc1" not in line:  # the compiler proper's command line (GCC's cc1plus, clang's -cc1)
+            continue
+        try:
+            tokens = shlex.split(line)
+        except ValueError:
+            tokens = line.split()
+        follows = False
+        for token in tokens:
+            if follows or token.startswith(("-m", "-target-cpu", "-target-feature", "-tune-cpu")):
+                kept.append(token)
+                follows = token in ("-target-cpu", "-target-feature", "-tune-cpu", "--param")
+            elif token == "--param":
+                kept.append(token)
+                follows = True
+    return " ".join([platform.machine(), *kept])
 
-    Raises:
-      RuntimeError: where no compiler is found or the source does not compile.
-    """
+
+def features(cxx: str | None = None, flags: Sequence[str] = OPTIMISE) -> frozenset[str]:
+    """The instruction sets `flags` enable on this machine (e.g. "avx2", "fma", "avx512f"), from
+    `resolved_target`; empty without a compiler."""
+    cxx = cxx or compiler()
+    if cxx is None:
+        return frozenset()
+    on = set()
+    for token in resolved_target(cxx, tuple(flags)).split():
+        if token.startswith("+"):  # clang: -target-feature +avx2
+            on.add(token[1:])
+        elif token.startswith("-m") and not token.startswith(("-mno-", "-march", "-mtune", "-mcpu")) and "=" not in token:
+            on.add(token[2:])
+    return frozenset(on)
+
+
+def library_path(source: Path, flags: Sequence[str] = OPTIMISE, defines: Sequence[str] = ()) -> Path:
+    """Where `build(source, flags, defines)` caches its library on this machine."""
     cxx = compiler()
     if cxx is None:
         raise RuntimeError("no C++ compiler found (set CXX, or install g++)")
     text = Path(source).read_text()
-    digest = hashlib.sha256("\0".join([text, *flags, *defines, _compiler_version(cxx)]).encode()).hexdigest()
-    path = cache_dir() / f"{Path(source).stem}_{digest[:20]}.so"
-    if not path.exists():
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=path.parent) as tmp:
-            built = Path(tmp) / path.name
-            result = subprocess.run([cxx, *flags, *defines, str(source), "-o", str(built)],
-                                    capture_output=True, text=True, check=False)
-            if result.returncode != 0:
-                raise RuntimeError(f"compiling {source} failed:\n{result.stderr[-2000:]}")
-            os.replace(built, path)  # atomic: concurrent processes never load a half-written file
-    return ctypes.CDLL(str(path))
+    key = [f"abi {ABI}", text, *flags, *defines, _compiler_version(cxx), resolved_target(cxx, tuple(flags))]
+    digest = hashlib.sha256("\0".join(key).encode()).hexdigest()
+    return cache_dir() / f"{Path(source).stem}_{digest[:20]}.so"
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _checksum_path(path: Path) -> Path:
+    return path.with_suffix(".sha256")
+
+
+def _verified(path: Path) -> bool:
+    """Whether `path` exists and matches the checksum recorded beside it at its build."""
+    try:
+        return _checksum_path(path).read_text().split()[0] == _sha256(path)
+    except (OSError, IndexError):
+        return False
+
+
+@contextlib.contextmanager
+def locked(path: Path) -> Iterator[None]:
+    """An exclusive lock on `path`'s cache entry (a `.lock` file beside it), held while building."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path.with_suffix(".lock"), "a+") as handle:
+        if fcntl is not None:
+            fcntl.flock(handle, fcntl.LOCK_EX)
+        yield
+
+
+def _fsync_dir(folder: Path) -> None:
+    with contextlib.suppress(OSError):
+        fd = os.open(folder, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def _compile(cxx: str, source: Path, flags: Sequence[str], defines: Sequence[str], path: Path) -> None:
+    """Compiles to a temporary file, flushes it to disk and renames it and its checksum into place."""
+    with tempfile.TemporaryDirectory(dir=path.parent) as tmp:
+        built = Path(tmp) / path.name
+        result = subprocess.run([cxx, *flags, *defines, str(source), "-o", str(built)],
+                                capture_output=True, text=True, check=False)
+        if result.returncode != 0:
+            raise RuntimeError(f"compiling {source} failed:\n{result.stderr[-2000:]}")
+        with open(built, "rb") as handle:
+            os.fsync(handle.fileno())
+        checksum = Path(tmp) / "checksum"
+        with open(checksum, "w") as handle:
+            handle.write(f"{_sha256(built)}  {path.name}\n")
+            handle.flush()
+            os.fsync(handle.fileno())
+        # The library first: a crash between the renames leaves a pair that fails its check.
+        os.replace(built, path)
+        os.replace(checksum, _checksum_path(path))
+    _fsync_dir(path.parent)
+
+
+def build(source: Path, flags: Sequence[str] = OPTIMISE, defines: Sequence[str] = ()) -> ctypes.CDLL:
+    """The shared library of `source` built with `flags` and `defines` (cached: `library_path`).
+
+    A cached library that fails its checksum or does not load is rebuilt once.
+
+    Raises:
+      RuntimeError: where no compiler is found, the source does not compile, or a freshly built
+        library does not pass its check or load.
+    """
+    cxx = compiler()
+    if cxx is None:
+        raise RuntimeError("no C++ compiler found (set CXX, or install g++)")
+    path = library_path(source, flags, defines)
+    if _verified(path):
+        try:
+            return ctypes.CDLL(str(path))
+        except OSError:
+            pass  # rebuilt below
+    with locked(path):
+        # Another process may have built it while this one waited for the lock.
+        if not _verified(path):
+            _compile(cxx, Path(source), flags, defines, path)
+            if not _verified(path):
+                raise RuntimeError(f"{path} fails its checksum right after its build (is the disk full?)")
+        try:
+            return ctypes.CDLL(str(path))
+        except OSError:
+            _compile(cxx, Path(source), flags, defines, path)  # it verified but did not load: once more
+            try:
+                return ctypes.CDLL(str(path))
+            except OSError as err:
+                raise RuntimeError(f"{path} does not load after a fresh build: {err}") from err
 
 
 def enabled() -> bool:
