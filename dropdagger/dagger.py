@@ -25,11 +25,11 @@ from tqdm.auto import tqdm
 
 from dropdagger import checks
 from dropdagger.experts.base import Expert
-from dropdagger.novice import NoviceConfig, fit_many, make_novice, novice_from_state, optimiser_key
+from dropdagger.novice import NoviceConfig, fit_many, make_novice, novice_from_state, optimiser_key, trainer_for
 from dropdagger.rollout import (EVAL_POLICIES, CombinedController, EnvBatch, EnvFactory, ExpertController,
                                 NoviceController, env_factory, episode_seeds, rollout, run_episodes, stream)
 from dropdagger.rules import DecisionRule, DiscreteActions
-from dropdagger.runs import RunFolder, open_runs
+from dropdagger.runs import RunFolder, RunFolderError, open_runs
 
 __all__ = ["DaggerConfig", "RunSpec", "env_factory", "identity_columns", "load_run", "rollout", "run", "run_group"]
 
@@ -174,6 +174,7 @@ class _Run:
             self.novice.load_state_dict(state["novice"])
             spec.rule.load_state_dict(state["rule"])
             folder.write_table(self.rows(), COLUMNS)  # repairs a deleted or truncated table
+            _check_trainer(folder, self.records, self.novice.config, self.done)
 
     @property
     def done(self) -> bool:
@@ -257,6 +258,17 @@ class _Run:
         })
         self.epoch += 1
         self.save()
+
+
+def _check_trainer(folder: RunFolder, records: Sequence[Mapping], config: NoviceConfig, done: bool) -> None:
+    """Refuses to resume a run under another trainer than the one its records name (the native
+    kernel and the torch trainer round differently: the run would not be the one it claims)."""
+    saved = next((r["trainer"] for r in reversed(records) if r.get("trainer")), "")
+    current = trainer_for(config)
+    if saved and not done and saved != current:
+        raise RunFolderError(
+            f"{folder.out} was trained with the {saved!r} trainer, but this process would train with {current!r}; "
+            f"resume it where {saved!r} is used (DROPDAGGER_TRAINER={saved}), or choose another output folder")
 
 
 def _train(runs: Sequence[_Run], epoch: int) -> tuple[float, str]:

@@ -193,3 +193,36 @@ def test_one_switch_turns_every_compiled_part_off(monkeypatch: pytest.MonkeyPatc
         assert training.trainer_for(NoviceConfig()) == "torch"
     finally:
         native.available.cache_clear()  # recomputed with the environment monkeypatch restores
+
+
+def test_a_run_resumes_only_under_the_trainer_its_records_name(tmp_path, monkeypatch) -> None:
+    from dropdagger import dagger, experts, rules
+    from dropdagger.runs import RunFolderError
+
+    config = dagger.DaggerConfig(epochs=2, episodes=1, eval_episodes=1, novice=NoviceConfig(train_epochs=1))
+    expert = experts.load("dubins_room")
+    trains = dagger._train
+
+    def one_epoch_then_stop(runs, epoch):
+        if epoch > 0:
+            raise KeyboardInterrupt  # the process stops after its first checkpoint
+        return trains(runs, epoch)
+
+    def use(trainer: str) -> None:  # the trainer this process would pick
+        monkeypatch.setattr(training, "trainer_for", lambda cfg: trainer)
+        monkeypatch.setattr(dagger, "trainer_for", lambda cfg: trainer)
+
+    use("torch")
+    monkeypatch.setattr(dagger, "_train", one_epoch_then_stop)
+    with pytest.raises(KeyboardInterrupt):
+        dagger.run("dubins_room/exit", expert, rules.BehaviorCloning(), config, seed=0, out=tmp_path)
+    monkeypatch.setattr(dagger, "_train", trains)
+    use("native")
+    with pytest.raises(RunFolderError, match="trained with the 'torch' trainer, but this process would train with "
+                                             "'native'.*DROPDAGGER_TRAINER=torch"):
+        dagger.run("dubins_room/exit", expert, rules.BehaviorCloning(), config, seed=0, out=tmp_path)
+    use("torch")
+    records = dagger.run("dubins_room/exit", expert, rules.BehaviorCloning(), config, seed=0, out=tmp_path)
+    assert [r["trainer"] for r in records] == ["torch", "torch"]
+    use("native")  # a finished run opens under any trainer (nothing is trained)
+    assert len(dagger.run("dubins_room/exit", expert, rules.BehaviorCloning(), config, seed=0, out=tmp_path)) == 2
