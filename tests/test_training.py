@@ -147,7 +147,7 @@ def test_divergence_is_an_error_not_silent() -> None:
 def test_trainer_choice() -> None:
     assert training.trainer_for(NoviceConfig(concrete=True)) == "torch"
     assert training.trainer_for(dataclasses.replace(NoviceConfig(), device="cuda")) == "torch"
-    expected = "native" if native.available() else "torch"
+    expected = "native" if native.preferred() else "torch"
     assert training.trainer_for(NoviceConfig()) == expected
 
 
@@ -226,3 +226,62 @@ def test_a_run_resumes_only_under_the_trainer_its_records_name(tmp_path, monkeyp
     assert [r["trainer"] for r in records] == ["torch", "torch"]
     use("native")  # a finished run opens under any trainer (nothing is trained)
     assert len(dagger.run("dubins_room/exit", expert, rules.BehaviorCloning(), config, seed=0, out=tmp_path)) == 2
+
+
+@needs_native
+def test_every_kernel_build_agrees_with_the_torch_trainer(monkeypatch) -> None:
+    """Each register blocking (the AVX-512 one, the AVX2 one, the generic one) on this CPU's
+    instructions: the same sums in the same order, so results agree with torch as the default does."""
+    config = NoviceConfig(hidden=(17, 33), dropout=0.1, train_epochs=2, batch_size=13)
+    x, y = _data(90, act=3)
+    reference = _fit(config, (x, y), 2, "torch", monkeypatch, act=3)
+    trained = {}
+    for variant in native.VARIANTS:
+        monkeypatch.setenv("DROPDAGGER_KERNEL_VARIANT", variant)
+        native.library.cache_clear()
+        try:
+            trained[variant] = _fit(config, (x, y), 2, "native", monkeypatch, act=3).params
+        finally:
+            native.library.cache_clear()
+        torch.testing.assert_close(trained[variant], reference.params, rtol=1e-4, atol=2e-5)
+    torch.testing.assert_close(trained["generic"], trained["avx512"], rtol=1e-5, atol=1e-6)
+
+
+def test_kernel_build_follows_the_resolved_target(monkeypatch) -> None:
+    from dropdagger import compiled
+
+    for found, expected in (({"avx2", "fma", "avx512f"}, "avx512"), ({"avx2", "fma"}, "avx2"), ({"avx2"}, "generic"),
+                            (set(), "generic")):
+        monkeypatch.setattr(compiled, "features", lambda cxx=None, flags=(), found=found: frozenset(found))
+        assert native.variant() == expected
+    monkeypatch.setenv("DROPDAGGER_KERNEL_VARIANT", "avx512")
+    assert native.variant() == "avx512"
+    monkeypatch.setenv("DROPDAGGER_KERNEL_VARIANT", "avx1024")
+    with pytest.raises(ValueError, match="DROPDAGGER_KERNEL_VARIANT must be one of"):
+        native.variant()
+
+
+@needs_native
+def test_the_trainer_is_measured_once_per_machine_and_recorded(tmp_path, monkeypatch) -> None:
+    monkeypatch.setenv("DROPDAGGER_CACHE", str(tmp_path))
+    monkeypatch.setattr(native, "measure", lambda: {"native": 2.0, "torch": 1.0})  # a CPU where torch wins
+    native._measured_faster.cache_clear()
+    try:
+        assert not native.preferred()
+        assert training.trainer_for(NoviceConfig()) == "torch"
+        records = list((tmp_path / "kernels").glob("*.trainer.json"))
+        assert len(records) == 1 and '"trainer": "torch"' in records[0].read_text()
+
+        def fails():
+            raise AssertionError("measured twice")
+
+        monkeypatch.setattr(native, "measure", fails)  # another process on this machine reads the record
+        native._measured_faster.cache_clear()
+        assert not native.preferred()
+        monkeypatch.setenv("DROPDAGGER_TRAINER", "native")
+        assert native.preferred()
+        monkeypatch.setenv("DROPDAGGER_TRAINER", "cuda")
+        with pytest.raises(ValueError, match="DROPDAGGER_TRAINER must be"):
+            native.preferred()
+    finally:
+        native._measured_faster.cache_clear()

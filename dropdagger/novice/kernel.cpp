@@ -76,106 +76,165 @@ inline uint32_t fmix32(uint32_t h) {
 inline uint32_t stream_seed(uint64_t key, uint64_t c) { return (uint32_t)splitmix64(key + splitmix64(c)); }
 
 // --- dense layers ------------------------------------------------------------------------
-// GCC/Clang vector extensions: 16 floats (one AVX-512 register; two or four on smaller ISAs).
+// GCC/Clang vector extensions. v16 (16 floats: one AVX-512 register, two AVX2 ones) serves the
+// element-wise loops; the products use `vec`, one register of the instruction set the kernel
+// is built for (DD_VARIANT, chosen by native.py from the compiler's resolved -march=native):
+//   2: AVX-512, 16 floats, 32 registers;  1: AVX2 + FMA, 8 floats, 16 registers;
+//   0: anything else, 4 floats (SSE, NEON), 16 registers assumed.
+// Blocking only changes which sums stay in registers: every output is its bias plus the
+// products in the order of k, fused, whatever the variant, so variants agree to rounding of
+// the same operations.
+#ifndef DD_VARIANT
+#define DD_VARIANT 0
+#endif
 typedef float v16 __attribute__((vector_size(64)));
+constexpr int W = DD_VARIANT == 2 ? 16 : DD_VARIANT == 1 ? 8 : 4;  // floats per register
+constexpr int REGS = DD_VARIANT == 2 ? 32 : 16;                    // vector registers
+typedef float vec __attribute__((vector_size(4 * W)));
 
-inline v16 load(const float* p) {
-  v16 r;
+template <class V>
+inline V loadv(const float* p) {
+  V r;
   std::memcpy(&r, p, sizeof r);
   return r;
 }
+inline v16 load(const float* p) { return loadv<v16>(p); }
 
-inline void store(float* p, v16 v) { std::memcpy(p, &v, sizeof v); }
+template <class V>
+inline void store(float* p, V v) { std::memcpy(p, &v, sizeof v); }
 
-// C[row][n] = bias[n] + sum_k A[row * RS + k * CS] * W[k * N + n] for rows [r0, r0 + RB):
-// RB rows by N columns of accumulators stay in registers while k runs.
-template <int RB, int KN, int N, int RS, int CS, bool BIAS>
-inline void gemm_block(const float* __restrict A, const float* __restrict W, const float* __restrict bias,
+// C[row][n] = bias[n] + sum_k A[row * RS + k * CS] * W[k * N + n] for rows [r0, r0 + RB) and
+// columns [W * J0, W * (J0 + CV)), plus the scalar columns past the last full register where
+// TAIL: RB rows by CV registers of accumulators stay in registers while k runs.
+template <int RB, int J0, int CV, bool TAIL, int KN, int N, int RS, int CS, bool BIAS>
+inline void gemm_block(const float* __restrict A, const float* __restrict Wt, const float* __restrict bias,
                        float* __restrict C, int r0) {
-  constexpr int NV = N / 16, NR = N % 16;
-  v16 acc[RB][NV > 0 ? NV : 1];
+  constexpr int NR = TAIL ? N % W : 0;
+  constexpr int C0 = W * J0;
+  vec acc[RB][CV > 0 ? CV : 1];
   float rest[RB][NR > 0 ? NR : 1];
 #pragma GCC unroll 8
   for (int i = 0; i < RB; i++) {
 #pragma GCC unroll 8
-    for (int j = 0; j < NV; j++) acc[i][j] = BIAS ? load(bias + 16 * j) : (v16){};
-    for (int j = 0; j < NR; j++) rest[i][j] = BIAS ? bias[16 * NV + j] : 0.0f;
+    for (int j = 0; j < CV; j++) acc[i][j] = BIAS ? loadv<vec>(bias + C0 + W * j) : (vec){};
+    for (int j = 0; j < NR; j++) rest[i][j] = BIAS ? bias[N - NR + j] : 0.0f;
   }
   for (int k = 0; k < KN; k++) {
-    const float* __restrict w = W + k * N;
-    v16 wv[NV > 0 ? NV : 1];
+    const float* __restrict w = Wt + k * N;
+    vec wv[CV > 0 ? CV : 1];
 #pragma GCC unroll 8
-    for (int j = 0; j < NV; j++) wv[j] = load(w + 16 * j);
+    for (int j = 0; j < CV; j++) wv[j] = loadv<vec>(w + C0 + W * j);
 #pragma GCC unroll 8
     for (int i = 0; i < RB; i++) {
       const float a = A[(r0 + i) * RS + k * CS];
 #pragma GCC unroll 8
-      for (int j = 0; j < NV; j++) acc[i][j] += a * wv[j];
-      for (int j = 0; j < NR; j++) rest[i][j] += a * w[16 * NV + j];
+      for (int j = 0; j < CV; j++) acc[i][j] += a * wv[j];
+      for (int j = 0; j < NR; j++) rest[i][j] += a * w[N - NR + j];
     }
   }
 #pragma GCC unroll 8
   for (int i = 0; i < RB; i++) {
 #pragma GCC unroll 8
-    for (int j = 0; j < NV; j++) store(C + (r0 + i) * N + 16 * j, acc[i][j]);
-    for (int j = 0; j < NR; j++) C[(r0 + i) * N + 16 * NV + j] = rest[i][j];
+    for (int j = 0; j < CV; j++) store(C + (r0 + i) * N + C0 + W * j, acc[i][j]);
+    for (int j = 0; j < NR; j++) C[(r0 + i) * N + N - NR + j] = rest[i][j];
   }
 }
 
-// C (ROWS x N) = A . W (+ bias) for N < 16 (an output layer), vectorised over rows instead:
-// A's element (row, k) at A[row + k * CS], 16 consecutive rows per register.
-template <int ROWS, int KN, int N, int CS, bool BIAS>
-inline void gemm_narrow(const float* __restrict A, const float* __restrict W, const float* __restrict bias,
+// Rows [0, ROWS) of columns [W * J0, W * (J0 + CV)) (and the tail where TAIL), RB rows at a time.
+template <int RB, int J0, int CV, bool TAIL, int ROWS, int KN, int N, int RS, int CS, bool BIAS>
+inline void gemm_columns(const float* __restrict A, const float* __restrict Wt, const float* __restrict bias,
+                         float* __restrict C) {
+  constexpr int FULL = ROWS / RB * RB;
+  for (int r = 0; r < FULL; r += RB) gemm_block<RB, J0, CV, TAIL, KN, N, RS, CS, BIAS>(A, Wt, bias, C, r);
+  if constexpr (ROWS % RB > 0) gemm_block<ROWS % RB, J0, CV, TAIL, KN, N, RS, CS, BIAS>(A, Wt, bias, C, FULL);
+}
+
+// Register blocking of a product N columns wide (NV = N / W full registers), for REGS registers.
+// AVX-512: every column of a row block in registers (RB rows by NV registers, 16-24
+// accumulators). With 16 registers: panels of CW registers (two: 16 AVX2 columns) by RB rows
+// (six), 12 accumulators, the panel's weights and a broadcast.
+constexpr int NV_OF(int N) { return N / W; }
+constexpr int panel(int N) { return REGS >= 32 ? NV_OF(N) : NV_OF(N) < 2 ? NV_OF(N) : 2; }
+constexpr int rows_per_block(int N) {
+  if (REGS >= 32) return NV_OF(N) >= 4 ? 4 : NV_OF(N) == 3 ? 5 : 8;
+  const int cw = panel(N);
+  const int rb = (REGS - 2 - cw) / (cw + (N % W > 0 ? 1 : 0));  // accumulators, weights, a broadcast
+  return rb < 1 ? 1 : rb > 8 ? 8 : rb;
+}
+
+template <int J0, int ROWS, int KN, int N, int RS, int CS, bool BIAS>
+inline void gemm_panels(const float* __restrict A, const float* __restrict Wt, const float* __restrict bias,
                         float* __restrict C) {
-  constexpr int RV = ROWS / 16;
-  v16 acc[RV > 0 ? RV : 1][N];
-#pragma GCC unroll 4
-  for (int v = 0; v < RV; v++)
-    for (int n = 0; n < N; n++) acc[v][n] = (BIAS ? bias[n] : 0.0f) + (v16){};
-  for (int k = 0; k < KN; k++) {
-#pragma GCC unroll 4
-    for (int v = 0; v < RV; v++) {
-      const v16 a = load(A + 16 * v + k * CS);
-      for (int n = 0; n < N; n++) acc[v][n] += a * W[k * N + n];
+  constexpr int NV = NV_OF(N), CW = panel(N);
+  constexpr int CV = NV - J0 < CW ? NV - J0 : CW;
+  constexpr bool LAST = J0 + CV >= NV;
+  gemm_columns<rows_per_block(N), J0, CV, LAST, ROWS, KN, N, RS, CS, BIAS>(A, Wt, bias, C);
+  if constexpr (!LAST) gemm_panels<J0 + CV, ROWS, KN, N, RS, CS, BIAS>(A, Wt, bias, C);
+}
+
+// C (ROWS x N) = A . W (+ bias) for N < W (an output layer), vectorised over rows instead:
+// A's element (row, k) at A[row + k * CS], W consecutive rows per register, GV registers of
+// rows at a time (all of them with 32 registers).
+template <int ROWS, int KN, int N, int CS, bool BIAS>
+inline void gemm_narrow(const float* __restrict A, const float* __restrict Wt, const float* __restrict bias,
+                        float* __restrict C) {
+  constexpr int RV = ROWS / W;
+  constexpr int FIT = (REGS - 2) / (N + 1) < 1 ? 1 : (REGS - 2) / (N + 1);
+  constexpr int GV = REGS >= 32 || RV <= FIT ? (RV > 0 ? RV : 1) : FIT;
+  for (int v0 = 0; v0 < RV; v0 += GV) {
+    const int gv = RV - v0 < GV ? RV - v0 : GV;
+    vec acc[GV][N];
+    for (int v = 0; v < GV; v++)
+      for (int n = 0; n < N; n++) acc[v][n] = (BIAS ? bias[n] : 0.0f) + (vec){};
+    if (gv == GV) {
+      for (int k = 0; k < KN; k++) {
+#pragma GCC unroll 8
+        for (int v = 0; v < GV; v++) {
+          const vec a = loadv<vec>(A + W * (v0 + v) + k * CS);
+          for (int n = 0; n < N; n++) acc[v][n] += a * Wt[k * N + n];
+        }
+      }
+    } else {
+      for (int k = 0; k < KN; k++) {
+        for (int v = 0; v < gv; v++) {
+          const vec a = loadv<vec>(A + W * (v0 + v) + k * CS);
+          for (int n = 0; n < N; n++) acc[v][n] += a * Wt[k * N + n];
+        }
+      }
     }
+    for (int v = 0; v < gv; v++)
+      for (int n = 0; n < N; n++)
+        for (int l = 0; l < W; l++) C[(W * (v0 + v) + l) * N + n] = acc[v][n][l];
   }
-  for (int v = 0; v < RV; v++)
-    for (int n = 0; n < N; n++)
-      for (int l = 0; l < 16; l++) C[(16 * v + l) * N + n] = acc[v][n][l];
-  for (int r = 16 * RV; r < ROWS; r++) {  // the rows past the last full register
+  for (int r = W * RV; r < ROWS; r++) {  // the rows past the last full register
     for (int n = 0; n < N; n++) {
       float total = BIAS ? bias[n] : 0.0f;
-      for (int k = 0; k < KN; k++) total += A[r + k * CS] * W[k * N + n];
+      for (int k = 0; k < KN; k++) total += A[r + k * CS] * Wt[k * N + n];
       C[r * N + n] = total;
     }
   }
 }
 
-// C (ROWS x N) = A . W (+ bias), A's element (row, k) at A[row * RS + k * CS], W (KN x N):
-// blocks of RB rows, each N-wide row of accumulators in registers.
+// C (ROWS x N) = A . W (+ bias), A's element (row, k) at A[row * RS + k * CS], W (KN x N).
 template <int ROWS, int KN, int N, int RS, int CS, bool BIAS>
-inline void gemm(const float* __restrict A, const float* __restrict W, const float* __restrict bias,
+inline void gemm(const float* __restrict A, const float* __restrict Wt, const float* __restrict bias,
                  float* __restrict C) {
-  constexpr int NV = N / 16;
-  constexpr int RB = NV >= 4 ? 4 : NV == 3 ? 5 : 8;  // 16-24 accumulator registers
-  constexpr int FULL = ROWS / RB * RB;
-  for (int r = 0; r < FULL; r += RB) gemm_block<RB, KN, N, RS, CS, BIAS>(A, W, bias, C, r);
-  for (int r = FULL; r < ROWS; r++) gemm_block<1, KN, N, RS, CS, BIAS>(A, W, bias, C, r);
+  gemm_panels<0, ROWS, KN, N, RS, CS, BIAS>(A, Wt, bias, C);
 }
 
-// The same product for any N: narrow outputs (N < 16) need A's rows contiguous (RS == 1),
+// The same product for any N: narrow outputs (N < W) need A's rows contiguous (RS == 1),
 // which `scratch` (KN x ROWS) provides by transposing A when they are not.
 template <int ROWS, int KN, int N, int RS, int CS, bool BIAS>
-inline void matmul(const float* __restrict A, const float* __restrict W, const float* __restrict bias,
+inline void matmul(const float* __restrict A, const float* __restrict Wt, const float* __restrict bias,
                    float* __restrict C, float* __restrict scratch) {
-  if constexpr (N >= 16) {
-    gemm<ROWS, KN, N, RS, CS, BIAS>(A, W, bias, C);
+  if constexpr (N >= W) {
+    gemm<ROWS, KN, N, RS, CS, BIAS>(A, Wt, bias, C);
   } else if constexpr (RS == 1) {
-    gemm_narrow<ROWS, KN, N, CS, BIAS>(A, W, bias, C);
+    gemm_narrow<ROWS, KN, N, CS, BIAS>(A, Wt, bias, C);
   } else {
     for (int r = 0; r < ROWS; r++)
       for (int k = 0; k < KN; k++) scratch[k * ROWS + r] = A[r * RS + k * CS];
-    gemm_narrow<ROWS, KN, N, ROWS, BIAS>(scratch, W, bias, C);
+    gemm_narrow<ROWS, KN, N, ROWS, BIAS>(scratch, Wt, bias, C);
   }
 }
 
@@ -295,6 +354,7 @@ void fill_masks(Buffers& buf, uint64_t key, uint64_t counter, const float* keeps
 
 // 1 / (sqrt(x) + eps) for x >= 0: with AVX-512, from its 14-bit reciprocal estimates refined
 // by one Newton step each (relative error ~1e-7, a quarter of the cost of sqrt and divide).
+// (Elsewhere sqrt and divide: on AVX2, its 12-bit estimates refined likewise were no faster.)
 inline v16 inverse_root_plus(v16 x, float eps) {
 #if defined(__AVX512F__)
   const __m512 xv = _mm512_max_ps((__m512)x, _mm512_set1_ps(1e-30f));

@@ -8,9 +8,12 @@ models spread over `threads` threads.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import functools
+import json
 import os
+import time
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
@@ -18,16 +21,42 @@ from pathlib import Path
 import numpy as np
 
 from dropdagger import compiled
+from dropdagger.files import atomic_write
 
 SOURCE = Path(__file__).with_name("kernel.cpp")
-FLAGS = (*compiled.OPTIMISE, "-mprefer-vector-width=512", "-ffp-contract=fast", "-pthread")
+FLAGS = (*compiled.OPTIMISE, *(("-mprefer-vector-width=512",) if compiled.X86 else ()), "-ffp-contract=fast",
+         "-pthread")
+VARIANTS = {"generic": 0, "avx2": 1, "avx512": 2}
+"""The kernel's builds (its DD_VARIANT): register blocking and vector width for a register file."""
+
+
+def variant() -> str:
+    """The kernel build for this CPU, from the instruction sets the compiler's -march=native
+    enables here: "avx512" (16-float registers, 32 of them), "avx2" (AVX2 and FMA: 8 floats,
+    16 registers) or "generic"; $DROPDAGGER_KERNEL_VARIANT picks one (to compare them: a
+    variant this CPU cannot run crashes)."""
+    forced = os.environ.get("DROPDAGGER_KERNEL_VARIANT", "")
+    if forced:
+        if forced not in VARIANTS:
+            raise ValueError(f"DROPDAGGER_KERNEL_VARIANT must be one of {sorted(VARIANTS)}, got {forced!r}")
+        return forced
+    found = compiled.features(flags=FLAGS)
+    if "avx512f" in found:
+        return "avx512"
+    if {"avx2", "fma"} <= found:
+        return "avx2"
+    return "generic"
+
+
+def _defines(sizes: tuple[int, ...], batch: int, cross_entropy: bool) -> tuple[str, ...]:
+    return (f"-DDD_SIZES={','.join(map(str, sizes))}", f"-DDD_BATCH={batch}",
+            f"-DDD_CROSS_ENTROPY={int(cross_entropy)}", f"-DDD_VARIANT={VARIANTS[variant()]}")
 
 
 @functools.cache
 def library(sizes: tuple[int, ...], batch: int, cross_entropy: bool) -> ctypes.CDLL:
     """The kernel for one network shape, compiled on first use (a few seconds) and cached."""
-    defines = (f"-DDD_SIZES={','.join(map(str, sizes))}", f"-DDD_BATCH={batch}", f"-DDD_CROSS_ENTROPY={int(cross_entropy)}")
-    lib = compiled.build(SOURCE, FLAGS, defines)
+    lib = compiled.build(SOURCE, FLAGS, _defines(sizes, batch, cross_entropy))
     pointers = ctypes.POINTER(ctypes.c_void_p)
     lib.dd_train.argtypes = [ctypes.c_int, ctypes.c_int, pointers, pointers, pointers, ctypes.c_void_p, ctypes.c_void_p,
                              pointers,
@@ -49,12 +78,91 @@ def available() -> bool:
     if os.environ.get("DROPDAGGER_TRAINER", "").lower() == "torch" or not compiled.enabled():
         return False
     try:
-        library((2, 2), 1, False)
+        library(*PROBE[:3])
         return True
     except (RuntimeError, OSError) as err:
         warnings.warn(f"the native training kernel is unavailable ({err}); training runs on torch, slower",
                       RuntimeWarning, stacklevel=2)
         return False
+
+
+PROBE = ((20, 64, 64, 32, 6), 32, False, 4, 8)
+"""The shape the trainers are timed on by `preferred` (sizes, minibatch, cross-entropy, models, steps)."""
+
+
+def preferred() -> bool:
+    """Whether novices train on the native kernel here: where it is `available` and a short
+    measurement at first use (about a tenth of a second) finds it faster than the torch trainer
+    on this CPU. The measurement is recorded beside the kernel in the cache, so every process
+    on a machine makes the same choice (a resumed run refuses another trainer than its
+    records'); $DROPDAGGER_TRAINER set to "native" or "torch" decides instead."""
+    forced = os.environ.get("DROPDAGGER_TRAINER", "").lower()
+    if forced not in ("", "native", "torch"):
+        raise ValueError(f"DROPDAGGER_TRAINER must be 'native' or 'torch', got {forced!r}")
+    if not available():
+        return False
+    return forced == "native" or _measured_faster()
+
+
+@functools.cache
+def _measured_faster() -> bool:
+    path = compiled.library_path(SOURCE, FLAGS, _defines(*PROBE[:3]))
+    record = path.with_suffix(".trainer.json")
+    choice = _read_choice(record)
+    if choice is None:
+        with compiled.locked(path):  # concurrent first uses measure once
+            choice = _read_choice(record)
+            if choice is None:
+                seconds = measure()
+                choice = "native" if seconds["native"] < seconds["torch"] else "torch"
+                body = {"trainer": choice, "seconds": seconds, "variant": variant(), "probe": PROBE}
+                with contextlib.suppress(OSError):
+                    atomic_write(record, (json.dumps(body) + "\n").encode())
+    return choice == "native"
+
+
+def _read_choice(record: Path) -> str | None:
+    try:
+        choice = json.loads(record.read_text())["trainer"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return choice if choice in ("native", "torch") else None
+
+
+def measure(repeats: int = 3) -> dict[str, float]:
+    """Seconds each trainer takes for `PROBE`'s models and steps on this CPU: the native kernel's
+    best of `repeats`, torch's first timing (its best of `repeats` only where that first one is
+    faster than the kernel's best)."""
+    import torch
+
+    from dropdagger.novice import training
+    from dropdagger.novice.config import NoviceConfig
+    from dropdagger.novice.model import Novice
+
+    sizes, batch, _, models, steps = PROBE
+    config = NoviceConfig(hidden=sizes[1:-1], batch_size=batch, train_steps=steps, dropout=0.05)
+    first = Novice(sizes[0], sizes[-1], config, seed=0)
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(steps * batch, sizes[0])).astype(np.float32)
+    y = rng.normal(size=(steps * batch, sizes[-1])).astype(np.float32)
+    params = first.params.repeat(models, 1)
+
+    def schedules(total: int) -> list:
+        return [training.Schedule(x, y, None, 2 * i, 2 * i + 1, 0.95, steps, total) for i in range(models)]
+
+    runs = {"native": lambda rows: training._fit_native(first, rows, params, torch.get_num_threads()),
+            "torch": lambda rows: training._fit_torch(first, rows, params)}
+    seconds: dict[str, float] = {}
+    for name, fit in runs.items():
+        fit(schedules(2))  # warm up
+        rows = schedules(steps)
+        for _ in range(repeats):
+            tic = time.perf_counter()
+            fit(rows)
+            seconds[name] = min(seconds.get(name, np.inf), time.perf_counter() - tic)
+            if name == "torch" and seconds["torch"] > seconds["native"]:
+                break
+    return seconds
 
 
 def _pointers(arrays: Sequence[np.ndarray | None]):

@@ -8,7 +8,9 @@ ends with the same weights whether it trains alone or beside others.
 
 Two trainers compute the same schedule:
   * "native": kernel.cpp through `native.py`, on the CPU (the default where a C++ compiler
-    is found): each model's whole schedule runs on one thread, models spread over threads;
+    is found and a short measurement at first use finds it faster than torch on this CPU,
+    `native.preferred`): each model's whole schedule runs on one thread, models spread over
+    threads;
   * "torch": batched matmuls over the models in lockstep (any device, and Concrete Dropout).
 They agree to float rounding (tests compare them); each is deterministic.
 """
@@ -54,7 +56,7 @@ def trainer_for(config: NoviceConfig) -> str:
     """Which trainer `fit_many` uses for novices with `config`: "native", "torch" or "module"."""
     if config.module is not None:
         return "module"
-    if config.concrete or config.device != "cpu" or not native.available():
+    if config.concrete or config.device != "cpu" or not native.preferred():
         return "torch"
     return "native"
 
