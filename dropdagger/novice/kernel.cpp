@@ -76,9 +76,8 @@ inline uint32_t fmix32(uint32_t h) {
 inline uint32_t stream_seed(uint64_t key, uint64_t c) { return (uint32_t)splitmix64(key + splitmix64(c)); }
 
 // --- dense layers ------------------------------------------------------------------------
-// GCC/Clang vector extensions. v16 (16 floats: one AVX-512 register, two AVX2 ones) serves the
-// element-wise loops; the products use `vec`, one register of the instruction set the kernel
-// is built for (DD_VARIANT, chosen by native.py from the compiler's resolved -march=native):
+// GCC/Clang vector extensions: `vec` is one register of the instruction set the kernel is
+// built for (DD_VARIANT, chosen by native.py from the compiler's resolved -march=native):
 //   2: AVX-512, 16 floats, 32 registers;  1: AVX2 + FMA, 8 floats, 16 registers;
 //   0: anything else, 4 floats (SSE, NEON), 16 registers assumed.
 // Blocking only changes which sums stay in registers: every output is its bias plus the
@@ -87,7 +86,6 @@ inline uint32_t stream_seed(uint64_t key, uint64_t c) { return (uint32_t)splitmi
 #ifndef DD_VARIANT
 #define DD_VARIANT 0
 #endif
-typedef float v16 __attribute__((vector_size(64)));
 constexpr int W = DD_VARIANT == 2 ? 16 : DD_VARIANT == 1 ? 8 : 4;  // floats per register
 constexpr int REGS = DD_VARIANT == 2 ? 32 : 16;                    // vector registers
 typedef float vec __attribute__((vector_size(4 * W)));
@@ -98,7 +96,6 @@ inline V loadv(const float* p) {
   std::memcpy(&r, p, sizeof r);
   return r;
 }
-inline v16 load(const float* p) { return loadv<v16>(p); }
 
 template <class V>
 inline void store(float* p, V v) { std::memcpy(p, &v, sizeof v); }
@@ -301,6 +298,25 @@ void argsort(Buffers& buf, int64_t n) {
   // Two passes: the sorted order is back in perm / keys.
 }
 
+// The element-wise steps between products, on pointers that alias nothing (so the compiler
+// vectorises them; through `Buffers` members it kept them scalar, with a branch per element).
+template <int N>
+inline void relu_masked(const float* __restrict z, const float* __restrict mask, float* __restrict out) {
+  for (int e = 0; e < N; e++) out[e] = (z[e] > 0.0f ? z[e] : 0.0f) * mask[e];
+}
+
+template <int N>
+inline void relu_masked_grad(const float* __restrict z, const float* __restrict da, const float* __restrict mask,
+                             float* __restrict dz) {
+  typedef int32_t ivec __attribute__((vector_size(4 * W)));
+  constexpr int FULL = N / W * W;
+  for (int e = 0; e < FULL; e += W) {  // (GCC keeps the plain loop scalar: "control flow in loop")
+    const vec g = loadv<vec>(da + e) * loadv<vec>(mask + e);
+    store(dz + e, (vec)((ivec)g & (ivec)(loadv<vec>(z + e) > 0.0f)));  // g where z > 0, else +0
+  }
+  for (int e = FULL; e < N; e++) dz[e] = z[e] > 0.0f ? da[e] * mask[e] : 0.0f;
+}
+
 template <int L>
 inline void forward_layer(Buffers& buf, const float* params) {
   constexpr int I = SIZES[L], O = SIZES[L + 1];
@@ -308,9 +324,7 @@ inline void forward_layer(Buffers& buf, const float* params) {
                               params + weight_offset(L) + I * O, buf.pres + pre_offset(L), buf.scratch);
   if constexpr (L + 1 < NL) {
     float* next = buf.acts + act_offset(L + 1);
-    const float* mask = buf.masks + act_offset(L + 1);
-    const float* z = buf.pres + pre_offset(L);
-    for (int e = 0; e < B * O; e++) next[e] = (z[e] > 0.0f ? z[e] : 0.0f) * mask[e];
+    relu_masked<B * O>(buf.pres + pre_offset(L), buf.masks + act_offset(L + 1), next);
     forward_layer<L + 1>(buf, params);
   }
 }
@@ -328,9 +342,7 @@ inline void backward_layer(Buffers& buf, const float* params, float* dz) {
     // dz of the layer below: (dz . W^T) * dropout scale, where its ReLU was active.
     transpose<I, O>(params + weight_offset(L), buf.wt);
     matmul<B, O, I, O, 1, false>(dz, buf.wt, nullptr, buf.da, buf.scratch);
-    const float* mask = buf.masks + act_offset(L);
-    const float* z = buf.pres + pre_offset(L - 1);
-    for (int e = 0; e < B * I; e++) buf.dz[e] = z[e] > 0.0f ? buf.da[e] * mask[e] : 0.0f;
+    relu_masked_grad<B * I>(buf.pres + pre_offset(L - 1), buf.da, buf.masks + act_offset(L), buf.dz);
     backward_layer<L - 1>(buf, params, buf.dz);
   }
 }
@@ -352,11 +364,12 @@ void fill_masks(Buffers& buf, uint64_t key, uint64_t counter, const float* keeps
   }
 }
 
-// 1 / (sqrt(x) + eps) for x >= 0: with AVX-512, from its 14-bit reciprocal estimates refined
-// by one Newton step each (relative error ~1e-7, a quarter of the cost of sqrt and divide).
-// (Elsewhere sqrt and divide: on AVX2, its 12-bit estimates refined likewise were no faster.)
-inline v16 inverse_root_plus(v16 x, float eps) {
-#if defined(__AVX512F__)
+// 1 / (sqrt(x) + eps) for x >= 0, one register of the build: with AVX-512, from its 14-bit
+// reciprocal estimates refined by one Newton step each (relative error ~1e-7, a quarter of the
+// cost of sqrt and divide); elsewhere sqrt and divide (on AVX2, its 12-bit estimates refined
+// likewise were no faster).
+inline vec inverse_root_plus(vec x, float eps) {
+#if defined(__AVX512F__) && DD_VARIANT == 2
   const __m512 xv = _mm512_max_ps((__m512)x, _mm512_set1_ps(1e-30f));
   __m512 y = _mm512_rsqrt14_ps(xv);
   y = _mm512_mul_ps(y, _mm512_fnmadd_ps(_mm512_mul_ps(_mm512_set1_ps(0.5f), xv), _mm512_mul_ps(y, y),
@@ -364,10 +377,12 @@ inline v16 inverse_root_plus(v16 x, float eps) {
   const __m512 d = _mm512_fmadd_ps(xv, y, _mm512_set1_ps(eps));  // sqrt(x) + eps
   __m512 r = _mm512_rcp14_ps(d);
   r = _mm512_mul_ps(r, _mm512_fnmadd_ps(d, r, _mm512_set1_ps(2.0f)));
-  return (v16)r;
+  return (vec)r;
+#elif defined(__AVX__) && DD_VARIANT == 1
+  return (vec)_mm256_div_ps(_mm256_set1_ps(1.0f), _mm256_add_ps(_mm256_sqrt_ps((__m256)x), _mm256_set1_ps(eps)));
 #else
-  v16 r;
-  for (int i = 0; i < 16; i++) r[i] = 1.0f / (std::sqrt(x[i]) + eps);
+  vec r;
+  for (int i = 0; i < W; i++) r[i] = 1.0f / (std::sqrt(x[i]) + eps);
   return r;
 #endif
 }
@@ -381,12 +396,12 @@ void adam(const Work& w, const Settings& s, const float* __restrict g, int64_t t
   float* __restrict p = w.params;
   float* __restrict m = w.m;
   float* __restrict v = w.v;
-  constexpr int FULL = P / 16 * 16;
-  for (int i = 0; i < FULL; i += 16) {
-    const v16 pi = load(p + i);
-    const v16 gi = load(g + i) + s.wd * pi;
-    const v16 mi = load(m + i) + w1 * (gi - load(m + i));
-    const v16 vi = load(v + i) + w2 * (gi * gi - load(v + i));
+  constexpr int FULL = P / W * W;
+  for (int i = 0; i < FULL; i += W) {  // one register at a time
+    const vec pi = loadv<vec>(p + i);
+    const vec gi = loadv<vec>(g + i) + s.wd * pi;
+    const vec mi = loadv<vec>(m + i) + w1 * (gi - loadv<vec>(m + i));
+    const vec vi = loadv<vec>(v + i) + w2 * (gi * gi - loadv<vec>(v + i));
     store(m + i, mi);
     store(v + i, vi);
     store(p + i, pi - (mi * step_size) * inverse_root_plus(vi * inv_bc2, s.eps));
@@ -429,6 +444,13 @@ void train_model(Buffers& buf, const Work& w, const Settings& s) {
           std::fill(x0 + r * IN, x0 + (r + 1) * IN, 0.0f);
           std::fill(target + r * LABEL, target + (r + 1) * LABEL, 0.0f);
         }
+      }
+      // The next minibatch's rows, shuffled over the data, are fetched into the cache while
+      // this one computes (a row a few hundred bytes: cache misses were ~10% of the time).
+      for (int64_t j = lo + B; j < std::min<int64_t>(lo + 2 * B, n); j++) {
+        const int64_t row = w.boot ? w.boot[buf.perm[j]] : buf.perm[j];
+        for (int i = 0; i < IN; i += 16) __builtin_prefetch(w.x + row * IN + i);
+        __builtin_prefetch(w.x + row * IN + IN - 1);
       }
       forward_layer<0>(buf, w.params);
       // Output gradient of the mean loss over the valid rows.
