@@ -5,6 +5,7 @@ Loaded like `dm_control.suite` domains::
     from dropdagger import tasks
     env = tasks.load("dubins_room", "exit", task_kwargs={"random": 0})
     env = tasks.load("half_cheetah", "run_noisy")
+    envs = tasks.load_batch("dubins_room", "exit", 64, seeds=range(64))  # 64 rooms stepped as one
 
 Every task is an `ImitationTask` (tasks/base.py): it declares whose view each observation
 key is (``expert_keys``, ``novice_keys``), a discrete task's ``action_values``, its
@@ -30,12 +31,13 @@ if __name__ != "dropdagger.tasks":  # imported as the top-level alias `tasks`: h
 else:
     from . import suite as _suite
     from .base import ImitationTask
-    from .suite import ENTRY_POINTS, dubins_room, half_cheetah, load, parse_task, register
+    from .batch import BatchEnvironment
+    from .suite import ENTRY_POINTS, dubins_room, half_cheetah, load, load_batch, parse_task, register
 
     def __getattr__(name: str):  # the registry's tuples, read at access so `register` never leaves them stale
         if name in ("ALL_TASKS", "TASKS_BY_DOMAIN", "PAPER", "BEYOND"):
             return getattr(_suite, name)
         raise AttributeError(f"module 'dropdagger.tasks' has no attribute {name!r}")
 
-    __all__ = ["ALL_TASKS", "BEYOND", "ENTRY_POINTS", "PAPER", "TASKS_BY_DOMAIN", "ImitationTask", "dubins_room",
-               "half_cheetah", "load", "parse_task", "register"]
+    __all__ = ["ALL_TASKS", "BEYOND", "BatchEnvironment", "ENTRY_POINTS", "PAPER", "TASKS_BY_DOMAIN", "ImitationTask",
+               "dubins_room", "half_cheetah", "load", "load_batch", "parse_task", "register"]

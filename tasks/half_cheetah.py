@@ -243,8 +243,13 @@ class HalfCheetah(ImitationTask):
         return collections.OrderedDict(state=state, novice_state=novice)
 
     def get_reward(self, physics: Physics) -> float:
-        control_cost = float(np.add.reduce(self._last_action**2))  # np.sum's reduction, without its wrapper
         if self.convention == "gym":
             control_dt = physics.timestep() * self.frame_skip
-            return (physics.root_x() - self._x_before) / control_dt - GYM_CONTROL_COST * control_cost
-        return physics.forward_velocity() - CONTROL_COST * control_cost
+            return float(self.reward((physics.root_x() - self._x_before) / control_dt, self._last_action))
+        return float(self.reward(physics.forward_velocity(), self._last_action))
+
+    def reward(self, progress: float | np.ndarray, actions: np.ndarray) -> float | np.ndarray:
+        """The reward of forward velocity `progress` (the torso subtree's, rllab; the root's, gym)
+        under the clipped `actions`, one per row: the one formula of an environment and a batch."""
+        control_cost = np.add.reduce(actions**2, axis=-1)  # np.sum's reduction, without its wrapper
+        return progress - (GYM_CONTROL_COST if self.convention == "gym" else CONTROL_COST) * control_cost

@@ -145,4 +145,24 @@ void dd_room_noisy_lidar(const uintptr_t *h, const double *p, const double *s, c
   }
 }
 
+// Many rooms at once (tasks/batch.py): for each room k with live[k] set, one dd_room_step at
+// omegas[k] on flags[k], then the noisy scan with its draws z + 2 n k into ranges + n k and
+// the pose into poses + 3 k. rooms[3 k .. 3 k + 2] are room k's (handles, params, state)
+// addresses; every room has the same n rays at ray_angles. One call for the whole batch:
+// ctypes' overhead per call is what a room's Python step spent most of its time in.
+void dd_rooms_step(int count, const uintptr_t *rooms, const unsigned char *live, const double *omegas, int *flags,
+                   const double *ray_angles, const double *z, double sigma_1, double sigma_2, double *ranges,
+                   double *poses) {
+  for (int k = 0; k < count; ++k) {
+    if (!live[k]) continue;
+    const uintptr_t *h = (const uintptr_t *)rooms[3 * k];
+    const double *p = (const double *)rooms[3 * k + 1];
+    double *s = (double *)rooms[3 * k + 2];
+    const int n = (int)p[N_RAYS];
+    flags[k] = dd_room_step(h, p, s, omegas[k], flags[k]);
+    dd_room_noisy_lidar(h, p, s, ray_angles, z + 2 * (long)n * k, sigma_1, sigma_2, ranges + (long)n * k);
+    for (int i = 0; i < 3; ++i) poses[3 * k + i] = s[i];
+  }
+}
+
 }  // extern "C"

@@ -195,6 +195,9 @@ def _room_kernel() -> ctypes.CDLL | None:
     library.dd_room_lidar.restype = None
     library.dd_room_noisy_lidar.argtypes = [pointer] * 5 + [ctypes.c_double, ctypes.c_double, pointer]
     library.dd_room_noisy_lidar.restype = None
+    library.dd_rooms_step.argtypes = [ctypes.c_int] + [pointer] * 6 + [ctypes.c_double, ctypes.c_double, pointer,
+                                                                       pointer]
+    library.dd_rooms_step.restype = None
     return library
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import inspect
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 # Headless by default: MuJoCo renders offscreen through EGL unless the user chose a backend.
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -12,7 +12,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 from dm_control.rl import control  # noqa: E402
 
-from . import dubins_room, half_cheetah  # noqa: E402
+from . import batch, dubins_room, half_cheetah  # noqa: E402
 from .base import ImitationTask  # noqa: E402
 
 _DOMAINS: dict[str, object] = {"dubins_room": dubins_room, "half_cheetah": half_cheetah}
@@ -120,6 +120,46 @@ def load(
     return factory(**task_kwargs)
 
 
+def load_batch(
+    domain_name: str,
+    task_name: str,
+    num_envs: int,
+    task_kwargs: dict | None = None,
+    seeds: Sequence[int] | None = None,
+    environment_kwargs: dict | None = None,
+) -> batch.BatchEnvironment:
+    """Returns `num_envs` environments of `domain_name`/`task_name` stepped as one (`tasks/batch.py`).
+
+    ``step(actions)`` takes (num_envs, *action_spec().shape) actions and returns a time step of
+    (num_envs, ...) arrays; the specs are one environment's. A slot whose episode ended starts
+    its next one at the following step (FIRST, its action ignored); slot i's k-th episode has
+    seed ``(seeds[i] + k * num_envs) % 2**32`` and equals ``load(..., task_kwargs={...,
+    "random": that seed})`` stepped alone, bit for bit.
+
+    Args:
+      domain_name, task_name, environment_kwargs: as for `load`.
+      num_envs: the number of environments, >= 1.
+      task_kwargs: as for `load`, without ``random`` (the seeds set it).
+      seeds: num_envs integers in [0, 2**32); None: s + arange(num_envs) from a random s.
+
+    Raises:
+      ValueError: for a bad num_envs, seeds of another length or range, a ``random`` task
+        parameter, or anything `load` refuses.
+    """
+    seeds = batch.checked_seeds(seeds, num_envs)
+    task_kwargs = dict(task_kwargs or {})
+    if "random" in task_kwargs:
+        raise ValueError(f"task_kwargs['random'] = {task_kwargs['random']!r}: a batch seeds every episode from "
+                         "`seeds` (slot i's k-th episode: seeds[i] + k * num_envs)")
+    environment_kwargs = dict(environment_kwargs or {})
+    flat = bool(environment_kwargs.pop("flat_observation", False))  # the batch flattens its arrays itself
+    envs = [load(domain_name, task_name, {**task_kwargs, "random": int(seed)}, environment_kwargs or None)
+            for seed in seeds]
+    spec_env = load(domain_name, task_name, {**task_kwargs, "random": int(seeds[0])},
+                    {**environment_kwargs, "flat_observation": True}) if flat else envs[0]
+    return batch.batch_class(envs[0])(envs, seeds, flat, spec_env)
+
+
 def parse_task(name: str) -> tuple[str, str]:
     """Splits ``"domain/task"`` and checks it names a registered task."""
     domain, sep, task = str(name).partition("/")
@@ -131,4 +171,4 @@ def parse_task(name: str) -> tuple[str, str]:
 
 
 __all__ = ["ALL_TASKS", "BEYOND", "PAPER", "TASKS_BY_DOMAIN", "ImitationTask", "dubins_room", "half_cheetah", "load",
-           "parse_task", "register"]
+           "load_batch", "parse_task", "register"]

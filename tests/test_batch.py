@@ -1,0 +1,150 @@
+"""`load_batch`: many environments stepped as one, each slot's episodes bit for bit those of
+`load` stepped alone, under next-step autoreset and the documented seeds."""
+
+from __future__ import annotations
+
+import dm_env
+import numpy as np
+import pytest
+
+from dropdagger import tasks
+from dropdagger.tasks import batch, room
+
+# A small room so that random steering crashes, exits and runs out of time within a few steps.
+SMALL_ROOM = {"room_size": 30.0, "exit_width": 10.0, "time_limit": 2.0, "n_rays": 16}
+
+
+def _reference(domain: str, task: str, kwargs: dict, seeds: np.ndarray, actions: np.ndarray) -> list[list]:
+    """Per slot, the time steps of single environments given the batch's actions, with the
+    batch's conventions: an ended episode starts the next one (seed + k * num_envs) at the next step."""
+    n = len(seeds)
+    slots = []
+    for slot in range(n):
+        episode, env = 0, None
+        steps = []
+        for t in range(len(actions) + 1):
+            if env is None or steps[-1].last():
+                env = tasks.load(domain, task, task_kwargs={**kwargs, "random": int(seeds[slot] + episode * n) % 2**32})
+                episode += 1
+                steps.append(env.reset())
+            else:
+                steps.append(env.step(actions[t - 1][slot]))
+        slots.append(steps)
+    return slots
+
+
+def _assert_equal(batched: list[dm_env.TimeStep], reference: list[list]) -> None:
+    for t, timestep in enumerate(batched):
+        for slot, alone in enumerate(r[t] for r in reference):
+            assert timestep.step_type[slot] == alone.step_type, (t, slot)
+            assert timestep.reward[slot] == (0.0 if alone.first() else alone.reward), (t, slot)
+            assert timestep.discount[slot] == (1.0 if alone.first() else alone.discount), (t, slot)
+            assert set(timestep.observation) == set(alone.observation)
+            for key, value in alone.observation.items():
+                row = timestep.observation[key][slot]
+                assert row.dtype == value.dtype and row.tobytes() == np.asarray(value).tobytes(), (t, slot, key)
+
+
+def _run(env: batch.BatchEnvironment, actions: np.ndarray) -> list[dm_env.TimeStep]:
+    return [env.reset(), *(env.step(a) for a in actions)]
+
+
+def _random_actions(env: batch.BatchEnvironment, steps: int, seed: int = 0) -> np.ndarray:
+    spec, rng = env.action_spec(), np.random.default_rng(seed)
+    if isinstance(spec, dm_env.specs.DiscreteArray):
+        return rng.integers(0, spec.num_values, (steps, env.num_envs))
+    return rng.uniform(1.5 * spec.minimum, 1.5 * spec.maximum, (steps, env.num_envs, *spec.shape))  # some clipped
+
+
+def test_rooms_equal_single_rooms_bit_for_bit_through_crashes_exits_and_time_limits() -> None:
+    seeds = np.array([3, 10, 2**32 - 1, 7, 0, 5])
+    env = tasks.load_batch("dubins_room", "exit", 6, task_kwargs=SMALL_ROOM, seeds=seeds)
+    assert isinstance(env, batch.RoomBatch) and room._room_kernel() is not None
+    actions = _random_actions(env, 120)
+    batched = _run(env, actions)
+    reference = _reference("dubins_room", "exit", SMALL_ROOM, seeds, actions)
+    _assert_equal(batched, reference)
+    ends = [(s.reward, s.discount) for steps in reference for s in steps if s.last()]
+    assert {(-1.0, 0.0), (1.0, 0.0), (0.0, 1.0)} <= set(ends), "crashes, exits and time limits all covered"
+    env.reset()
+    for a in actions:  # an ended slot's physics reports its crash as it would alone
+        timestep = env.step(a)
+        for slot in np.flatnonzero(timestep.step_type == dm_env.StepType.LAST):
+            assert env.envs[slot].physics.crashed() == (timestep.reward[slot] == -1.0)
+
+
+def test_discrete_rooms_equal_single_rooms() -> None:
+    kwargs = {**SMALL_ROOM, "levels": 5}
+    env = tasks.load_batch("dubins_room", "exit_discrete", 4, task_kwargs=kwargs, seeds=range(4))
+    actions = _random_actions(env, 60)
+    _assert_equal(_run(env, actions), _reference("dubins_room", "exit_discrete", kwargs, np.arange(4), actions))
+
+
+@pytest.mark.parametrize("task, kwargs", [("run_noisy", {"time_limit": 0.4}),
+                                          ("run", {"time_limit": 0.3, "convention": "gym", "frame_skip": 2})])
+def test_cheetahs_equal_single_cheetahs_through_the_time_limit(task: str, kwargs: dict) -> None:
+    env = tasks.load_batch("half_cheetah", task, 3, task_kwargs=kwargs, seeds=[4, 1, 9])
+    assert isinstance(env, batch.CheetahBatch)
+    actions = _random_actions(env, 25)
+    batched = _run(env, actions)
+    assert (np.stack([t.step_type for t in batched]) == dm_env.StepType.LAST).sum() >= 3
+    _assert_equal(batched, _reference("half_cheetah", task, kwargs, np.array([4, 1, 9]), actions))
+
+
+def test_the_python_loop_batch_gives_the_same_numbers(monkeypatch) -> None:
+    fast = tasks.load_batch("dubins_room", "exit", 3, task_kwargs=SMALL_ROOM, seeds=[1, 2, 3])
+    monkeypatch.setattr(batch, "batch_class", lambda env: batch.BatchEnvironment)
+    slow = tasks.load_batch("dubins_room", "exit", 3, task_kwargs=SMALL_ROOM, seeds=[1, 2, 3])
+    assert type(slow) is batch.BatchEnvironment
+    actions = _random_actions(fast, 60)
+    for a, b in zip(_run(fast, actions), _run(slow, actions)):
+        assert a.step_type.tobytes() == b.step_type.tobytes() and a.reward.tobytes() == b.reward.tobytes()
+        assert a.discount.tobytes() == b.discount.tobytes()
+        assert all(a.observation[k].tobytes() == b.observation[k].tobytes() for k in a.observation)
+
+
+def test_specs_are_one_environments_and_flat_observations_flatten_each_row() -> None:
+    for domain, task in (("dubins_room", "exit"), ("half_cheetah", "run_noisy")):
+        env = tasks.load_batch(domain, task, 2, seeds=[0, 1])
+        alone = tasks.load(domain, task, task_kwargs={"random": 0})
+        assert env.observation_spec() == alone.observation_spec() and env.action_spec() == alone.action_spec()
+        assert env.num_envs == 2
+        flat = tasks.load_batch(domain, task, 2, seeds=[0, 1], environment_kwargs={"flat_observation": True})
+        flat_alone = tasks.load(domain, task, task_kwargs={"random": 1}, environment_kwargs={"flat_observation": True})
+        assert flat.observation_spec() == flat_alone.observation_spec()
+        first = flat.reset().observation["observations"]
+        assert first[1].tobytes() == flat_alone.reset().observation["observations"].tobytes()
+
+
+def test_reset_takes_each_slots_next_seed_and_step_before_reset_starts_episodes() -> None:
+    env = tasks.load_batch("dubins_room", "exit", 2, seeds=[5, 8])
+    first = env.step(np.zeros((2, 1)))  # dm_control's convention: a step before any reset resets
+    assert (first.step_type == dm_env.StepType.FIRST).all()
+    second = env.reset()  # the next episode of each slot: seeds 5 + 2 and 8 + 2
+    alone = tasks.load("dubins_room", "exit", task_kwargs={"random": 10}).reset()
+    assert second.observation["pose"][1].tobytes() == alone.observation["pose"].tobytes()
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda: tasks.load_batch("dubins_room", "exit", 0), "num_envs must be an integer >= 1, got 0"),
+    (lambda: tasks.load_batch("dubins_room", "exit", 2, seeds=[1]), "seeds must hold num_envs=2 seeds, got 1"),
+    (lambda: tasks.load_batch("dubins_room", "exit", 1, seeds=[-1]), r"seeds must be integers in \[0, 2\*\*32\)"),
+    (lambda: tasks.load_batch("dubins_room", "exit", 1, task_kwargs={"random": 3}), "task_kwargs\\['random'\\] = 3"),
+    (lambda: tasks.load_batch("dubins_room", "nope", 1), "unknown task 'nope'"),
+])
+def test_bad_arguments_name_the_value(call, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        call()
+
+
+@pytest.mark.parametrize("task, actions, match", [
+    ("exit", np.zeros((3, 1)), r"actions must have shape \(2, 1\).*got shape \(3, 1\)"),
+    ("exit", np.array([[0.0], [np.nan]]), "action must be finite"),
+    ("exit_discrete", np.array([0, 3]), r"indices in \[0, 3\), got \[0, 3\]"),
+    ("exit_discrete", np.array([0.5, 1.0]), "integer indices"),
+])
+def test_bad_actions_name_the_value(task: str, actions: np.ndarray, match: str) -> None:
+    env = tasks.load_batch("dubins_room", task, 2, seeds=[0, 1])
+    env.reset()
+    with pytest.raises(ValueError, match=match):
+        env.step(actions)
