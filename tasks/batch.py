@@ -23,6 +23,7 @@ Conventions, as gymnasium's vector environments with "next-step" autoreset:
 from __future__ import annotations
 
 import collections
+import ctypes
 from collections.abc import Mapping, Sequence
 
 import dm_env
@@ -159,19 +160,25 @@ class RoomBatch(BatchEnvironment):
         self._tasks = [env.task for env in self.envs]
         first = self.envs[0].physics
         self._config = first.config
-        self._rooms = np.array([env.physics._addresses for env in self.envs], dtype=np.uintp)
+        # Per room: handles, params, state, and its noise stream (set at each episode start; 0: draws from Python).
+        self._rooms = np.array([(*env.physics._addresses, 0, 0) for env in self.envs], dtype=np.uintp)
         self._ray_angles = first._ray_angles
         self._flags = np.zeros(self.num_envs, dtype=np.int32)  # room.cpp's bits: 1 crashed, 2 exited
         self._z = np.zeros((self.num_envs, 2, self._config.n_rays))
         task = self._tasks[0]
         self._sigmas = (task.sigma_1, task.sigma_2)
+        # room.cpp draws numpy's normals only in even counts (a fresh stream's has no cached normal left over).
+        self._draws_in_c = self._config.n_rays * ((task.sigma_1 > 0) + (task.sigma_2 > 0)) % 2 == 0
         self._levels = task.action_values if isinstance(task, DubinsExitDiscrete) else None
         limit = self._config.max_angular_velocity
         self._bounds = specs.BoundedArray((self.num_envs, 1), np.float64, -limit, limit)
 
     def _start(self, slot: int) -> Mapping[str, np.ndarray]:
         self._flags[slot] = 0
-        return super()._start(slot)
+        first = super()._start(slot)
+        if self._draws_in_c:  # the episode's fresh noise stream, which room.cpp draws from
+            self._rooms[slot, 3:] = _stream_addresses(self._tasks[slot]._noise)
+        return first
 
     def _checked(self, actions: object) -> np.ndarray:
         array = super()._checked(actions)
@@ -182,9 +189,9 @@ class RoomBatch(BatchEnvironment):
     def _step_live(self, live, omegas, observation, reward, discount) -> np.ndarray:
         limit = self._config.max_angular_velocity
         omegas = np.minimum(np.maximum(omegas, -limit), limit)  # Physics.set_control's clip
-        shape = (self._config.n_rays,)
-        for slot in live:  # each car's noise from its own stream, as its task draws it
-            self._z[slot] = room._standard_normals(self._tasks[slot]._noise, shape, *self._sigmas)
+        if not self._draws_in_c:
+            for slot in live:  # each car's noise from its own stream, as its task draws it
+                self._z[slot] = room._standard_normals(self._tasks[slot]._noise, (self._config.n_rays,), *self._sigmas)
         mask = np.zeros(self.num_envs, dtype=np.uint8)
         mask[live] = 1
         lidar, pose = observation["lidar"], observation["pose"]
@@ -233,6 +240,12 @@ class CheetahBatch(BatchEnvironment):
             progress = (progress - x_before) / (self._physics[0].timestep() * self._frame_skip)
         reward[live] = self._tasks[0].reward(progress, actions[live])
         return np.zeros(len(live), dtype=bool)
+
+
+def _stream_addresses(random: np.random.RandomState) -> tuple[int, int]:
+    """The MT19937 state and next_double function of `random`, which room.cpp draws numpy's normals from."""
+    interface = random._bit_generator.ctypes
+    return interface.state_address, ctypes.cast(interface.next_double, ctypes.c_void_p).value
 
 
 def _indices(actions: np.ndarray, levels: int) -> np.ndarray:

@@ -56,13 +56,14 @@ def _random_actions(env: batch.BatchEnvironment, steps: int, seed: int = 0) -> n
     return rng.uniform(1.5 * spec.minimum, 1.5 * spec.maximum, (steps, env.num_envs, *spec.shape))  # some clipped
 
 
-def test_rooms_equal_single_rooms_bit_for_bit_through_crashes_exits_and_time_limits() -> None:
-    seeds = np.array([3, 10, 2**32 - 1, 7, 0, 5])
-    env = tasks.load_batch("dubins_room", "exit", 6, task_kwargs=SMALL_ROOM, seeds=seeds)
-    assert isinstance(env, batch.RoomBatch) and room._room_kernel() is not None
+@pytest.mark.parametrize("noise", [{}, {"sigma_1": 0.0}, {"sigma_2": 0.0}])
+def test_rooms_equal_single_rooms_bit_for_bit_through_crashes_exits_and_time_limits(noise: dict) -> None:
+    seeds, kwargs = np.array([3, 10, 2**32 - 1, 7, 0, 5]), {**SMALL_ROOM, **noise}
+    env = tasks.load_batch("dubins_room", "exit", 6, task_kwargs=kwargs, seeds=seeds)
+    assert isinstance(env, batch.RoomBatch) and env._draws_in_c
     actions = _random_actions(env, 120)
     batched = _run(env, actions)
-    reference = _reference("dubins_room", "exit", SMALL_ROOM, seeds, actions)
+    reference = _reference("dubins_room", "exit", kwargs, seeds, actions)
     _assert_equal(batched, reference)
     ends = [(s.reward, s.discount) for steps in reference for s in steps if s.last()]
     assert {(-1.0, 0.0), (1.0, 0.0), (0.0, 1.0)} <= set(ends), "crashes, exits and time limits all covered"
@@ -148,3 +149,20 @@ def test_bad_actions_name_the_value(task: str, actions: np.ndarray, match: str) 
     env.reset()
     with pytest.raises(ValueError, match=match):
         env.step(actions)
+
+
+def test_compiled_normals_are_numpys_legacy_standard_normal() -> None:
+    for seed in (0, 12345):
+        ours, theirs = np.random.RandomState(seed), np.random.RandomState(seed)
+        out = np.empty(20_000)
+        room._room_kernel().dd_legacy_normals(*batch._stream_addresses(ours), len(out), out.ctypes.data)
+        assert out.tobytes() == theirs.standard_normal(len(out)).tobytes()
+        assert ours.standard_normal(3).tobytes() == theirs.standard_normal(3).tobytes()  # the streams moved alike
+
+
+def test_rooms_with_an_odd_number_of_normals_draw_them_in_python() -> None:
+    kwargs = {**SMALL_ROOM, "n_rays": 7, "sigma_1": 0.0}
+    env = tasks.load_batch("dubins_room", "exit", 3, task_kwargs=kwargs, seeds=[0, 1, 2])
+    assert not env._draws_in_c
+    actions = _random_actions(env, 30)
+    _assert_equal(_run(env, actions), _reference("dubins_room", "exit", kwargs, np.arange(3), actions))
