@@ -24,7 +24,9 @@ from __future__ import annotations
 
 import collections
 import ctypes
-from collections.abc import Mapping, Sequence
+import functools
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
 
 import dm_env
 import numpy as np
@@ -151,24 +153,63 @@ class BatchEnvironment(dm_env.Environment):
         return array
 
 
+class NoiseStreams:
+    """The slots' noise streams (each task's RandomState, fresh every episode): `count` standard
+    normals per live slot and step, all drawn in one compiled call (tasks/normals.cpp) where
+    that is exact (an even count), else one numpy call per slot."""
+
+    def __init__(self, num_envs: int, count: int, compiled_out: np.ndarray, python_out: np.ndarray,
+                 draw: Callable[[np.random.RandomState], np.ndarray]) -> None:
+        """`compiled_out`: (num_envs, count) rows the compiled draws fill; `python_out[slot]`
+        takes `draw(stream)` otherwise (the same numbers)."""
+        self._count, self._compiled_out, self._python_out, self._draw = count, compiled_out, python_out, draw
+        self._kernel = _normals_kernel() if count % 2 == 0 else None
+        self._streams: list[np.random.RandomState | None] = [None] * num_envs
+        self._addresses = np.zeros((num_envs, 2), dtype=np.uintp)
+
+    @property
+    def compiled(self) -> bool:
+        return self._kernel is not None
+
+    def start(self, slot: int, stream: np.random.RandomState) -> None:
+        """Slot `slot`'s episode draws from `stream` from now on."""
+        self._streams[slot] = stream
+        if self._kernel is not None:
+            self._addresses[slot] = _stream_addresses(stream)
+
+    def draw(self, live: np.ndarray, mask: np.ndarray) -> None:
+        """The draws of the slots `live` (`mask`: the same as num_envs bytes)."""
+        if self._count == 0:
+            return
+        if self._kernel is None:
+            for slot in live:
+                self._python_out[slot] = self._draw(self._streams[slot])
+            return
+        out = self._compiled_out
+        self._kernel.dd_many_legacy_normals(len(mask), self._addresses.ctypes.data, mask.ctypes.data, self._count,
+                                            out.ctypes.data, out.strides[0] // out.itemsize)
+
+
 class RoomBatch(BatchEnvironment):
     """The Dubins room: every live car's arc, chipmunk step, swept crash test, lidar and noise
-    in one compiled call (tasks/room.cpp's dd_rooms_step), each the single room's own calls."""
+    in two compiled calls (the noise's draws, tasks/normals.cpp; the rest, tasks/room.cpp's
+    dd_rooms_step), each the single room's own operations."""
 
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
         self._tasks = [env.task for env in self.envs]
-        first = self.envs[0].physics
+        first, task = self.envs[0].physics, self._tasks[0]
         self._config = first.config
-        # Per room: handles, params, state, and its noise stream (set at each episode start; 0: draws from Python).
-        self._rooms = np.array([(*env.physics._addresses, 0, 0) for env in self.envs], dtype=np.uintp)
+        self._rooms = np.array([env.physics._addresses for env in self.envs], dtype=np.uintp)
         self._ray_angles = first._ray_angles
         self._flags = np.zeros(self.num_envs, dtype=np.int32)  # room.cpp's bits: 1 crashed, 2 exited
-        self._z = np.zeros((self.num_envs, 2, self._config.n_rays))
-        task = self._tasks[0]
         self._sigmas = (task.sigma_1, task.sigma_2)
-        # room.cpp draws numpy's normals only in even counts (a fresh stream's has no cached normal left over).
-        self._draws_in_c = self._config.n_rays * ((task.sigma_1 > 0) + (task.sigma_2 > 0)) % 2 == 0
+        rays = self._config.n_rays
+        self._z = np.zeros((self.num_envs, 2, rays))  # room._standard_normals' rows: z1, z2 (0 for a zero sigma)
+        offset = 0 if task.sigma_1 > 0 else rays
+        count = rays * ((task.sigma_1 > 0) + (task.sigma_2 > 0))
+        self._noise = NoiseStreams(self.num_envs, count, self._z.reshape(self.num_envs, 2 * rays)[:, offset:],
+                                   self._z, lambda stream: room._standard_normals(stream, (rays,), *self._sigmas))
         self._levels = task.action_values if isinstance(task, DubinsExitDiscrete) else None
         limit = self._config.max_angular_velocity
         self._bounds = specs.BoundedArray((self.num_envs, 1), np.float64, -limit, limit)
@@ -176,8 +217,7 @@ class RoomBatch(BatchEnvironment):
     def _start(self, slot: int) -> Mapping[str, np.ndarray]:
         self._flags[slot] = 0
         first = super()._start(slot)
-        if self._draws_in_c:  # the episode's fresh noise stream, which room.cpp draws from
-            self._rooms[slot, 3:] = _stream_addresses(self._tasks[slot]._noise)
+        self._noise.start(slot, self._tasks[slot]._noise)
         return first
 
     def _checked(self, actions: object) -> np.ndarray:
@@ -189,11 +229,9 @@ class RoomBatch(BatchEnvironment):
     def _step_live(self, live, omegas, observation, reward, discount) -> np.ndarray:
         limit = self._config.max_angular_velocity
         omegas = np.minimum(np.maximum(omegas, -limit), limit)  # Physics.set_control's clip
-        if not self._draws_in_c:
-            for slot in live:  # each car's noise from its own stream, as its task draws it
-                self._z[slot] = room._standard_normals(self._tasks[slot]._noise, (self._config.n_rays,), *self._sigmas)
         mask = np.zeros(self.num_envs, dtype=np.uint8)
         mask[live] = 1
+        self._noise.draw(live, mask)
         lidar, pose = observation["lidar"], observation["pose"]
         room._room_kernel().dd_rooms_step(self.num_envs, self._rooms.ctypes.data, mask.ctypes.data, omegas.ctypes.data,
                                           self._flags.ctypes.data, self._ray_angles.ctypes.data, self._z.ctypes.data,
@@ -210,8 +248,9 @@ class RoomBatch(BatchEnvironment):
 
 
 class CheetahBatch(BatchEnvironment):
-    """HalfCheetah: every live model stepped in one loop over MuJoCo's raw structs (the single
-    environment's `Physics.step`), controls, rewards and the control cost in numpy."""
+    """HalfCheetah: every live model's control step in one compiled call (tasks/half_cheetah.cpp:
+    MuJoCo's own mj_step2, mj_step, mj_step1 on each model's raw structs), or, without it, one
+    loop over `Physics.step`; rewards, control costs and the novice's noise in numpy."""
 
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
@@ -220,30 +259,97 @@ class CheetahBatch(BatchEnvironment):
         self._bounds = specs.BoundedArray((self.num_envs, *self._action_spec.shape), np.float64,
                                           self._action_spec.minimum, self._action_spec.maximum)
         self._frame_skip = self.envs[0]._n_sub_steps
+        task, first = self._tasks[0], self._physics[0]
+        self._gym = task.convention == "gym"
+        size = task.observation_size
+        self._normals = np.zeros((self.num_envs, size))
+        self._noise = NoiseStreams(self.num_envs, size if task.novice_noise > 0 else 0, self._normals,
+                                   self._normals, lambda stream: stream.standard_normal(size))
+        kernel = half_cheetah._batch_kernel()
+        legacy = all(p.legacy_step and p._mj()[2].integrator != half_cheetah._RK4 for p in self._physics)
+        self._kernel = kernel if legacy else None
+        if self._kernel is not None:
+            self._addresses = np.array([_model_addresses(p) for p in self._physics], dtype=np.uintp)
+            first._sensor("torso_subtreelinvel"), first._sensor("torso_subtreecom")
+            model = first._mj()[0]
+            warnings = first._warnings
+            self._sizes = np.array([model.nq, model.nv, model.nu, self._frame_skip, len(warnings),
+                                    warnings.strides[0] // warnings.itemsize,
+                                    first._sensor_slices["torso_subtreelinvel"].start,
+                                    first._sensor_slices["torso_subtreecom"].start, self._gym, size],
+                                   dtype=np.dtype(f"i{ctypes.sizeof(ctypes.c_long)}"))
+            self._before = np.zeros((self.num_envs, len(warnings)), dtype=np.int32)
+
+    def _start(self, slot: int) -> Mapping[str, np.ndarray]:
+        first = super()._start(slot)
+        self._noise.start(slot, self._tasks[slot]._noise_random)
+        return first
 
     def _checked(self, actions: object) -> np.ndarray:
         return validate_action(super()._checked(actions), self._bounds)
 
     def _step_live(self, live, actions, observation, reward, discount) -> np.ndarray:
-        x_before, progress = np.empty(len(live)), np.empty(len(live))
-        gym = self._tasks[0].convention == "gym"
-        for row, slot in enumerate(live):
-            physics = self._physics[slot]
-            data = physics._mj()[1]
-            x_before[row] = data.qpos[0]
-            np.copyto(data.ctrl, actions[slot])  # dm_control's set_control
-            physics.step(self._frame_skip)
-            progress[row] = data.qpos[0] if gym else physics.forward_velocity()
-            for key, value in self._tasks[slot].get_observation(physics).items():
-                observation[key][slot] = value
-        if gym:
+        n = self.num_envs
+        x_before, progress = np.zeros(n), np.zeros(n)
+        state = observation["state"]
+        mask = np.zeros(n, dtype=np.uint8)
+        mask[live] = 1
+        if self._kernel is not None:
+            library, functions = self._kernel
+            warned = np.zeros(n, dtype=np.uint8)
+            if library.dd_cheetahs_step(n, functions.ctypes.data, self._addresses.ctypes.data, mask.ctypes.data,
+                                        self._sizes.ctypes.data, actions.ctypes.data, x_before.ctypes.data,
+                                        progress.ctypes.data, state.ctypes.data, self._before.ctypes.data,
+                                        warned.ctypes.data):
+                for slot in np.flatnonzero(warned):  # as the slot's own step reports them
+                    self._physics[slot].report_warnings(self._before[slot])
+        else:
+            for slot in live:
+                physics = self._physics[slot]
+                data = physics._mj()[1]
+                x_before[slot] = data.qpos[0]
+                np.copyto(data.ctrl, actions[slot])  # dm_control's set_control
+                physics.step(self._frame_skip)
+                progress[slot] = data.qpos[0] if self._gym else physics.forward_velocity()
+                state[slot] = physics.gym_state_vector() if self._gym else physics.state_vector()
+        self._noise.draw(live, mask)
+        novice = self._tasks[0].novice_noise
+        # HalfCheetah.get_observation's state + normal(0, novice_noise), normal's 0 + scale * z included
+        observation["novice_state"][live] = state[live] + (0.0 + novice * self._normals[live]) if novice > 0 \
+            else state[live]
+        if self._gym:
             progress = (progress - x_before) / (self._physics[0].timestep() * self._frame_skip)
-        reward[live] = self._tasks[0].reward(progress, actions[live])
+        reward[live] = self._tasks[0].reward(progress[live], actions[live])
         return np.zeros(len(live), dtype=bool)
 
 
+def _model_addresses(physics: half_cheetah.Physics) -> tuple[int, ...]:
+    """tasks/half_cheetah.cpp's addresses of one model: MjModel, MjData, ctrl, qpos, qvel,
+    sensordata and the warning counters (buffers MuJoCo keeps for the data's lifetime)."""
+    model, data, _ = physics._mj()
+    return (model._address, data._address, data.ctrl.ctypes.data, data.qpos.ctypes.data, data.qvel.ctypes.data,
+            data.sensordata.ctypes.data, physics._warnings.ctypes.data)
+
+
+@functools.cache
+def _normals_kernel() -> ctypes.CDLL | None:
+    """tasks/normals.cpp (numpy's legacy normals for many streams), or None: numpy draws them."""
+    from dropdagger import compiled
+
+    library = compiled.optional(Path(__file__).with_name("normals.cpp"), (*compiled.OPTIMISE, "-ffp-contract=off"),
+                                "the batches' noise draws")
+    if library is None:
+        return None
+    pointer = ctypes.c_void_p
+    library.dd_legacy_normals.argtypes = [pointer, pointer, ctypes.c_long, pointer]
+    library.dd_legacy_normals.restype = None
+    library.dd_many_legacy_normals.argtypes = [ctypes.c_int, pointer, pointer, ctypes.c_long, pointer, ctypes.c_long]
+    library.dd_many_legacy_normals.restype = None
+    return library
+
+
 def _stream_addresses(random: np.random.RandomState) -> tuple[int, int]:
-    """The MT19937 state and next_double function of `random`, which room.cpp draws numpy's normals from."""
+    """The MT19937 state and next_double function of `random`, which tasks/normals.cpp draws from."""
     interface = random._bit_generator.ctypes
     return interface.state_address, ctypes.cast(interface.next_double, ctypes.c_void_p).value
 

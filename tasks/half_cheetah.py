@@ -30,7 +30,11 @@ Episodes last 100 control steps. Actions in [-1, 1]^6; out-of-range actions are 
 from __future__ import annotations
 
 import collections
+import ctypes
+import functools
+import glob
 import os
+from pathlib import Path
 
 import mujoco as _mujoco
 import numpy as np
@@ -149,11 +153,17 @@ class Physics(mujoco.Physics):
         if nstep > 1:
             _mujoco.mj_step(model, data, nstep - 1)
         _mujoco.mj_step1(model, data)
-        if self._warnings.tobytes() != before:  # dm_control's own check reports it: the counters
-            after = self._warnings.copy()  # rolled back, then raised again inside its context
-            self._warnings[:] = np.frombuffer(before, dtype=self._warnings.dtype)
-            with self.check_invalid_state():
-                np.copyto(self._warnings, after)
+        if self._warnings.tobytes() != before:
+            self.report_warnings(np.frombuffer(before, dtype=self._warnings.dtype))
+
+    def report_warnings(self, before: np.ndarray) -> None:
+        """Reports the warning counters risen since `before` as dm_control's own check does (a
+        `control.PhysicsError`, or a log line where warnings are off): the counters rolled back,
+        then raised again inside its context."""
+        after = self._warnings.copy()
+        self._warnings[:] = before
+        with self.check_invalid_state():
+            np.copyto(self._warnings, after)
 
     def _sensor(self, name: str) -> np.ndarray:
         # Plain slices of sensordata: dm_control's `named` indexing costs more than a step.
@@ -185,6 +195,26 @@ class Physics(mujoco.Physics):
         """gym's 17-d observation: qpos[1:], qvel."""
         data = self._mj()[1]
         return np.concatenate([data.qpos[1:], data.qvel])
+
+
+@functools.cache
+def _batch_kernel() -> tuple[ctypes.CDLL, np.ndarray] | None:
+    """The compiled step of many models (tasks/half_cheetah.cpp) and MuJoCo's mj_step, mj_step1
+    and mj_step2 from the library the bindings load; None where either is missing (the batch
+    then steps each model through `Physics.step`)."""
+    from dropdagger import compiled
+
+    found = sorted(glob.glob(os.path.join(os.path.dirname(_mujoco.__file__), "*mujoco*.so*")))
+    library = compiled.optional(Path(__file__).with_suffix(".cpp"), compiled.OPTIMISE, "HalfCheetah's batched step")
+    if library is None or not found:
+        return None
+    mujoco_library = ctypes.CDLL(found[0])
+    functions = np.array([ctypes.cast(getattr(mujoco_library, name), ctypes.c_void_p).value
+                          for name in ("mj_step", "mj_step1", "mj_step2")], dtype=np.uintp)
+    pointer = ctypes.c_void_p
+    library.dd_cheetahs_step.argtypes = [ctypes.c_int] + [pointer] * 10
+    library.dd_cheetahs_step.restype = ctypes.c_int
+    return library, functions
 
 
 class HalfCheetah(ImitationTask):

@@ -145,51 +145,23 @@ void dd_room_noisy_lidar(const uintptr_t *h, const double *p, const double *s, c
   }
 }
 
-// numpy's legacy RandomState.standard_normal(count) (its legacy_gauss, the polar method) from
-// the stream's MT19937 through the next_double pointer numpy's bit generator exposes: the
-// same draws and operations, so the same numbers (tested). `count` must be even: a stream
-// starting without a cached normal (a fresh RandomState, as every episode's noise stream)
-// ends without one, as numpy's would.
-typedef double (*NextDouble)(void *);
-
-void dd_legacy_normals(void *state, const void *next_double, long count, double *out) {
-  const NextDouble next = (NextDouble)next_double;
-  for (long i = 0; i < count; i += 2) {
-    double x1, x2, r2;
-    do {
-      x1 = 2.0 * next(state) - 1.0;
-      x2 = 2.0 * next(state) - 1.0;
-      r2 = x1 * x1 + x2 * x2;
-    } while (r2 >= 1.0 || r2 == 0.0);
-    const double f = std::sqrt(-2.0 * std::log(r2) / r2);
-    out[i] = f * x2;
-    out[i + 1] = f * x1;
-  }
-}
-
 // Many rooms at once (tasks/batch.py): for each room k with live[k] set, one dd_room_step at
-// omegas[k] on flags[k], then the noisy scan with draws z + 2 n k into ranges + n k and the
-// pose into poses + 3 k. rooms[5 k .. 5 k + 4] are room k's handles, params and state
-// addresses and its noise stream (bit generator state, next_double); with a stream, the draws
-// are made here first, as room.py's _standard_normals makes them (the rows of the nonzero
-// sigmas, one after the other; the others stay 0); without one (0), z holds them already.
-// One call for the whole batch: ctypes' overhead per call is what a room's step spent most of
-// its time in.
+// omegas[k] on flags[k], then the noisy scan with its draws z + 2 n k into ranges + n k and
+// the pose into poses + 3 k. rooms[3 k .. 3 k + 2] are room k's (handles, params, state)
+// addresses. One call for the whole batch: ctypes' overhead per call is what a room's
+// Python step spent most of its time in.
 void dd_rooms_step(int count, const uintptr_t *rooms, const unsigned char *live, const double *omegas, int *flags,
-                   const double *ray_angles, double *z, double sigma_1, double sigma_2, double *ranges,
+                   const double *ray_angles, const double *z, double sigma_1, double sigma_2, double *ranges,
                    double *poses) {
   for (int k = 0; k < count; ++k) {
     if (!live[k]) continue;
-    const uintptr_t *room = rooms + 5 * k;
+    const uintptr_t *room = rooms + 3 * k;
     const uintptr_t *h = (const uintptr_t *)room[0];
     const double *p = (const double *)room[1];
     double *s = (double *)room[2];
     const long n = (long)p[N_RAYS];
-    double *draws = z + 2 * n * k;
-    if (room[3]) dd_legacy_normals((void *)room[3], (const void *)room[4], n * ((sigma_1 > 0) + (sigma_2 > 0)),
-                                   draws + (sigma_1 > 0 ? 0 : n));
     flags[k] = dd_room_step(h, p, s, omegas[k], flags[k]);
-    dd_room_noisy_lidar(h, p, s, ray_angles, draws, sigma_1, sigma_2, ranges + n * k);
+    dd_room_noisy_lidar(h, p, s, ray_angles, z + 2 * n * k, sigma_1, sigma_2, ranges + n * k);
     for (int i = 0; i < 3; ++i) poses[3 * k + i] = s[i];
   }
 }

@@ -198,8 +198,6 @@ def _room_kernel() -> ctypes.CDLL | None:
     library.dd_rooms_step.argtypes = [ctypes.c_int] + [pointer] * 6 + [ctypes.c_double, ctypes.c_double, pointer,
                                                                        pointer]
     library.dd_rooms_step.restype = None
-    library.dd_legacy_normals.argtypes = [pointer, pointer, ctypes.c_long, pointer]
-    library.dd_legacy_normals.restype = None
     return library
 
 

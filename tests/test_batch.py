@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from dropdagger import tasks
-from dropdagger.tasks import batch, room
+from dropdagger.tasks import batch, half_cheetah, room
 
 # A small room so that random steering crashes, exits and runs out of time within a few steps.
 SMALL_ROOM = {"room_size": 30.0, "exit_width": 10.0, "time_limit": 2.0, "n_rays": 16}
@@ -60,7 +60,7 @@ def _random_actions(env: batch.BatchEnvironment, steps: int, seed: int = 0) -> n
 def test_rooms_equal_single_rooms_bit_for_bit_through_crashes_exits_and_time_limits(noise: dict) -> None:
     seeds, kwargs = np.array([3, 10, 2**32 - 1, 7, 0, 5]), {**SMALL_ROOM, **noise}
     env = tasks.load_batch("dubins_room", "exit", 6, task_kwargs=kwargs, seeds=seeds)
-    assert isinstance(env, batch.RoomBatch) and env._draws_in_c
+    assert isinstance(env, batch.RoomBatch) and env._noise.compiled
     actions = _random_actions(env, 120)
     batched = _run(env, actions)
     reference = _reference("dubins_room", "exit", kwargs, seeds, actions)
@@ -81,11 +81,17 @@ def test_discrete_rooms_equal_single_rooms() -> None:
     _assert_equal(_run(env, actions), _reference("dubins_room", "exit_discrete", kwargs, np.arange(4), actions))
 
 
+@pytest.mark.parametrize("compiled", [True, False])
 @pytest.mark.parametrize("task, kwargs", [("run_noisy", {"time_limit": 0.4}),
-                                          ("run", {"time_limit": 0.3, "convention": "gym", "frame_skip": 2})])
-def test_cheetahs_equal_single_cheetahs_through_the_time_limit(task: str, kwargs: dict) -> None:
+                                          ("run_noisy", {"time_limit": 0.3, "convention": "gym", "frame_skip": 2}),
+                                          ("run", {"time_limit": 0.2, "frame_skip": 1})])
+def test_cheetahs_equal_single_cheetahs_through_the_time_limit(task: str, kwargs: dict, compiled: bool,
+                                                               monkeypatch) -> None:
+    if not compiled:  # every model through Physics.step, and numpy's own noise draws
+        monkeypatch.setattr(half_cheetah, "_batch_kernel", lambda: None)
+        monkeypatch.setattr(batch, "_normals_kernel", lambda: None)
     env = tasks.load_batch("half_cheetah", task, 3, task_kwargs=kwargs, seeds=[4, 1, 9])
-    assert isinstance(env, batch.CheetahBatch)
+    assert isinstance(env, batch.CheetahBatch) and (env._kernel is not None) == compiled
     actions = _random_actions(env, 25)
     batched = _run(env, actions)
     assert (np.stack([t.step_type for t in batched]) == dm_env.StepType.LAST).sum() >= 3
@@ -155,7 +161,7 @@ def test_compiled_normals_are_numpys_legacy_standard_normal() -> None:
     for seed in (0, 12345):
         ours, theirs = np.random.RandomState(seed), np.random.RandomState(seed)
         out = np.empty(20_000)
-        room._room_kernel().dd_legacy_normals(*batch._stream_addresses(ours), len(out), out.ctypes.data)
+        batch._normals_kernel().dd_legacy_normals(*batch._stream_addresses(ours), len(out), out.ctypes.data)
         assert out.tobytes() == theirs.standard_normal(len(out)).tobytes()
         assert ours.standard_normal(3).tobytes() == theirs.standard_normal(3).tobytes()  # the streams moved alike
 
@@ -163,6 +169,19 @@ def test_compiled_normals_are_numpys_legacy_standard_normal() -> None:
 def test_rooms_with_an_odd_number_of_normals_draw_them_in_python() -> None:
     kwargs = {**SMALL_ROOM, "n_rays": 7, "sigma_1": 0.0}
     env = tasks.load_batch("dubins_room", "exit", 3, task_kwargs=kwargs, seeds=[0, 1, 2])
-    assert not env._draws_in_c
+    assert not env._noise.compiled
     actions = _random_actions(env, 30)
     _assert_equal(_run(env, actions), _reference("dubins_room", "exit", kwargs, np.arange(3), actions))
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_an_invalid_cheetah_state_raises_dm_controls_physics_error(compiled: bool, monkeypatch) -> None:
+    from dm_control.rl import control
+
+    if not compiled:
+        monkeypatch.setattr(half_cheetah, "_batch_kernel", lambda: None)
+    env = tasks.load_batch("half_cheetah", "run", 2, seeds=[0, 1])
+    env.reset()
+    env.envs[1].physics.data.qpos[2] = np.nan
+    with pytest.raises(control.PhysicsError, match="mjWARN_BADQPOS"):
+        env.step(np.zeros((2, 6)))
