@@ -98,13 +98,14 @@ def main() -> None:
             ("half_cheetah/run", 3.0, cheetah_floor, ("half_cheetah", "run")),
             ("half_cheetah/run_noisy", 3.0, cheetah_floor, ("half_cheetah", "run_noisy"))]
     print(f"{args.envs} environments, {args.steps} steps, best of {args.repeats}; us per env step")
-    print(f"{'task':<24}{'batch':>9}{'loop':>9}{'floor':>9}{'speed-up':>10}{'target':>8}{'vs floor':>10}")
+    print(f"{'task':<24}{'batch':>9}{'loop':>9}{'floor':>9}{'speed-up':>10}{'target':>8}{'vs floor':>10}"
+          f"{'loop/floor':>12}")
     for name, target, floor, (domain, task) in rows:
         batch, loop = compare(domain, task, args.envs, args.steps, args.repeats)
         least = floor(2000)
         print(f"{name:<24}{batch * 1e6:>9.1f}{loop * 1e6:>9.1f}{least * 1e6:>9.1f}{loop / batch:>9.1f}x"
-              f"{target:>7.0f}x{batch / least:>9.2f}x")
-    print("targets: speed-up >= target, vs floor <= 3x")
+              f"{target:>7.0f}x{batch / least:>9.2f}x{loop / least:>11.1f}x")
+    print("targets: speed-up >= target, vs floor <= 3x; loop/floor bounds the speed-up a batch at the floor gets")
 
 
 if __name__ == "__main__":

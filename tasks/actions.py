@@ -6,31 +6,33 @@ import numpy as np
 from dm_env import specs
 
 
-def validate_action(action: object, spec: specs.BoundedArray) -> np.ndarray:
-    """Returns `action` as a float64 array clipped to `spec`'s bounds.
+def validate_action(action: object, spec: specs.BoundedArray, rows: int | None = None) -> np.ndarray:
+    """Returns `action` as a float64 array clipped to `spec`'s bounds; with `rows`, a batch of
+    that many actions, one per row (tasks/batch.py).
 
     Raises `ValueError` for a wrong shape, a non-numeric dtype, or NaN/inf entries.
     Out-of-range values are clipped (as MuJoCo clamps `ctrlrange`), not refused, so that
     a policy whose outputs overshoot slightly still drives the system.
     """
-    if type(action) is np.ndarray and action.dtype.kind == "f" and action.shape == spec.shape:
+    shape = spec.shape if rows is None else (rows, *spec.shape)
+    if type(action) is np.ndarray and action.dtype.kind == "f" and action.shape == shape:
         array = action.astype(np.float64)  # the usual call: a policy's float array, checked below
     else:
-        array = _checked_array(action, spec)
+        array = _checked_array(action, shape)
     if not np.isfinite(array).all():
         raise ValueError(f"action must be finite, got {array.tolist()}")
     return np.minimum(np.maximum(array, spec.minimum), spec.maximum)
 
 
-def _checked_array(action: object, spec: specs.BoundedArray) -> np.ndarray:
+def _checked_array(action: object, shape: tuple[int, ...]) -> np.ndarray:
     """`action` as float64, or ValueError for a wrong dtype or shape."""
     array = np.asarray(action)
     if array.dtype == object or not (
         np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)
     ):
         raise ValueError(
-            f"action must be a real numeric array of shape {spec.shape}, got dtype {array.dtype}"
+            f"action must be a real numeric array of shape {shape}, got dtype {array.dtype}"
         )
-    if array.shape != spec.shape:
-        raise ValueError(f"action must have shape {spec.shape}, got shape {array.shape}")
+    if array.shape != shape:
+        raise ValueError(f"action must have shape {shape}, got shape {array.shape}")
     return array.astype(np.float64)

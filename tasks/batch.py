@@ -25,13 +25,12 @@ from __future__ import annotations
 import collections
 import ctypes
 import functools
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import dm_env
 import numpy as np
 from dm_control.rl import control
-from dm_env import specs
 
 from . import half_cheetah, room
 from .actions import validate_action
@@ -77,7 +76,7 @@ class BatchEnvironment(dm_env.Environment):
         Raises:
           ValueError: for actions not of shape (num_envs, *action_spec().shape), or bad values.
         """
-        return self._advance(self._checked(actions))
+        return self._advance(self._checked(actions, self.num_envs))
 
     def observation_spec(self):
         """One environment's observation spec (each observation array adds a leading num_envs axis)."""
@@ -91,48 +90,102 @@ class BatchEnvironment(dm_env.Environment):
         for env in self.envs:
             env.close()
 
+    # --- slots driven by the caller (the imitation loop's episodes) ---------------------
+    def start(self, slot: int, seed: int | None) -> dm_env.TimeStep:
+        """Starts an episode in `slot` from `seed` (None: the slot's stream goes on), outside the
+        autoreset order: the first time step of `load(..., random=seed)`, that slot's alone."""
+        timestep = self._begin(slot, seed)
+        if self._flat:
+            return timestep._replace(observation=control.flatten_observation(timestep.observation))
+        return timestep
+
+    def step_slots(self, slots: Sequence[int], actions: np.ndarray) -> dm_env.TimeStep:
+        """Steps only `slots` (started, not ended), one row of `actions` each, without autoreset;
+        a time step of arrays with one row per slot, in the order of `slots`.
+
+        Raises:
+          ValueError: for slots not started, ended or repeated, or actions not of shape
+            (len(slots), *action_spec().shape).
+        """
+        slots = np.asarray(slots, dtype=np.int64).reshape(-1)
+        if len(np.unique(slots)) != len(slots) or ((slots < 0) | (slots >= self.num_envs)).any() or \
+                self._starting[slots].any():
+            raise ValueError(f"slots must be distinct slots in [0, {self.num_envs}) whose episodes are under way, "
+                             f"got {slots.tolist()}")
+        checked = self._checked(actions, len(slots))
+        full = np.zeros((self.num_envs, *checked.shape[1:]), checked.dtype)
+        full[slots] = checked
+        n = self.num_envs
+        reward, discount, step_type = np.zeros(n), np.ones(n), np.full(n, MID, dtype=np.int8)
+        observation = self._empty_observation()
+        self._step_rows(slots, full, observation, reward, discount, step_type)
+        return dm_env.TimeStep(step_type[slots], reward[slots], discount[slots],
+                               self._flatten({k: v[slots] for k, v in observation.items()}))
+
     # --- the lockstep ----------------------------------------------------------------------
     def _advance(self, actions: np.ndarray | None) -> dm_env.TimeStep:
         n = self.num_envs
         starting, live = np.flatnonzero(self._starting), np.flatnonzero(~self._starting)
-        reward, discount = np.zeros(n), np.ones(n)
-        step_type = np.full(n, MID, dtype=np.int8)
-        first = [self._start(slot) for slot in starting]
-        if self._layout is None:
-            self._layout = {k: (np.shape(v), np.asarray(v).dtype) for k, v in first[0].items()}
-            self._ordered = isinstance(first[0], collections.OrderedDict)
-        observation = {k: np.empty((n, *shape), dtype) for k, (shape, dtype) in self._layout.items()}
+        reward, discount, step_type = np.zeros(n), np.ones(n), np.full(n, MID, dtype=np.int8)
+        first = [self._begin(slot, self._next_seed(slot)).observation for slot in starting]
+        observation = self._empty_observation()
         for slot, values in zip(starting, first):
             for key, value in values.items():
                 observation[key][slot] = value
         step_type[starting] = FIRST
         if len(live):
-            ended = self._step_live(live, actions, observation, reward, discount)
-            self._steps[live] += 1
-            truncated = self._steps[live] >= self._step_limit
-            discount[live[truncated]] = 1.0  # dm_control: the time limit wins over a termination
-            step_type[live[ended | truncated]] = LAST
-        self._starting = step_type == LAST
-        if self._flat:
-            keys = list(observation) if self._ordered else sorted(observation)
-            observation = {control.FLAT_OBSERVATION_KEY: np.concatenate(
-                [observation[k].reshape(n, -1) for k in keys], axis=1)}
-        return dm_env.TimeStep(step_type, reward, discount, observation)
+            self._step_rows(live, actions, observation, reward, discount, step_type)
+        return dm_env.TimeStep(step_type, reward, discount, self._flatten(observation))
 
-    def _start(self, slot: int) -> Mapping[str, np.ndarray]:
-        """Starts slot `slot`'s next episode from its next seed; its first observation."""
+    def _step_rows(self, live: np.ndarray, actions: np.ndarray, observation: dict, reward: np.ndarray,
+                   discount: np.ndarray, step_type: np.ndarray) -> None:
+        """Steps the slots `live` and writes their rows, the time limit included."""
+        ended = self._step_live(live, actions, observation, reward, discount)
+        self._steps[live] += 1
+        truncated = self._steps[live] >= self._step_limit
+        discount[live[truncated]] = 1.0  # dm_control: the time limit wins over a termination
+        step_type[live[ended | truncated]] = LAST
+        self._starting[live] = ended | truncated
+
+    def _next_seed(self, slot: int) -> int:
+        """Slot `slot`'s next episode seed, (seeds[slot] + k * num_envs) % 2**32 for its k-th."""
         seed = (int(self._seeds[slot]) + int(self._episodes[slot]) * self.num_envs) % _SEEDS
         self._episodes[slot] += 1
-        self._steps[slot] = 0
+        return seed
+
+    def _begin(self, slot: int, seed: int | None) -> dm_env.TimeStep:
+        """Starts slot `slot`'s episode from `seed` (None: its stream goes on); its own first time step."""
         env = self.envs[slot]
-        env.task.random.seed(seed)  # the stream of a fresh `load(..., random=seed)`
-        return env.reset().observation
+        if seed is not None:
+            env.task.random.seed(seed)  # the stream of a fresh `load(..., random=seed)`
+        self._steps[slot] = 0
+        self._starting[slot] = False
+        timestep = env.reset()
+        if self._layout is None:
+            self._layout = {k: (np.shape(v), np.asarray(v).dtype) for k, v in timestep.observation.items()}
+            self._ordered = isinstance(timestep.observation, collections.OrderedDict)
+        self._started(slot)
+        return timestep
+
+    def _started(self, slot: int) -> None:
+        """Called when slot `slot` has started an episode (a subclass reads its fresh state)."""
+
+    def _empty_observation(self) -> dict[str, np.ndarray]:
+        return {k: np.empty((self.num_envs, *shape), dtype) for k, (shape, dtype) in self._layout.items()}
+
+    def _flatten(self, observation: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """`observation` as one environment's ``flat_observation`` would have each row, if it is set."""
+        if not self._flat:
+            return observation
+        keys = list(observation) if self._ordered else sorted(observation)
+        rows = len(next(iter(observation.values())))
+        return {control.FLAT_OBSERVATION_KEY: np.concatenate([observation[k].reshape(rows, -1) for k in keys], axis=1)}
 
     def _step_live(self, live: np.ndarray, actions: np.ndarray, observation: dict, reward: np.ndarray,
                    discount: np.ndarray) -> np.ndarray:
-        """Steps the slots `live`, writing their rows of `observation`, `reward` and `discount`
-        (that of a termination; the time limit is applied after); whether each one's task ended
-        its episode."""
+        """Steps the slots `live` with their rows of `actions` (num_envs rows), writing their rows
+        of `observation`, `reward` and `discount` (that of a termination; the time limit is
+        applied after); whether each one's task ended its episode."""
         ended = np.zeros(len(live), dtype=bool)
         for row, slot in enumerate(live):
             timestep = self.envs[slot].step(actions[slot])  # its own time limit: the batch's
@@ -143,12 +196,12 @@ class BatchEnvironment(dm_env.Environment):
             discount[slot] = timestep.discount
         return ended
 
-    def _checked(self, actions: object) -> np.ndarray:
-        """`actions` as an array of (num_envs, *action_spec().shape), or ValueError."""
-        shape = (self.num_envs, *self._action_spec.shape)
+    def _checked(self, actions: object, rows: int) -> np.ndarray:
+        """`actions` as an array of (rows, *action_spec().shape), or ValueError."""
+        shape = (rows, *self._action_spec.shape)
         array = np.asarray(actions)
         if array.shape != shape:
-            raise ValueError(f"actions must have shape {shape} (num_envs={self.num_envs} rows of the action spec's "
+            raise ValueError(f"actions must have shape {shape} ({rows} rows of the action spec's "
                              f"{self._action_spec.shape}), got shape {array.shape}")
         return array
 
@@ -211,19 +264,15 @@ class RoomBatch(BatchEnvironment):
         self._noise = NoiseStreams(self.num_envs, count, self._z.reshape(self.num_envs, 2 * rays)[:, offset:],
                                    self._z, lambda stream: room._standard_normals(stream, (rays,), *self._sigmas))
         self._levels = task.action_values if isinstance(task, DubinsExitDiscrete) else None
-        limit = self._config.max_angular_velocity
-        self._bounds = specs.BoundedArray((self.num_envs, 1), np.float64, -limit, limit)
 
-    def _start(self, slot: int) -> Mapping[str, np.ndarray]:
+    def _started(self, slot: int) -> None:
         self._flags[slot] = 0
-        first = super()._start(slot)
         self._noise.start(slot, self._tasks[slot]._noise)
-        return first
 
-    def _checked(self, actions: object) -> np.ndarray:
-        array = super()._checked(actions)
+    def _checked(self, actions: object, rows: int) -> np.ndarray:
+        array = super()._checked(actions, rows)
         if self._levels is None:
-            return validate_action(array, self._bounds)[:, 0]
+            return validate_action(array, self._action_spec, rows)[:, 0]
         return self._levels[_indices(array, len(self._levels))]
 
     def _step_live(self, live, omegas, observation, reward, discount) -> np.ndarray:
@@ -256,8 +305,6 @@ class CheetahBatch(BatchEnvironment):
         super().__init__(*args, **kwargs)
         self._tasks = [env.task for env in self.envs]
         self._physics = [env.physics for env in self.envs]
-        self._bounds = specs.BoundedArray((self.num_envs, *self._action_spec.shape), np.float64,
-                                          self._action_spec.minimum, self._action_spec.maximum)
         self._frame_skip = self.envs[0]._n_sub_steps
         task, first = self._tasks[0], self._physics[0]
         self._gym = task.convention == "gym"
@@ -280,13 +327,11 @@ class CheetahBatch(BatchEnvironment):
                                    dtype=np.dtype(f"i{ctypes.sizeof(ctypes.c_long)}"))
             self._before = np.zeros((self.num_envs, len(warnings)), dtype=np.int32)
 
-    def _start(self, slot: int) -> Mapping[str, np.ndarray]:
-        first = super()._start(slot)
+    def _started(self, slot: int) -> None:
         self._noise.start(slot, self._tasks[slot]._noise_random)
-        return first
 
-    def _checked(self, actions: object) -> np.ndarray:
-        return validate_action(super()._checked(actions), self._bounds)
+    def _checked(self, actions: object, rows: int) -> np.ndarray:
+        return validate_action(super()._checked(actions, rows), self._action_spec, rows)
 
     def _step_live(self, live, actions, observation, reward, discount) -> np.ndarray:
         n = self.num_envs

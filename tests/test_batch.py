@@ -185,3 +185,26 @@ def test_an_invalid_cheetah_state_raises_dm_controls_physics_error(compiled: boo
     env.envs[1].physics.data.qpos[2] = np.nan
     with pytest.raises(control.PhysicsError, match="mjWARN_BADQPOS"):
         env.step(np.zeros((2, 6)))
+
+
+@pytest.mark.parametrize("domain, task", [("dubins_room", "exit"), ("half_cheetah", "run_noisy")])
+def test_slots_started_and_stepped_by_the_caller_equal_single_environments(domain: str, task: str) -> None:
+    kwargs = SMALL_ROOM if domain == "dubins_room" else {"time_limit": 0.3}
+    env = tasks.load_batch(domain, task, 3, task_kwargs=kwargs, seeds=[0, 0, 0])
+    alone = {slot: tasks.load(domain, task, task_kwargs={**kwargs, "random": seed}) for slot, seed in ((2, 11), (0, 5))}
+    for slot, seed in ((2, 11), (0, 5)):
+        first, reference = env.start(slot, seed), alone[slot].reset()
+        assert first.observation.keys() == reference.observation.keys()
+        assert all(first.observation[k].tobytes() == reference.observation[k].tobytes() for k in first.observation)
+    with pytest.raises(ValueError, match=r"slots must be distinct slots in \[0, 3\).*got \[1\]"):
+        env.step_slots([1], np.zeros((1, *env.action_spec().shape)))
+    rng, slots = np.random.default_rng(1), [2, 0]
+    while slots:
+        actions = rng.uniform(-1, 1, (len(slots), *env.action_spec().shape))
+        batched = env.step_slots(slots, actions)
+        for row, slot in enumerate(slots):
+            reference = alone[slot].step(actions[row])
+            assert (batched.step_type[row], batched.reward[row], batched.discount[row]) == \
+                (reference.step_type, reference.reward, reference.discount)
+            assert all(batched.observation[k][row].tobytes() == v.tobytes() for k, v in reference.observation.items())
+        slots = [s for row, s in enumerate(slots) if batched.step_type[row] != dm_env.StepType.LAST]
