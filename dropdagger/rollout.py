@@ -54,7 +54,20 @@ def env_factory(task: str | EnvFactory, task_kwargs: Mapping | None = None) -> E
     domain, name = tasks.parse_task(task)
     kwargs = dict(task_kwargs or {})
     tasks.load(domain, name, task_kwargs=kwargs)  # refuse bad parameters before any work
-    return lambda seed: tasks.load(domain, name, task_kwargs={**kwargs, "random": seed})
+    return TaskFactory(domain, name, kwargs)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class TaskFactory:
+    """seed -> ``tasks.load(domain, name, task_kwargs={**kwargs, "random": seed})``, a registered
+    task's `EnvFactory`; an `EnvBatch` of one steps its environments as a `tasks.load_batch`."""
+
+    domain: str
+    name: str
+    kwargs: Mapping
+
+    def __call__(self, seed: int) -> dm_env.Environment:
+        return tasks.load(self.domain, self.name, task_kwargs={**self.kwargs, "random": seed})
 
 
 @dataclasses.dataclass(frozen=True)
@@ -106,12 +119,19 @@ class EnvBatch:
     """A fixed pool of environments stepped in lockstep; episodes are reseeded, not rebuilt.
 
     `initialize(env, episode)`, if given, runs after each reset and returns the episode's
-    first time step (e.g. to place the car at a chosen pose).
+    first time step (e.g. to place the car at a chosen pose). A pool of a registered task
+    (a `TaskFactory`) whose physics `tasks.load_batch` steps in one pass (the room, HalfCheetah)
+    is stepped that way (`stepper`): each environment's time steps are its own step's, bit for bit.
     """
 
     def __init__(self, make_env: EnvFactory | None, size: int = 0, envs: Sequence[dm_env.Environment] = (),
                  initialize: Callable[[dm_env.Environment, int], dm_env.TimeStep] | None = None) -> None:
         self.make_env = make_env
+        self.stepper: tasks.BatchEnvironment | None = None
+        if not envs and size >= 1 and isinstance(make_env, TaskFactory) and initialize is None:
+            stepper = tasks.load_batch(make_env.domain, make_env.name, size, make_env.kwargs, seeds=range(size))
+            self.stepper = stepper if type(stepper) is not tasks.BatchEnvironment else None  # a loop gains nothing
+            envs = stepper.envs
         self.envs = list(envs) or [make_env(i) for i in range(size)]
         if not self.envs:
             raise ValueError("an EnvBatch needs at least one environment")
@@ -126,6 +146,8 @@ class EnvBatch:
 
     def reset(self, slot: int, seed: int | None, episode: int = 0) -> dm_env.TimeStep:
         """Starts episode `episode` in `slot` from `seed` (dm_control tasks: reseeded in place)."""
+        if self.stepper is not None:  # the same reseed and reset, and the stepper's own state
+            return self.stepper.start(slot, seed)
         env = self.envs[slot]
         task = getattr(env, "task", None)
         if seed is None:
@@ -138,6 +160,16 @@ class EnvBatch:
             raise ValueError("a seed was given for an environment that can neither be reseeded nor rebuilt")
         timestep = env.reset()
         return self.initialize(env, episode) if self.initialize is not None else timestep
+
+    def step(self, slots: Sequence[int], actions: np.ndarray) -> list[dm_env.TimeStep]:
+        """Steps the environments of `slots` with their rows of `actions`: their own time steps,
+        in one pass of the stepper's where there is one."""
+        if self.stepper is None:
+            return [self.envs[slot].step(action) for slot, action in zip(slots, actions)]
+        batched = self.stepper.step_slots(slots, actions)
+        return [dm_env.TimeStep(dm_env.StepType(int(batched.step_type[row])), float(batched.reward[row]),
+                                float(batched.discount[row]), {k: v[row] for k, v in batched.observation.items()})
+                for row in range(len(slots))]
 
     def split(self, observations: Sequence[Mapping]) -> tuple[np.ndarray, dict]:
         """Stacks observations into the novice's flat view and the expert's dict view."""
@@ -344,9 +376,11 @@ def run_episodes(
         novice_obs, expert_obs = batch.split([live[s][1].observation for s in order])
         step = controller(novice_obs, expert_obs, np.array([live[s][0] for s in order]))
         tally.decided(step, novice_obs)
+        # All at once where a stepper can (frames want each environment stepped by itself).
+        stepped = batch.step(order, step.actions) if batch.stepper is not None and on_step is None else None
         for row, slot in enumerate(order):
             episode, env = live[slot][0], batch.envs[slot]
-            timestep = env.step(step.actions[row])
+            timestep = stepped[row] if stepped is not None else env.step(step.actions[row])
             tally.returns[episode] += timestep.reward or 0.0
             tally.lengths[episode] += 1
             if on_step is not None:

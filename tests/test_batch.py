@@ -7,7 +7,7 @@ import dm_env
 import numpy as np
 import pytest
 
-from dropdagger import tasks
+from dropdagger import experts, rollout, tasks
 from dropdagger.tasks import batch, half_cheetah, room
 
 # A small room so that random steering crashes, exits and runs out of time within a few steps.
@@ -208,3 +208,31 @@ def test_slots_started_and_stepped_by_the_caller_equal_single_environments(domai
                 (reference.step_type, reference.reward, reference.discount)
             assert all(batched.observation[k][row].tobytes() == v.tobytes() for k, v in reference.observation.items())
         slots = [s for row, s in enumerate(slots) if batched.step_type[row] != dm_env.StepType.LAST]
+
+
+class _RandomActions(rollout.Controller):
+    """Seeded random actions (continuous tasks), the same sequence for the same calls."""
+
+    def __init__(self, shape: tuple[int, ...]) -> None:
+        self.rng, self.shape = np.random.default_rng(0), shape
+
+    def __call__(self, novice_obs, expert_obs, episodes) -> rollout.Step:
+        n = len(novice_obs)
+        return rollout.Step(self.rng.uniform(-1.2, 1.2, (n, *self.shape)), np.ones(n, bool), np.zeros(n, bool))
+
+
+@pytest.mark.parametrize("task, kwargs, controller", [
+    ("dubins_room/exit", SMALL_ROOM, lambda: _RandomActions((1,))),
+    ("dubins_room/exit", {}, lambda: rollout.ExpertController(experts.load("dubins_room"))),
+    ("half_cheetah/run_noisy", {"time_limit": 0.5}, lambda: _RandomActions((6,))),
+])
+def test_the_loops_rollouts_are_the_same_with_the_batched_physics(task: str, kwargs: dict, controller) -> None:
+    factory = rollout.env_factory(task, kwargs)
+    batched = rollout.EnvBatch(factory, 3)
+    alone = rollout.EnvBatch(lambda seed: factory(seed), 3)  # not a TaskFactory: each environment steps itself
+    assert batched.stepper is not None and alone.stepper is None
+    seeds = rollout.episode_seeds(0, 0, 0, 7)
+    a, b = (rollout.run_episodes(batch, seeds, controller()) for batch in (batched, alone))
+    for field in ("returns", "crashed", "lengths", "observations", "labels"):
+        assert getattr(a, field).tobytes() == getattr(b, field).tobytes(), field
+    assert (a.steps, a.novice_steps, a.expert_queries) == (b.steps, b.novice_steps, b.expert_queries)
