@@ -3,9 +3,9 @@
 A `BatchEnvironment` holds ``num_envs`` slots, each a single environment of the task, and
 steps them as one: ``step(actions)`` takes ``(num_envs, *action_spec().shape)`` actions and
 returns one `dm_env.TimeStep` of arrays (``step_type``, ``reward``, ``discount`` of shape
-``(num_envs,)``, each observation key ``(num_envs, ...)``). The room steps every live car in one
-compiled call and HalfCheetah every MuJoCo model in one loop over the raw structs, so a step
-costs about what its physics costs; other tasks are stepped one environment after another.
+``(num_envs,)``, each observation key ``(num_envs, ...)``). The room steps every live car, and
+HalfCheetah every MuJoCo model, in compiled calls over the whole batch, so a step costs about
+what its physics costs; other tasks are stepped one environment after another.
 
 Conventions, as gymnasium's vector environments with "next-step" autoreset:
 
@@ -34,6 +34,7 @@ from dm_control.rl import control
 
 from . import half_cheetah, room
 from .actions import validate_action
+from .base import Environment
 from .dubins_room import DubinsExit, DubinsExitDiscrete
 
 FIRST, MID, LAST = (int(t) for t in (dm_env.StepType.FIRST, dm_env.StepType.MID, dm_env.StepType.LAST))
@@ -413,10 +414,14 @@ def _indices(actions: np.ndarray, levels: int) -> np.ndarray:
 
 
 def batch_class(env: control.Environment) -> type[BatchEnvironment]:
-    """The batch that steps environments like `env` fastest with the same numbers."""
-    if isinstance(env.task, DubinsExit) and isinstance(env.physics, room.Physics) and room._room_kernel() is not None:
+    """The batch that steps environments like `env` fastest with the same numbers: the exact
+    classes only (a subclass may step, observe or reward otherwise, so it gets the loop)."""
+    if type(env) is not Environment:
+        return BatchEnvironment
+    if type(env.task) in (DubinsExit, DubinsExitDiscrete) and type(env.physics) is room.Physics and \
+            room._room_kernel() is not None:
         return RoomBatch
-    if isinstance(env.task, half_cheetah.HalfCheetah) and isinstance(env.physics, half_cheetah.Physics):
+    if type(env.task) is half_cheetah.HalfCheetah and type(env.physics) is half_cheetah.Physics:
         return CheetahBatch
     return BatchEnvironment
 

@@ -206,7 +206,7 @@ def _batch_kernel() -> tuple[ctypes.CDLL, np.ndarray] | None:
 
     found = sorted(glob.glob(os.path.join(os.path.dirname(_mujoco.__file__), "*mujoco*.so*")))
     library = compiled.optional(Path(__file__).with_suffix(".cpp"), compiled.OPTIMISE, "HalfCheetah's batched step")
-    if library is None or not found:
+    if library is None or not found or not hasattr(_mujoco.MjData, "_address"):
         return None
     mujoco_library = ctypes.CDLL(found[0])
     functions = np.array([ctypes.cast(getattr(mujoco_library, name), ctypes.c_void_p).value

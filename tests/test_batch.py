@@ -3,12 +3,15 @@
 
 from __future__ import annotations
 
+import re
+from pathlib import Path
+
 import dm_env
 import numpy as np
 import pytest
 
 from dropdagger import experts, rollout, tasks
-from dropdagger.tasks import batch, half_cheetah, room
+from dropdagger.tasks import batch, dubins_room, half_cheetah, room
 
 # A small room so that random steering crashes, exits and runs out of time within a few steps.
 SMALL_ROOM = {"room_size": 30.0, "exit_width": 10.0, "time_limit": 2.0, "n_rays": 16}
@@ -236,3 +239,22 @@ def test_the_loops_rollouts_are_the_same_with_the_batched_physics(task: str, kwa
     for field in ("returns", "crashed", "lengths", "observations", "labels"):
         assert getattr(a, field).tobytes() == getattr(b, field).tobytes(), field
     assert (a.steps, a.novice_steps, a.expert_queries) == (b.steps, b.novice_steps, b.expert_queries)
+
+
+def test_the_docs_example_runs() -> None:
+    text = (Path(__file__).resolve().parent.parent / "docs" / "tasks.md").read_text()
+    section = text[text.index("## Many environments at once"):]
+    code = re.search(r"```python\n(.*?)```", section, flags=re.S).group(1)
+    scope: dict = {}
+    exec(compile(code, "docs/tasks.md", "exec"), scope)  # noqa: S102
+    assert len(scope["finished"]) > 64 and set(scope["finished"]) <= {-1.0, 0.0, 1.0}
+
+
+def test_a_subclassed_task_is_stepped_by_its_own_step() -> None:
+    class Mine(dubins_room.DubinsExit):
+        def get_reward(self, physics) -> float:
+            return 2.0
+
+    env = dubins_room._environment(Mine(random=0), {}, 30.0, None)
+    assert batch.batch_class(env) is batch.BatchEnvironment
+    assert batch.batch_class(tasks.load("dubins_room", "exit")) is batch.RoomBatch
