@@ -7,7 +7,9 @@ as one `load_batch` and as that many `load` environments in a loop (dm_control's
 after an episode ends, resets included in both), best of `--repeats` interleaved runs; and
 the floor a step cannot go under: the room's 100-ray compiled scan plus a pymunk space step,
 HalfCheetah's five raw `mujoco.mj_step`. Targets: at least 5x (room) and 3x (HalfCheetah)
-the loop's env steps/s, and within 3x of the floor per env step.
+the loop's env steps/s, and within 3x of the floor per env step. Times are this process's
+CPU time (`time.process_time`; everything here runs on one thread), which other processes on
+a shared machine disturb far less than wall-clock time.
 """
 
 from __future__ import annotations
@@ -29,10 +31,10 @@ from dropdagger import tasks  # noqa: E402
 
 def seconds_per_env_step(step: Callable[[np.ndarray], object], actions: np.ndarray) -> float:
     """Seconds per env step of `step` called once per row of `actions` ((steps, envs, ...))."""
-    tic = time.perf_counter()
+    tic = time.process_time()
     for row in actions:
         step(row)
-    return (time.perf_counter() - tic) / actions.shape[0] / actions.shape[1]
+    return (time.process_time() - tic) / actions.shape[0] / actions.shape[1]
 
 
 def compare(domain: str, task: str, envs: int, steps: int, repeats: int) -> tuple[float, float]:
@@ -61,10 +63,10 @@ def per_call(fn: Callable[[], object], calls: int) -> float:
     fn()
     best = np.inf
     for _ in range(3):
-        tic = time.perf_counter()
+        tic = time.process_time()
         for _ in range(calls):
             fn()
-        best = min(best, (time.perf_counter() - tic) / calls)
+        best = min(best, (time.process_time() - tic) / calls)
     return best
 
 
@@ -79,10 +81,10 @@ def cheetah_floor(calls: int) -> float:
     """Five raw `mujoco.mj_step` (one control step at frame_skip 5) with random controls."""
     physics = tasks.load("half_cheetah", "run", task_kwargs={"random": 0}).physics
     model, data = physics.model.ptr, physics.data.ptr
-    rng = np.random.default_rng(0)
+    controls = iter(np.random.default_rng(0).uniform(-1, 1, (4 * calls + 1, 6)))
 
     def step() -> None:
-        data.ctrl[:] = rng.uniform(-1, 1, 6)
+        data.ctrl[:] = next(controls)
         mujoco.mj_step(model, data, 5)
 
     return per_call(step, calls)
@@ -97,7 +99,7 @@ def main() -> None:
     rows = [("dubins_room/exit", 5.0, room_floor, ("dubins_room", "exit")),
             ("half_cheetah/run", 3.0, cheetah_floor, ("half_cheetah", "run")),
             ("half_cheetah/run_noisy", 3.0, cheetah_floor, ("half_cheetah", "run_noisy"))]
-    print(f"{args.envs} environments, {args.steps} steps, best of {args.repeats}; us per env step")
+    print(f"{args.envs} environments, {args.steps} steps, best of {args.repeats}; CPU us per env step")
     print(f"{'task':<24}{'batch':>9}{'loop':>9}{'floor':>9}{'speed-up':>10}{'target':>8}{'vs floor':>10}"
           f"{'loop/floor':>12}")
     for name, target, floor, (domain, task) in rows:

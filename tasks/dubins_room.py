@@ -72,7 +72,9 @@ class DubinsExit(ImitationTask):
         low, high = physics.config.start_box
         x, y = self.random.uniform(low, high, 2)
         physics.set_pose(x, y, self.random.uniform(-np.pi, np.pi))
-        self._noise = np.random.RandomState(self.random.randint(2**31 - 1))
+        # Reseeded in place: the state of a fresh RandomState of that seed, without the fresh
+        # one's OS entropy and seed hashing, which cost more than half of a reset.
+        self._noise.seed(self.random.randint(2**31 - 1))
         super().initialize_episode(physics)
 
     def action_spec(self, physics: Physics) -> specs.BoundedArray:

@@ -251,7 +251,7 @@ class HalfCheetah(ImitationTask):
             physics.data.qvel[:] = self.random.normal(0.0, QVEL_NOISE, nv)
         # The novice's noise has its own stream, so `run` and `run_noisy` with one seed have
         # the same physics; only what the novice sees differs.
-        self._noise_random = np.random.RandomState(self.random.randint(2**31 - 1))
+        self._noise_random.seed(self.random.randint(2**31 - 1))  # as a fresh RandomState of that seed, cheaper
         self._last_action = np.zeros(physics.model.nu)
         super().initialize_episode(physics)
 

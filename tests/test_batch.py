@@ -258,3 +258,29 @@ def test_a_subclassed_task_is_stepped_by_its_own_step() -> None:
     env = dubins_room._environment(Mine(random=0), {}, 30.0, None)
     assert batch.batch_class(env) is batch.BatchEnvironment
     assert batch.batch_class(tasks.load("dubins_room", "exit")) is batch.RoomBatch
+
+
+def _same_state(a: np.random.RandomState, b: np.random.RandomState) -> bool:
+    x, y = a.get_state(), b.get_state()
+    return x[0] == y[0] and (x[1] == y[1]).all() and x[2:] == y[2:]
+
+
+@pytest.mark.parametrize("domain, task", [("dubins_room", "exit"), ("half_cheetah", "run_noisy")])
+def test_each_episodes_noise_stream_is_a_fresh_randomstate_of_its_seed(domain: str, task: str) -> None:
+    env = tasks.load(domain, task, task_kwargs={"random": 3})
+    for _ in range(2):  # the second episode reseeds the first one's stream in place
+        replay = np.random.RandomState()
+        replay.set_state(env.task.random.get_state())
+        env.reset()
+        if domain == "dubins_room":  # initialize_episode's draws: the start, then the noise's seed
+            replay.uniform(20.0, 80.0, 2), replay.uniform(-np.pi, np.pi)
+        else:
+            replay.normal(0.0, half_cheetah.QPOS_NOISE, 9), replay.normal(0.0, half_cheetah.QVEL_NOISE, 9)
+        fresh = np.random.RandomState(replay.randint(2**31 - 1))
+        assert _same_state(replay, env.task.random)
+        if domain == "dubins_room":  # the first observation's noise
+            fresh.standard_normal((2, 100))
+            assert _same_state(fresh, env.task._noise)
+        else:
+            fresh.normal(0.0, 0.1, 20)
+            assert _same_state(fresh, env.task._noise_random)
