@@ -254,6 +254,7 @@ class RoomBatch(BatchEnvironment):
         self._tasks = [env.task for env in self.envs]
         first, task = self.envs[0].physics, self._tasks[0]
         self._config = first.config
+        self._kernel = room._room_kernel()
         self._rooms = np.array([env.physics._addresses for env in self.envs], dtype=np.uintp)
         self._ray_angles = first._ray_angles
         self._flags = np.zeros(self.num_envs, dtype=np.int32)  # room.cpp's bits: 1 crashed, 2 exited
@@ -283,9 +284,9 @@ class RoomBatch(BatchEnvironment):
         mask[live] = 1
         self._noise.draw(live, mask)
         lidar, pose = observation["lidar"], observation["pose"]
-        room._room_kernel().dd_rooms_step(self.num_envs, self._rooms.ctypes.data, mask.ctypes.data, omegas.ctypes.data,
-                                          self._flags.ctypes.data, self._ray_angles.ctypes.data, self._z.ctypes.data,
-                                          *self._sigmas, lidar.ctypes.data, pose.ctypes.data)
+        self._kernel.dd_rooms_step(self.num_envs, self._rooms.ctypes.data, mask.ctypes.data, omegas.ctypes.data,
+                                   self._flags.ctypes.data, self._ray_angles.ctypes.data, self._z.ctypes.data,
+                                   *self._sigmas, lidar.ctypes.data, pose.ctypes.data)
         flags = self._flags[live]
         crashed, exited = (flags & 1).astype(bool), (flags & 2).astype(bool)
         reward[live] = np.where(crashed, -1.0, np.where(exited, 1.0, 0.0))

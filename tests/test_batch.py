@@ -284,3 +284,23 @@ def test_each_episodes_noise_stream_is_a_fresh_randomstate_of_its_seed(domain: s
         else:
             fresh.normal(0.0, 0.1, 20)
             assert _same_state(fresh, env.task._noise_random)
+
+
+def test_without_compiled_code_batches_step_in_python_with_the_same_numbers(monkeypatch) -> None:
+    kernels = (room._room_kernel, half_cheetah._batch_kernel, batch._normals_kernel)
+    compiled = [tasks.load_batch(d, t, 2, seeds=[0, 1]) for d, t in (("dubins_room", "exit"), ("half_cheetah", "run"))]
+    monkeypatch.setenv("DROPDAGGER_COMPILED", "0")
+    for kernel in kernels:
+        kernel.cache_clear()
+    try:
+        python = [tasks.load_batch(d, t, 2, seeds=[0, 1]) for d, t in (("dubins_room", "exit"), ("half_cheetah", "run"))]
+        assert type(python[0]) is batch.BatchEnvironment and python[1]._kernel is None
+        for a, b in zip(compiled, python):
+            actions = _random_actions(a, 20)
+            for x, y in zip(_run(a, actions), _run(b, actions)):
+                assert x.reward.tobytes() == y.reward.tobytes()
+                assert all(x.observation[k].tobytes() == y.observation[k].tobytes() for k in x.observation)
+    finally:
+        monkeypatch.delenv("DROPDAGGER_COMPILED")
+        for kernel in kernels:
+            kernel.cache_clear()
