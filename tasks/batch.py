@@ -25,12 +25,13 @@ from __future__ import annotations
 import collections
 import ctypes
 import functools
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import dm_env
 import numpy as np
 from dm_control.rl import control
+from dm_env import specs
 
 from . import half_cheetah, room
 from .actions import validate_action
@@ -79,11 +80,11 @@ class BatchEnvironment(dm_env.Environment):
         """
         return self._advance(self._checked(actions, self.num_envs))
 
-    def observation_spec(self):
+    def observation_spec(self) -> Mapping[str, specs.Array]:
         """One environment's observation spec (each observation array adds a leading num_envs axis)."""
         return self._observation_spec
 
-    def action_spec(self):
+    def action_spec(self) -> specs.Array:
         """One environment's action spec (`step` takes one action per slot)."""
         return self._action_spec
 
@@ -249,7 +250,7 @@ class RoomBatch(BatchEnvironment):
     in two compiled calls (the noise's draws, tasks/normals.cpp; the rest, tasks/room.cpp's
     dd_rooms_step), each the single room's own operations."""
 
-    def __init__(self, *args, **kwargs) -> None:
+    def __init__(self, *args: object, **kwargs: object) -> None:
         super().__init__(*args, **kwargs)
         self._tasks = [env.task for env in self.envs]
         first, task = self.envs[0].physics, self._tasks[0]
@@ -277,7 +278,8 @@ class RoomBatch(BatchEnvironment):
             return validate_action(array, self._action_spec, rows)[:, 0]
         return self._levels[_indices(array, len(self._levels))]
 
-    def _step_live(self, live, omegas, observation, reward, discount) -> np.ndarray:
+    def _step_live(self, live: np.ndarray, omegas: np.ndarray, observation: dict, reward: np.ndarray,
+                   discount: np.ndarray) -> np.ndarray:
         limit = self._config.max_angular_velocity
         omegas = np.minimum(np.maximum(omegas, -limit), limit)  # Physics.set_control's clip
         mask = np.zeros(self.num_envs, dtype=np.uint8)
@@ -303,7 +305,7 @@ class CheetahBatch(BatchEnvironment):
     MuJoCo's own mj_step2, mj_step, mj_step1 on each model's raw structs), or, without it, one
     loop over `Physics.step`; rewards, control costs and the novice's noise in numpy."""
 
-    def __init__(self, *args, **kwargs) -> None:
+    def __init__(self, *args: object, **kwargs: object) -> None:
         super().__init__(*args, **kwargs)
         self._tasks = [env.task for env in self.envs]
         self._physics = [env.physics for env in self.envs]
@@ -335,7 +337,8 @@ class CheetahBatch(BatchEnvironment):
     def _checked(self, actions: object, rows: int) -> np.ndarray:
         return validate_action(super()._checked(actions, rows), self._action_spec, rows)
 
-    def _step_live(self, live, actions, observation, reward, discount) -> np.ndarray:
+    def _step_live(self, live: np.ndarray, actions: np.ndarray, observation: dict, reward: np.ndarray,
+                   discount: np.ndarray) -> np.ndarray:
         n = self.num_envs
         x_before, progress = np.zeros(n), np.zeros(n)
         state = observation["state"]

@@ -151,7 +151,7 @@ def load_batch(
     if "random" in task_kwargs:
         raise ValueError(f"task_kwargs['random'] = {task_kwargs['random']!r}: a batch seeds every episode from "
                          "`seeds` (slot i's k-th episode: seeds[i] + k * num_envs)")
-    environment_kwargs = dict(environment_kwargs or {})
+    environment_kwargs = {**(task_kwargs.pop("environment_kwargs", None) or {}), **(environment_kwargs or {})}
     flat = bool(environment_kwargs.pop("flat_observation", False))  # the batch flattens its arrays itself
     envs = [load(domain_name, task_name, {**task_kwargs, "random": int(seed)}, environment_kwargs or None)
             for seed in seeds]

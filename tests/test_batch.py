@@ -124,6 +124,9 @@ def test_specs_are_one_environments_and_flat_observations_flatten_each_row() -> 
         assert flat.observation_spec() == flat_alone.observation_spec()
         first = flat.reset().observation["observations"]
         assert first[1].tobytes() == flat_alone.reset().observation["observations"].tobytes()
+        inside = tasks.load_batch(domain, task, 2, seeds=[0, 1],
+                                  task_kwargs={"environment_kwargs": {"flat_observation": True}})
+        assert inside.reset().observation["observations"].tobytes() == first.tobytes()  # as load takes them too
 
 
 def test_reset_takes_each_slots_next_seed_and_step_before_reset_starts_episodes() -> None:
@@ -288,12 +291,13 @@ def test_each_episodes_noise_stream_is_a_fresh_randomstate_of_its_seed(domain: s
 
 def test_without_compiled_code_batches_step_in_python_with_the_same_numbers(monkeypatch) -> None:
     kernels = (room._room_kernel, half_cheetah._batch_kernel, batch._normals_kernel)
-    compiled = [tasks.load_batch(d, t, 2, seeds=[0, 1]) for d, t in (("dubins_room", "exit"), ("half_cheetah", "run"))]
+    both = (("dubins_room", "exit"), ("half_cheetah", "run"))
+    compiled = [tasks.load_batch(d, t, 2, seeds=[0, 1]) for d, t in both]
     monkeypatch.setenv("DROPDAGGER_COMPILED", "0")
     for kernel in kernels:
         kernel.cache_clear()
     try:
-        python = [tasks.load_batch(d, t, 2, seeds=[0, 1]) for d, t in (("dubins_room", "exit"), ("half_cheetah", "run"))]
+        python = [tasks.load_batch(d, t, 2, seeds=[0, 1]) for d, t in both]
         assert type(python[0]) is batch.BatchEnvironment and python[1]._kernel is None
         for a, b in zip(compiled, python):
             actions = _random_actions(a, 20)
