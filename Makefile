@@ -29,8 +29,13 @@ reproduce: install
 demo: install
 	$(BIN)/dropdagger demo --out results/demo
 
+# The tests that touch compiled code run a second time with every compiled part off, so the
+# Python and torch twins that machines without a compiler use stay tested.
+COMPILED_TESTS := tests/test_dubins_room.py tests/test_batch.py tests/test_dubins_expert.py tests/test_training.py tests/test_compiled.py
+
 test: install
 	$(BIN)/python -m pytest -n 2 --dist loadfile
+	DROPDAGGER_COMPILED=0 $(BIN)/python -m pytest -n 2 --dist loadfile -q -o addopts="" -m "not slow" $(COMPILED_TESTS)
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
 
 test-all: install
