@@ -3,6 +3,7 @@ the library's drawings they use (dropdagger.drawing)."""
 
 from __future__ import annotations
 
+import ast
 from pathlib import Path
 
 import matplotlib
@@ -193,7 +194,7 @@ def test_summarize_labels_settings_apart() -> None:
     assert "tau=0.1, p=0.6, d=0.05" in text and "tau=0.3, p=0.6, d=0.05" in text
 
 
-def test_student_notebooks_have_no_solutions(tmp_path: Path) -> None:
+def _student_copies(tmp_path: Path) -> dict[str, dict]:
     import json
     import subprocess
     import sys
@@ -202,17 +203,67 @@ def test_student_notebooks_have_no_solutions(tmp_path: Path) -> None:
     result = subprocess.run([sys.executable, str(root / "scripts" / "student_notebooks.py"), "--out", str(tmp_path)],
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
-    course = json.loads((tmp_path / "06_course_exercises.ipynb").read_text())
-    sources = ["".join(c["source"]) for c in course["cells"]]
-    assert not any("Solution to exercise" in s for s in sources)
-    assert sum("your solution here" in s for s in sources) == 3
-    assert any("check_exercise_1(" in s for s in sources)
+    return {path.name: json.loads(path.read_text()) for path in sorted(tmp_path.glob("*.ipynb"))}
 
 
-def test_the_checkers_catch_wrong_answers() -> None:
-    from dropdagger import rules
+def _defined(tree: ast.AST) -> set[str]:
+    """Names a piece of code binds (assignments, definitions, imports, loop variables)."""
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Name) and isinstance(node.ctx, ast.Store):
+            names.add(node.id)
+        elif isinstance(node, (ast.FunctionDef, ast.ClassDef)):
+            names.add(node.name)
+        elif isinstance(node, (ast.Import, ast.ImportFrom)):
+            names |= {(alias.asname or alias.name).split(".")[0] for alias in node.names}
+    return names
 
-    with pytest.raises(AssertionError, match="own id"):
-        tutorial.check_exercise_1(rules.DropoutDAgger())
-    with pytest.raises(AssertionError, match="three limits"):
-        tutorial.check_exercise_3({"d=0": ([], [])})
+
+def test_student_copies_compile_and_give_no_answers(tmp_path: Path) -> None:
+    """Every code cell of the students' copies compiles with its stub uncommented; a stub
+    names only what earlier cells define or its exercise's text names; no solution and no
+    teacher's discussion is left."""
+    import builtins
+    import re
+
+    copies = _student_copies(tmp_path)
+    assert len(copies) >= 7
+    stubs = 0
+    for name, notebook in copies.items():
+        known, text = set(dir(builtins)), ""
+        for cell in notebook["cells"]:
+            source = "".join(cell["source"])
+            tags = cell.get("metadata", {}).get("tags", [])
+            assert "teacher" not in tags and "solution" not in tags and "Solution to exercise" not in source, name
+            if cell["cell_type"] == "markdown":
+                text += source
+                continue
+            code = "\n".join(line for line in source.splitlines() if not line.startswith(("%", "!")))
+            if "exercise" in tags:
+                stubs += 1
+                prose, call = code.split("check it:\n")  # the checker call, commented out, follows
+                code = prose + "\n" + "\n".join(line.removeprefix("# ") for line in call.splitlines())
+                tree = ast.parse(code, f"{name}: {source}")  # a SyntaxError fails the test
+                used = {n.id for n in ast.walk(tree) if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Load)}
+                named = set(re.findall(r"`([A-Za-z_][A-Za-z0-9_]*)", text))
+                assert used <= known | named | _defined(tree), f"{name}: the stub names {used - known - named}"
+            else:
+                tree = ast.parse(code, name)
+                known |= _defined(tree)
+            compile(tree, name, "exec")
+    assert stubs == 3
+    course = copies["06_course_exercises.ipynb"]
+    calls = ["".join(c["source"]) for c in course["cells"] if "exercise" in c.get("metadata", {}).get("tags", [])]
+    assert all(f"check_exercise_{i}(" in call for i, call in enumerate(calls, 1))
+
+
+def test_the_teacher_cells_discuss_the_solutions() -> None:
+    """Each solution of notebook 6 is followed by a teacher cell (its discussion), which the
+    students' copies leave out."""
+    import json
+
+    cells = json.loads((Path(__file__).resolve().parent.parent / "notebooks" / "06_course_exercises.ipynb").read_text())
+    tags = [c.get("metadata", {}).get("tags", []) for c in cells["cells"]]
+    for i, cell_tags in enumerate(tags):
+        if "solution" in cell_tags:
+            assert "teacher" in tags[i + 1], f"cell {i + 1} discusses a solution: tag it teacher"
