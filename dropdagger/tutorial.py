@@ -16,6 +16,7 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering, whatever the notebook imports first
 
+import dataclasses  # noqa: E402
 import inspect  # noqa: E402
 import tempfile  # noqa: E402
 from collections.abc import Callable, Mapping, Sequence  # noqa: E402
@@ -251,9 +252,21 @@ def plot_final(groups: Mapping[str, Sequence[Mapping]], metric: str = "learning_
 
 
 # --- a person as the expert ---------------------------------------------------------------------
-def steering_controls(person: Any, levels: Sequence[float] = (1.0, 0.5, 0.0, -0.5, -1.0)) -> Any:
+@dataclasses.dataclass
+class SteeringControls:
+    """The steering buttons and slider (`widget`, to display); `recentre` sets the slider, and
+    so the command, back to straight ahead."""
+
+    widget: Any
+    slider: Any
+
+    def recentre(self) -> None:
+        self.slider.value = 0.0
+
+
+def steering_controls(person: Any, levels: Sequence[float] = (1.0, 0.5, 0.0, -0.5, -1.0)) -> SteeringControls | None:
     """Buttons (and a slider) that set `person.command`, the angular velocity in rad/s:
-    positive turns left. Returns the widget box to display (None without ipywidgets)."""
+    positive turns left. None without ipywidgets."""
     try:
         import ipywidgets
     except ImportError:
@@ -271,7 +284,62 @@ def steering_controls(person: Any, levels: Sequence[float] = (1.0, 0.5, 0.0, -0.
         button = ipywidgets.Button(description=names.get(value, f"{value:+.1f}"), layout={"width": "90px"})
         button.on_click(press(value))
         buttons.append(button)
-    return ipywidgets.VBox([ipywidgets.HBox(buttons), slider])
+    return SteeringControls(ipywidgets.VBox([ipywidgets.HBox(buttons), slider]), slider)
+
+
+def room_view(physics: Any, seen: np.ndarray | None = None, size: int = 360, car: float = 3.0) -> np.ndarray:
+    """The Dubins room from above for driving it by hand, RGB (size, size, 3): the walls, the
+    exit (green), the car drawn with a radius of `car` metres (the real one, 1 m, is a few
+    pixels) and its heading; where `seen` (the novice's lidar ranges) is given, the points
+    the novice sees, in its colour."""
+    from PIL import Image, ImageDraw
+
+    cfg = physics.config
+    scale = size / (1.1 * cfg.room_size)
+    offset = 0.05 * cfg.room_size
+
+    def px(x: float, y: float) -> tuple[float, float]:
+        return scale * (x + offset), size - scale * (y + offset)
+
+    image = Image.new("RGB", (size, size), (245, 245, 240))
+    draw = ImageDraw.Draw(image)
+    x, y, heading = (float(v) for v in physics.pose())
+    if seen is not None:
+        angles = heading + 2 * np.pi * np.arange(len(seen)) / len(seen)
+        for r, angle in zip(np.asarray(seen, dtype=float), angles):
+            u, v = px(x + r * np.cos(angle), y + r * np.sin(angle))
+            draw.ellipse([u - 2, v - 2, u + 2, v + 2], fill=(255, 127, 14))
+    width = max(2, round(scale * 1.5))
+    for a, b in cfg.walls:
+        draw.line([px(*a), px(*b)], fill=(40, 40, 40), width=width)
+    low, high = cfg.exit_span
+    draw.line([px(low, cfg.room_size), px(high, cfg.room_size)], fill=(60, 180, 75), width=2 * width)
+    u, v = px(x, y)
+    radius = scale * car
+    draw.ellipse([u - radius, v - radius, u + radius, v + radius],
+                 fill=(200, 30, 30) if physics.crashed() else (30, 90, 200))
+    draw.line([(u, v), px(x + 2 * car * np.cos(heading), y + 2 * car * np.sin(heading))], fill=(20, 20, 20),
+              width=max(2, round(radius / 3)))
+    return np.asarray(image)
+
+
+def live_frame(physics: Any, acted: str, step: int, total: float, p_hat: float | None, p: float | None,
+               seen: np.ndarray | None = None, size: int = 360) -> np.ndarray:
+    """`room_view` under a strip with the band of who acted, the step, the return and the
+    p_hat gauge (`animation.annotate`), so that no caption covers the room or its exit."""
+    from dropdagger import animation
+
+    strip = animation.annotate(np.full((64, size, 3), 255, dtype=np.uint8), acted, step, total, p_hat, p)
+    return np.concatenate([strip, room_view(physics, seen, size)])
+
+
+def figure_png(figure: Any) -> bytes:
+    """A matplotlib figure as PNG bytes (drawn without pyplot, so from any thread)."""
+    import io
+
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=90)
+    return buffer.getvalue()
 
 
 def png(frame: np.ndarray) -> bytes:

@@ -267,3 +267,47 @@ def test_the_teacher_cells_discuss_the_solutions() -> None:
     for i, cell_tags in enumerate(tags):
         if "solution" in cell_tags:
             assert "teacher" in tags[i + 1], f"cell {i + 1} discusses a solution: tag it teacher"
+
+
+def test_steering_controls_recentre() -> None:
+    from dropdagger.experts.person import PersonExpert
+
+    person = PersonExpert({"pose": (3,)}, (1,), -1.0, 1.0)
+    controls = tutorial.steering_controls(person)
+    hard_left = next(b for b in controls.widget.children[0].children if b.description == "hard left")
+    hard_left.click()
+    assert float(person.command[0]) == 1.0
+    controls.recentre()
+    assert controls.slider.value == 0.0 and float(person.command[0]) == 0.0
+
+
+def test_live_frames_show_the_exit_a_visible_car_and_any_rule() -> None:
+    """The live view of notebook 7 under any rule (VanillaDAgger has no p): the caption strip
+    lies above the room, so the exit's green shows; the car covers more than a few pixels; the
+    novice's lidar points are drawn only when asked for."""
+    from dropdagger import animation, tasks
+    from dropdagger.experts.person import PersonExpert
+    from dropdagger.rollout import CombinedController, EnvBatch, run_episodes
+
+    env = tasks.load("dubins_room", "exit", task_kwargs={"random": 0})
+    novice = Novice(100, 1, NoviceConfig(), seed=0)
+    person = PersonExpert({"pose": (3,)}, (1,), -1.0, 1.0, initial=1.0)  # always hard left
+    recorder = animation.Recorder(CombinedController(person, novice, rules.VanillaDAgger(), epoch=3,
+                                                     rng=np.random.default_rng(0)))
+    frames, seen = [], []
+
+    def on_step(episode, env, timestep):
+        frames.append(tutorial.live_frame(env.physics, recorder.acted, len(frames), 0.0, recorder.p_hat,
+                                          getattr(recorder.inner.rule, "p", None)))
+        seen.append(tutorial.live_frame(env.physics, recorder.acted, 0, 0.0, None, None, timestep.observation["lidar"]))
+
+    run_episodes(EnvBatch.of([env]), [None], recorder, on_step=on_step)
+    frame = frames[0]
+    assert frame.shape == (64 + 360, 360, 3) and len(frames) > 1 and not np.array_equal(frames[0], frames[-1])
+    room = frame[64:]
+    green = np.all(room == (60, 180, 75), axis=-1)
+    assert green[: room.shape[0] // 8].sum() > 100, "the exit shows at the top of the room"
+    assert np.all(room == (30, 90, 200), axis=-1).sum() > 50, "the car is larger than a few pixels"
+    orange = lambda f: np.all(f[64:] == (255, 127, 14), axis=-1).sum()  # noqa: E731
+    assert orange(frame) == 0 and orange(seen[0]) > 0, "the novice's view only on request"
+
