@@ -9,7 +9,7 @@ OUT ?= results/quick
 # wheel, `make TORCH_INDEX=https://download.pytorch.org/whl/cpu ...` installs the CPU-only one.
 TORCH_INDEX ?=
 
-.PHONY: install reproduce demo test test-all docs bench student-notebooks clean
+.PHONY: install browser reproduce demo test test-all docs bench student-notebooks clean
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -22,6 +22,13 @@ $(BIN)/.installed: pyproject.toml
 
 install: $(BIN)/.installed
 
+# The browser test (tests/test_browser.py) drives Debian's chromium with playwright (from the test
+# extra); as root, a missing chromium is installed with apt-get. Elsewhere the test is skipped.
+browser:
+	@if ! command -v chromium >/dev/null && [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+		(apt-get update -q && apt-get install -y -q chromium) >/dev/null \
+		|| echo "chromium could not be installed: the browser test will be skipped"; fi
+
 reproduce: install
 	$(BIN)/dropdagger reproduce fig5 --quick --out $(OUT)
 	@echo "The picture: $(OUT)/figures/fig5.png"
@@ -29,11 +36,11 @@ reproduce: install
 demo: install
 	$(BIN)/dropdagger demo --out results/demo
 
-test: install
+test: install browser
 	$(BIN)/python -m pytest -n 2 --dist loadfile
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
 
-test-all: install
+test-all: install browser
 	$(BIN)/python -m pytest -n 2 --dist loadfile -m "slow or not slow"
 
 docs: install  # the site with the notebooks executed (quick mode) into site/

@@ -44,8 +44,8 @@ plugins:
   - mkdocs-jupyter:
       execute: !ENV [DOCS_EXECUTE, false]
       include_source: true
-      remove_tag_config:  # exercises' solutions stay out of the site (the notebooks keep them)
-        remove_cell_tags: [solution]
+      remove_tag_config:  # exercises' solutions and their discussion stay out of the site (the notebooks keep them)
+        remove_cell_tags: [solution, teacher]
   - mkdocstrings:
       handlers:
         python:

@@ -1,0 +1,100 @@
+"""Notebook 7 driven by hand in a real browser: JupyterLab on a free localhost port runs the
+notebook's live path (DROPDAGGER_LIVE=1, quick sizes), and headless Chromium presses the
+steering buttons. Skipped where Debian's chromium or playwright is missing (`make test`
+installs both where it can)."""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+playwright = pytest.importorskip("playwright.sync_api", reason="playwright is not installed (pip install playwright)")
+pytestmark = pytest.mark.skipif(not os.access(CHROMIUM, os.X_OK), reason="no chromium (apt-get install chromium)")
+STATUS = re.compile(r"round (\d+): (expert|novice) drives; you steer ([+-][\d.]+) rad/s, heading (\d+) deg")
+
+
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+@pytest.fixture
+def lab(tmp_path: Path):
+    """JupyterLab serving a copy of notebook 7 (the checkout's copy gets no outputs); yields its URL."""
+    shutil.copy(ROOT / "notebooks" / "07_you_are_the_expert.ipynb", tmp_path / "07.ipynb")
+    port, token = _free_port(), "dropdagger-test"
+    env = {**os.environ, "DROPDAGGER_QUICK": "1", "DROPDAGGER_LIVE": "1", "JUPYTER_CONFIG_DIR": str(tmp_path / "config"),
+           "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"}  # the kernel's python
+    server = subprocess.Popen([sys.executable, "-m", "jupyterlab", "--no-browser", f"--port={port}",
+                               "--ip=127.0.0.1", f"--IdentityProvider.token={token}", f"--ServerApp.root_dir={tmp_path}",
+                               f"--LabApp.workspaces_dir={tmp_path / 'workspaces'}", "--allow-root"],
+                              env=env, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT, cwd=tmp_path)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            with socket.socket() as sock:
+                if sock.connect_ex(("127.0.0.1", port)) == 0:
+                    break
+            assert server.poll() is None, "JupyterLab exited"
+            time.sleep(0.5)
+        yield f"http://127.0.0.1:{port}/lab/tree/07.ipynb?token={token}"
+    finally:
+        server.terminate()
+        server.wait(timeout=30)
+
+
+def _status(page) -> tuple[str, float, float]:
+    """Who drives, the command and the heading (degrees) the live view reports."""
+    text = page.locator(".widget-label", has_text="you steer").first.inner_text()
+    match = STATUS.search(text)
+    assert match, text
+    return match.group(2), float(match.group(3)), float(match.group(4))
+
+
+def _turn(page, button: str, command: float, seconds: float = 2.0) -> float:
+    """Presses `button`, waits for the command to take, and returns the heading's change over
+    `seconds` (degrees, counter-clockwise positive) while the person drives."""
+    page.get_by_role("button", name=button, exact=True).click()
+    deadline = time.monotonic() + 30
+    while _status(page)[1] != command:
+        assert time.monotonic() < deadline, f"{button}: the command never became {command}"
+        time.sleep(0.1)
+    time.sleep(0.6)  # the person's command acts from the next step
+    first = _status(page)
+    time.sleep(seconds)
+    last = _status(page)
+    assert first[0] == last[0] == "expert", "the untrained novice should not take the wheel from a hard turn"
+    return (last[2] - first[2] + 180) % 360 - 180
+
+
+def test_the_buttons_steer_the_car_in_the_browser(lab: str) -> None:
+    with playwright.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=["--no-sandbox"])
+        page = browser.new_page(viewport={"width": 1200, "height": 1400})
+        page.goto(lab)
+        page.locator(".jp-Notebook").wait_for(timeout=120_000)
+        page.get_by_text(re.compile(r"\| Idle")).first.wait_for(timeout=120_000)  # the kernel is up
+        page.locator(".lm-MenuBar-item", has_text="Run").first.click()
+        page.locator(".lm-Menu-item", has_text=re.compile(r"^Run All Cells")).first.click()
+        page.get_by_role("button", name="hard left", exact=True).wait_for(timeout=180_000)
+        page.locator(".widget-label", has_text="you steer").first.wait_for(timeout=60_000)
+        image = page.locator(".widget-image, img.jupyter-widgets").first
+        before = image.get_attribute("src")
+        left = _turn(page, "hard left", 1.0)
+        assert image.get_attribute("src") != before, "the view does not update"
+        right = _turn(page, "hard right", -1.0)
+        assert left > 5 and right < -5, f"hard left turned the car by {left:+.0f} deg, hard right by {right:+.0f} deg"
+        page.get_by_role("button", name="Done", exact=True).click()
+        page.locator("text=/done: the summary/").first.wait_for(timeout=30_000)
+        browser.close()
