@@ -98,3 +98,40 @@ def test_the_buttons_steer_the_car_in_the_browser(lab: str) -> None:
         page.get_by_role("button", name="Done", exact=True).click()
         page.locator("text=/done: the summary/").first.wait_for(timeout=30_000)
         browser.close()
+
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory) -> str:
+    """The documentation site, built and served on a free localhost port; yields its URL."""
+    import functools
+    import http.server
+    import threading
+
+    folder = tmp_path_factory.mktemp("site")
+    subprocess.run([sys.executable, "-m", "mkdocs", "build", "--quiet", "-d", str(folder)], cwd=ROOT, check=True,
+                   env={**os.environ, "NO_MKDOCS_2_WARNING": "1"}, timeout=600)
+    server = http.server.ThreadingHTTPServer(
+        ("127.0.0.1", 0), functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(folder)))
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    yield f"http://127.0.0.1:{server.server_port}/"
+    server.shutdown()
+
+
+@pytest.mark.slow  # builds the documentation site first (about a minute)
+@pytest.mark.parametrize("page_path, source", [("", "index.md"), ("teaching/", "teaching.md")])
+def test_the_docs_pages_show_their_images(site: str, tmp_path: Path, page_path: str, source: str) -> None:
+    """The site's home and teaching pages render in the browser with every image of the page
+    decoded (as many as the page's markdown has)."""
+    with playwright.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=["--no-sandbox"])
+        page = browser.new_page()
+        page.goto(site + page_path, wait_until="load")
+        images = page.eval_on_selector_all("article img", "els => els.map(e => [e.src, e.complete && e.naturalWidth])")
+        title = page.locator("article h1").first.inner_text()
+        shot = page.screenshot(path=str(tmp_path / "page.png"), full_page=True)
+        browser.close()
+    assert title.strip(), f"/{page_path} has no title"
+    assert len(images) == (ROOT / "docs" / source).read_text().count("!["), images
+    assert all(width for _, width in images), f"images that did not load: {[src for src, w in images if not w]}"
+    assert len(shot) > 20_000, "the page's screenshot is nearly blank"
