@@ -199,13 +199,17 @@ class BatchEnvironment(dm_env.Environment):
         return ended
 
     def _checked(self, actions: object, rows: int) -> np.ndarray:
-        """`actions` as an array of (rows, *action_spec().shape), or ValueError."""
+        """`actions` as an array of (rows, *action_spec().shape), checked as a whole (every batch
+        refuses the same actions with the same message, compiled or not): float64 clipped to the
+        spec, or a discrete task's int64 indices. ValueError otherwise."""
         shape = (rows, *self._action_spec.shape)
         array = np.asarray(actions)
         if array.shape != shape:
             raise ValueError(f"actions must have shape {shape} ({rows} rows of the action spec's "
                              f"{self._action_spec.shape}), got shape {array.shape}")
-        return array
+        if isinstance(self._action_spec, specs.DiscreteArray):
+            return _indices(array, self._action_spec.num_values)
+        return validate_action(array, self._action_spec, rows)
 
 
 class NoiseStreams:
@@ -274,9 +278,7 @@ class RoomBatch(BatchEnvironment):
 
     def _checked(self, actions: object, rows: int) -> np.ndarray:
         array = super()._checked(actions, rows)
-        if self._levels is None:
-            return validate_action(array, self._action_spec, rows)[:, 0]
-        return self._levels[_indices(array, len(self._levels))]
+        return array[:, 0] if self._levels is None else self._levels[array]
 
     def _step_live(self, live: np.ndarray, omegas: np.ndarray, observation: dict, reward: np.ndarray,
                    discount: np.ndarray) -> np.ndarray:
@@ -333,9 +335,6 @@ class CheetahBatch(BatchEnvironment):
 
     def _started(self, slot: int) -> None:
         self._noise.start(slot, self._tasks[slot]._noise_random)
-
-    def _checked(self, actions: object, rows: int) -> np.ndarray:
-        return validate_action(super()._checked(actions, rows), self._action_spec, rows)
 
     def _step_live(self, live: np.ndarray, actions: np.ndarray, observation: dict, reward: np.ndarray,
                    discount: np.ndarray) -> np.ndarray:

@@ -10,6 +10,7 @@ import dm_env
 import numpy as np
 import pytest
 
+from dropdagger import compiled as compiled_code
 from dropdagger import experts, rollout, tasks
 from dropdagger.tasks import batch, dubins_room, half_cheetah, room
 
@@ -63,7 +64,7 @@ def _random_actions(env: batch.BatchEnvironment, steps: int, seed: int = 0) -> n
 def test_rooms_equal_single_rooms_bit_for_bit_through_crashes_exits_and_time_limits(noise: dict) -> None:
     seeds, kwargs = np.array([3, 10, 2**32 - 1, 7, 0, 5]), {**SMALL_ROOM, **noise}
     env = tasks.load_batch("dubins_room", "exit", 6, task_kwargs=kwargs, seeds=seeds)
-    assert isinstance(env, batch.RoomBatch) and env._noise.compiled
+    assert not compiled_code.enabled() or (isinstance(env, batch.RoomBatch) and env._noise.compiled)
     actions = _random_actions(env, 120)
     batched = _run(env, actions)
     reference = _reference("dubins_room", "exit", kwargs, seeds, actions)
@@ -94,7 +95,7 @@ def test_cheetahs_equal_single_cheetahs_through_the_time_limit(task: str, kwargs
         monkeypatch.setattr(half_cheetah, "_batch_kernel", lambda: None)
         monkeypatch.setattr(batch, "_normals_kernel", lambda: None)
     env = tasks.load_batch("half_cheetah", task, 3, task_kwargs=kwargs, seeds=[4, 1, 9])
-    assert isinstance(env, batch.CheetahBatch) and (env._kernel is not None) == compiled
+    assert isinstance(env, batch.CheetahBatch) and (env._kernel is not None) == (compiled and compiled_code.enabled())
     actions = _random_actions(env, 25)
     batched = _run(env, actions)
     assert (np.stack([t.step_type for t in batched]) == dm_env.StepType.LAST).sum() >= 3
@@ -163,6 +164,7 @@ def test_bad_actions_name_the_value(task: str, actions: np.ndarray, match: str) 
         env.step(actions)
 
 
+@pytest.mark.compiled
 def test_compiled_normals_are_numpys_legacy_standard_normal() -> None:
     for seed in (0, 12345):
         ours, theirs = np.random.RandomState(seed), np.random.RandomState(seed)
@@ -172,6 +174,7 @@ def test_compiled_normals_are_numpys_legacy_standard_normal() -> None:
         assert ours.standard_normal(3).tobytes() == theirs.standard_normal(3).tobytes()  # the streams moved alike
 
 
+@pytest.mark.compiled
 def test_rooms_with_an_odd_number_of_normals_draw_them_in_python() -> None:
     kwargs = {**SMALL_ROOM, "n_rays": 7, "sigma_1": 0.0}
     env = tasks.load_batch("dubins_room", "exit", 3, task_kwargs=kwargs, seeds=[0, 1, 2])
@@ -236,7 +239,7 @@ def test_the_loops_rollouts_are_the_same_with_the_batched_physics(task: str, kwa
     factory = rollout.env_factory(task, kwargs)
     batched = rollout.EnvBatch(factory, 3)
     alone = rollout.EnvBatch(lambda seed: factory(seed), 3)  # not a TaskFactory: each environment steps itself
-    assert batched.stepper is not None and alone.stepper is None
+    assert (batched.stepper is not None or not compiled_code.enabled()) and alone.stepper is None
     seeds = rollout.episode_seeds(0, 0, 0, 7)
     a, b = (rollout.run_episodes(batch, seeds, controller()) for batch in (batched, alone))
     for field in ("returns", "crashed", "lengths", "observations", "labels"):
@@ -253,6 +256,7 @@ def test_the_docs_example_runs() -> None:
     assert len(scope["finished"]) > 64 and set(scope["finished"]) <= {-1.0, 0.0, 1.0}
 
 
+@pytest.mark.compiled
 def test_a_subclassed_task_is_stepped_by_its_own_step() -> None:
     class Mine(dubins_room.DubinsExit):
         def get_reward(self, physics) -> float:

@@ -124,6 +124,7 @@ def _without_compiler(tmp_path: Path) -> dict:
     return {**os.environ, "CXX": "no-such-compiler", "PATH": str(empty), "DROPDAGGER_CACHE": str(tmp_path / "cache")}
 
 
+@pytest.mark.compiled
 def test_without_a_compiler_everything_runs_in_python_and_torch(tmp_path: Path) -> None:
     script = textwrap.dedent("""
         import warnings

@@ -332,6 +332,7 @@ def test_the_option_reaches_both_experts_through_load() -> None:
     assert np.all(returns == 1.0) and sum(calls) < 0.1 * steps.sum()
 
 
+@pytest.mark.compiled
 def test_the_compiled_wall_check_answers_as_numpy(expert: DubinsExpert) -> None:
     from dropdagger.experts import dubins
 

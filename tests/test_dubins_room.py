@@ -69,6 +69,7 @@ def test_the_car_does_not_see_itself() -> None:
     assert lidar.min() >= 50.0 - 1e-9
 
 
+@pytest.mark.compiled
 def test_lidar_equals_space_segment_query_first() -> None:
     env = _clean_env()
     physics = env.physics
@@ -98,6 +99,7 @@ def test_the_room_falls_back_to_python_without_the_compiled_kernel(monkeypatch) 
         room._room_kernel.cache_clear()
 
 
+@pytest.mark.compiled
 def test_compiled_steps_equal_python_steps_bit_for_bit() -> None:
     """Random steering from random starts until a crash or an exit: poses, flags and scans
     of the compiled step (tasks/room.cpp) equal those of the Python step at every step."""
