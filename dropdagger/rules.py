@@ -260,18 +260,31 @@ class DropoutDAgger(SamplingRule):
     id: ClassVar[str] = "dropout_dagger"
     tau: float = 0.3
     p: float = 0.6
+    # The ball's norm on continuous actions: "l2" (the paper's ||.||) or "max" (tau per dimension).
+    norm: str = "l2"
 
     def __post_init__(self) -> None:
         super().__post_init__()
         _check_tau(self.tau)
         _check("p", self.p, lambda v: 0.0 <= v <= 1.0, "in [0, 1]")
+        if self.norm not in ("l2", "max"):
+            raise ValueError(f"norm must be 'l2' or 'max', got {self.norm!r}")
 
     @staticmethod
     def p_hat(samples: np.ndarray, expert_action: np.ndarray, tau: float, space: ActionSpace = CONTINUOUS) -> np.ndarray:
         """Fraction of samples (N, B, ...) inside the tau-ball around the expert action (B, ...)."""
         return (space.distance(samples, np.asarray(expert_action)[None]) <= tau).mean(0)
 
+    def params(self) -> dict:
+        params = super().params()
+        if self.norm == "l2":  # the default: runs keep the identity they had before the option
+            del params["norm"]
+        return params
+
     def novice_acts(self, q: Query) -> np.ndarray:
+        if self.norm == "max" and not isinstance(q.space, DiscreteActions):
+            inside = np.abs(q.samples - np.asarray(q.expert_action)[None]).max(-1) <= self.tau
+            return inside.mean(0) >= self.p
         return self.p_hat(q.samples, q.expert_action, self.tau, q.space) >= self.p
 
 

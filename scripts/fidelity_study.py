@@ -9,7 +9,9 @@ the paper's claims that hold (dropdagger.claims).
 
 Runs go to results/study/ (all hypotheses in one folder, figures named FIGURE.ID, so a run two
 hypotheses share runs once; finished runs are read, not recomputed); the table to
-docs/results/study/table.md and table.csv. Reduced size: 6 DAgger epochs of 25 combined and 25
+docs/results/study/table.md and table.csv, the trade-off rows' (ids T0, T1, ...: is DropoutDAgger
+as safe as BehaviorCloning while its novice learns more and VanillaDAgger is less safe?) to
+docs/results/tradeoff/. Reduced size: 6 DAgger epochs of 25 combined and 25
 novice-alone episodes (the published curves are compared over the same epochs 0-5).
 """
 
@@ -96,15 +98,46 @@ HYPOTHESES: list[tuple[str, str, tuple[str, ...], list[str], dict]] = [
     ("H17", "20 passes per training, from scratch", ("fig3",), ["novice.train_epochs=20"], {}),
 ]
 
+# Trade-off rows: a setting where DropoutDAgger is as safe as BehaviorCloning, its novice learns
+# more than BehaviorCloning's and VanillaDAgger is less safe (`tradeoff`). Only those three rules
+# run; the same reduced size and literal reading underneath, the hypotheses' ids start with T.
+THREE = ("behavior_cloning", "dropout_dagger", "vanilla_dagger")
+WARM_100 = ["novice.train_steps=100", "novice.warm_start=true"]  # H3's budget: HalfCheetah novices start low
+SMALL = ["dagger.episodes=5"]  # 5 combined episodes per epoch (the novice-alone ones stay 25)
+TAU_SQRT6 = round(0.3 * math.sqrt(6), 3)  # tau = 0.3 per action dimension, as an L2 radius in six
+TRADEOFF: list[tuple[str, str, tuple[str, ...], list[str], dict]] = [
+    ("T0", "Dubins sigma_2 = 1 with 5 combined episodes per epoch", ("fig5",), DUBINS + SMALL, {}),
+    ("T1", "Dubins sigma_2 = 0.5 with 5 combined episodes per epoch", ("fig5",), ["task_kwargs.sigma_2=0.5"] + SMALL,
+     {}),
+    ("T2", "Dubins sigma_2 = 1, the car at 5 m/s, time limit 60 s", ("fig5",),
+     DUBINS + ["task_kwargs.speed=5.0", "task_kwargs.time_limit=60.0"], {}),
+    ("T3", "Dubins sigma_2 = 1, the car at 2 m/s, time limit 150 s", ("fig5",),
+     DUBINS + ["task_kwargs.speed=2.0", "task_kwargs.time_limit=150.0"], {}),
+    ("T4", f"HalfCheetah, H3's budget, DropoutDAgger's tau x sqrt(6) = {TAU_SQRT6} (L2)", ("fig3",), WARM_100,
+     {"dropout_dagger": {"tau": TAU_SQRT6}}),
+    ("T5", "HalfCheetah, H3's budget, DropoutDAgger's tau-ball per dimension (max-norm, tau = 0.3)", ("fig3",),
+     WARM_100, {"dropout_dagger": {"norm": "max"}}),
+    ("T6", f"noisy HalfCheetah (fig4), H3's budget, tau = {TAU_SQRT6} (L2)", ("fig4",), WARM_100,
+     {"dropout_dagger": {"tau": TAU_SQRT6}}),
+    ("T7", f"HalfCheetah, H3's budget, tau = {TAU_SQRT6} (L2), 5 combined episodes per epoch", ("fig3",),
+     WARM_100 + SMALL, {"dropout_dagger": {"tau": TAU_SQRT6}}),
+    ("T8", "gym's HalfCheetah-v1, 5 passes from scratch (H16), 5 combined episodes per epoch", ("fig3",),
+     ["novice.train_epochs=5", "task_kwargs.convention=\"gym\""] + SMALL, {}),
+]
+MARGIN = {"dubins": 0.1, "half_cheetah": 0.05}  # in returns; HalfCheetah: a fraction of the expert's return
+
 
 def presets_of(hid: str, figures: tuple[str, ...], overrides: list[str], run_changes: dict) -> list[dict]:
     """The hypothesis's presets: the paper's figures with its changes, at the reduced size,
-    named FIGURE.ID (all hypotheses share one output folder, so identical runs are shared)."""
+    named FIGURE.ID (all hypotheses share one output folder, so identical runs are shared);
+    a trade-off row's with only the rules its verdict reads."""
     out = []
     for figure in figures:
         literal = LITERAL + (["task_kwargs.sigma_2=10.0"] if figure in ("fig5", "fig6") else [])
         preset = copy.deepcopy(presets.apply_overrides(presets.load_preset(figure), literal + REDUCED + overrides))
         preset["figure"] = f"{figure}.{hid}"
+        if hid.startswith("T"):
+            preset["runs"] = [run for run in preset["runs"] if run["rule"] in THREE]
         for run in preset["runs"]:
             run.update(run_changes.get(run["rule"], {}))
         out.append(preset)
@@ -134,10 +167,15 @@ def distances(rows: list[dict]) -> dict[str, dict[str, float]]:
     return out
 
 
-def summary(hid: str, note: str, out: Path) -> list[dict]:
+def rows_of(hid: str, out: Path) -> list[dict]:
+    """The hypothesis's finished records, figure names without the ".ID"."""
     suffix = f".{hid}"
-    rows = [{**r, "figure": r["figure"][: -len(suffix)]} for r in read_results(out / "results.csv")
+    return [{**r, "figure": r["figure"][: -len(suffix)]} for r in read_results(out / "results.csv")
             if str(r["figure"]).endswith(suffix)]
+
+
+def summary(hid: str, note: str, out: Path) -> list[dict]:
+    rows = rows_of(hid, out)
     if not rows:
         return []
     checks = claims.evaluate(claims.means_of(rows))
@@ -172,6 +210,74 @@ def hand_over(rows: list[dict]) -> dict[str, float]:
     return {"epoch0_learning": round(start, 3), "dropout_drives_last": round(float(np.mean(share)), 3) if share else math.nan}
 
 
+def tradeoff(hid: str, note: str, out: Path) -> list[dict]:
+    """The trade-off verdict: per rule, safety (the combined system's return, mean over epochs)
+    and learning (the novice alone, mean over epochs >= 1), each the mean over seeds; the three
+    conditions against the margin (0.1 on the Dubins room, 5% of the expert's return on
+    HalfCheetah); how many seeds hold all three on their own; the CPU minutes of the runs'
+    phases."""
+    rows = rows_of(hid, out)
+    if not rows or {r["rule"] for r in rows} < set(THREE):
+        return []
+    seeds = sorted({int(r["seed"]) for r in rows})
+
+    def per_seed(rule: str, metric: str, seed: int) -> float:
+        return float(np.mean([float(r[f"{metric}_return"]) for r in rows if r["rule"] == rule
+                              and int(r["seed"]) == seed and (metric == "safety" or int(r["epoch"]) >= 1)]))
+
+    def holds(m: dict[tuple[str, str], float], margin: float) -> tuple[bool, bool, bool]:
+        bc_safety = m["behavior_cloning", "safety"]
+        return (m["dropout_dagger", "safety"] >= bc_safety - margin,
+                m["dropout_dagger", "learning"] >= m["behavior_cloning", "learning"] + margin,
+                m["vanilla_dagger", "safety"] <= bc_safety - margin)
+
+    cheetah = str(rows[0].get("task", "")).startswith("half_cheetah")
+    expert = [float(r["expert_return"]) for r in rows if r.get("expert_return") not in (None, "")]
+    margin = MARGIN["half_cheetah"] * float(np.mean(expert)) if cheetah else MARGIN["dubins"]
+    by_seed = {s: {(rule, metric): per_seed(rule, metric, s) for rule in THREE for metric in ("safety", "learning")}
+               for s in seeds}
+    mean = {k: float(np.mean([m[k] for m in by_seed.values()])) for k in by_seed[seeds[0]]}
+    held = holds(mean, margin)
+    dropout = [float(r["novice_fraction"]) for r in rows if r["rule"] == "dropout_dagger"]
+    return [{
+        "id": hid, "setting": note, "figure": rows[0]["figure"], "seeds": len(seeds),
+        "epochs": max(int(r["epoch"]) for r in rows) + 1, "margin": round(margin, 3),
+        **{f"{rule}_{metric}": round(v, 3) for (rule, metric), v in mean.items()},
+        "dropout_drives": round(float(np.mean(dropout)), 3),
+        "dropout_as_safe": held[0], "dropout_learns_more": held[1], "vanilla_less_safe": held[2],
+        "verdict": "trade-off" if all(held) else f"{sum(held)}/3",
+        "seeds_all_three": sum(all(holds(m, margin)) for m in by_seed.values()),
+        "cpu_minutes": round(sum(float(r[c]) for r in rows for c in r if c.startswith("time_")) / 60, 1),
+        "command": command(hid),
+    }]
+
+
+def tradeoff_markdown(table: list[dict]) -> str:
+    lines = ["| id | setting | margin | safety: BC / DropoutDAgger / VanillaDAgger | learning: BC / DropoutDAgger | "
+             "(1) DropoutDAgger as safe | (2) its novice learns more | (3) VanillaDAgger less safe | verdict | "
+             "seeds holding all three | DropoutDAgger's novice drives | CPU min |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    yes = {True: "yes", False: "no", "True": "yes", "False": "no"}
+    for r in sorted(table, key=lambda r: int(r["id"][1:])):
+        lines.append(
+            f"| {r['id']} | {r['setting']} | {float(r['margin']):.2f} | {float(r['behavior_cloning_safety']):.2f} / "
+            f"{float(r['dropout_dagger_safety']):.2f} / {float(r['vanilla_dagger_safety']):.2f} | "
+            f"{float(r['behavior_cloning_learning']):.2f} / {float(r['dropout_dagger_learning']):.2f} | "
+            f"{yes[r['dropout_as_safe']]} | {yes[r['dropout_learns_more']]} | {yes[r['vanilla_less_safe']]} | "
+            f"{r['verdict']} | {r['seeds_all_three']}/{r['seeds']} | {float(r['dropout_drives']):.2f} | "
+            f"{float(r['cpu_minutes']):.1f} |")
+    lines.append("")
+    lines.append("Safety: the combined system's return, mean over DAgger epochs 0-5; learning: the novice alone, mean "
+                 "over epochs 1-5; each the mean over seeds (reduced size: 6 epochs of 25 novice-alone episodes, 25 "
+                 "combined unless the row says otherwise). The trade-off holds where (1) DropoutDAgger's safety >= "
+                 "BehaviorCloning's - margin, (2) DropoutDAgger's learning >= BehaviorCloning's + margin and (3) "
+                 "VanillaDAgger's safety <= BehaviorCloning's - margin; margin 0.1 on the Dubins room, 5% of the "
+                 "expert's return on HalfCheetah. Seeds holding all three: the same test on each seed's own means. "
+                 "CPU min: the runs' recorded phase times. Each row: `python scripts/fidelity_study.py --only ID`; "
+                 "`--table-only` rebuilds this table and the study's from finished runs.")
+    return "\n".join(lines) + "\n"
+
+
 def _cell(value: object) -> str:
     return "-" if value in (None, "") or not math.isfinite(float(value)) else f"{float(value):.2f}"
 
@@ -202,17 +308,19 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--out", default=str(ROOT / "results" / "study"))
     parser.add_argument("--docs", default=str(ROOT / "docs" / "results" / "study"))
+    parser.add_argument("--tradeoff-docs", default=str(ROOT / "docs" / "results" / "tradeoff"))
     args = parser.parse_args()
-    by_id = {h[0]: h for h in HYPOTHESES}
+    every = HYPOTHESES + TRADEOFF
+    by_id = {h[0]: h for h in every}
     unknown = sorted(set(args.only or ()) - set(by_id))
     if unknown:
         raise SystemExit(f"unknown hypotheses {unknown}; valid: {list(by_id)}")
-    chosen = [by_id[h] for h in args.only] if args.only else HYPOTHESES  # in the order asked
+    chosen = [by_id[h] for h in args.only] if args.only else every  # in the order asked
     if args.list:
         for hid, note, figures, overrides, changes in chosen:
             print(f"{hid:4s} {','.join(figures):5s} {note}  {' '.join(overrides)} {changes or ''}")
         return
-    table = []
+    study, trade = [], []
     out = Path(args.out)
     for hid, note, figures, overrides, changes in chosen:
         if not args.table_only:
@@ -221,15 +329,25 @@ def main() -> None:
                                   progress=False, plot=False)
             print(f"{hid}: {time.perf_counter() - tic:.0f} s", flush=True)
         if (out / "results.csv").exists():
-            table += summary(hid, note, out)
-    docs = Path(args.docs)
+            if hid.startswith("T"):
+                trade += tradeoff(hid, note, out)
+            else:
+                study += summary(hid, note, out)
+    for docs, table, render in ((Path(args.docs), study, markdown), (Path(args.tradeoff_docs), trade, tradeoff_markdown)):
+        if table:
+            write_table(docs, table, render)
+
+
+def write_table(docs: Path, table: list[dict], render) -> None:
+    """Writes `table` to docs/table.csv and table.md; the rows already there of hypotheses with no
+    finished runs here stay."""
     docs.mkdir(parents=True, exist_ok=True)
-    if args.only and (docs / "table.csv").exists():  # keep the other hypotheses' rows
-        kept = [r for r in read_results_any(docs / "table.csv") if r["id"] not in {h[0] for h in chosen}]
-        table = kept + table
+    if (docs / "table.csv").exists():
+        fresh = {r["id"] for r in table}
+        table = [r for r in read_results_any(docs / "table.csv") if r["id"] not in fresh] + table
     write_csv(docs / "table.csv", table)
-    (docs / "table.md").write_text(markdown(table))
-    print(markdown(table))
+    (docs / "table.md").write_text(render(table))
+    print(render(table))
 
 
 def read_results_any(path: Path) -> list[dict]:

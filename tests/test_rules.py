@@ -40,6 +40,23 @@ def test_dropout_dagger_exact_decisions() -> None:
     assert decision.expert_queried.all()
 
 
+def test_dropout_dagger_max_norm_ball_is_tau_per_dimension() -> None:
+    expert = np.zeros((2, 6))
+    # State 0: every sample 0.25 off in all six dimensions (L2 0.61 > 0.3, max 0.25 <= 0.3); state 1:
+    # one dimension 0.35 off.
+    samples = np.zeros((4, 2, 6))
+    samples[:, 0] = 0.25
+    samples[:, 1, 0] = 0.35
+    q = _query(np.zeros((2, 6)), expert, samples)
+    assert not rules.DropoutDAgger(tau=0.3, p=0.6, n=4).novice_acts(q).any()
+    np.testing.assert_array_equal(rules.make_rule("dropout_dagger", tau=0.3, p=0.6, n=4, norm="max").novice_acts(q),
+                                  [True, False])
+    assert "norm" not in rules.DropoutDAgger().params()  # the default leaves runs' identities as they were
+    assert rules.DropoutDAgger(norm="max").params()["norm"] == "max"
+    with pytest.raises(ValueError, match="norm"):
+        rules.DropoutDAgger(norm="l1")
+
+
 def test_safe_dagger_star_and_boundaries() -> None:
     decision = rules.SafeDAggerStar(tau=0.5).decide(_query([[0.3, 0.4], [0.3, 0.41]], [[0, 0], [0, 0]]))
     np.testing.assert_array_equal(decision.novice_acted, [True, False])  # distance 0.5 <= tau

@@ -42,3 +42,33 @@ def test_hand_over_on_the_room_is_in_returns_and_tolerates_no_dropout_run() -> N
                                                           "checks_held": "1/5", "held": ""}]
     lines = study.markdown(table).splitlines()
     assert lines[2].endswith("| -0.20 | - |") and lines[3].endswith("| - | - |")
+
+
+def _records(rule: str, safety: tuple[float, ...], learning: tuple[float, ...], seed: int = 0) -> list[dict]:
+    return [{"figure": "fig5.T9", "task": "dubins_room/exit", "rule": rule, "seed": seed, "epoch": e,
+             "safety_return": s, "learning_return": lr, "novice_fraction": 0.5, "expert_return": 0.9,
+             "time_rollout": 30.0, "time_eval": 30.0} for e, (s, lr) in enumerate(zip(safety, learning))]
+
+
+def test_tradeoff_verdict_reads_the_three_conditions_with_the_margin(tmp_path, monkeypatch) -> None:
+    # Learning is the mean over epochs >= 1; safety over every epoch; margin 0.1 on the room.
+    records = (_records("behavior_cloning", (1.0, 1.0), (-1.0, 0.2)) + _records("dropout_dagger", (1.0, 0.9), (0.9, 0.4))
+               + _records("vanilla_dagger", (1.0, 0.6), (0.0, 0.6)))
+    monkeypatch.setattr(study, "read_results", lambda path: records)
+    (row,) = study.tradeoff("T9", "a setting", tmp_path)
+    assert row["margin"] == 0.1 and row["behavior_cloning_learning"] == 0.2 and row["dropout_dagger_safety"] == 0.95
+    assert (row["dropout_as_safe"], row["dropout_learns_more"], row["vanilla_less_safe"]) == (True, True, True)
+    assert row["verdict"] == "trade-off" and row["seeds_all_three"] == 1 and row["cpu_minutes"] == 6.0
+    records[3]["learning_return"] = 0.25  # DropoutDAgger's novice 0.05 above BehaviorCloning's: inside the margin
+    (row,) = study.tradeoff("T9", "a setting", tmp_path)
+    assert not row["dropout_learns_more"] and row["verdict"] == "2/3"
+    assert "| T9 | a setting | 0.10 | 1.00 / 0.95 / 0.80 | 0.20 / 0.25 | yes | no | yes | 2/3 | 0/1 |" in \
+        study.tradeoff_markdown([row])
+    monkeypatch.setattr(study, "read_results", lambda path: records[:4])  # a rule missing: no verdict
+    assert study.tradeoff("T9", "a setting", tmp_path) == []
+
+
+def test_tradeoff_rows_run_only_the_three_rules() -> None:
+    (preset,) = study.presets_of("T0", ("fig5",), study.DUBINS + study.SMALL, {})
+    assert sorted(r["rule"] for r in preset["runs"]) == sorted(study.THREE)
+    assert preset["dagger"] == {"epochs": 6, "episodes": 5, "eval_episodes": 25}
