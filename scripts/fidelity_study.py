@@ -214,8 +214,8 @@ def tradeoff(hid: str, note: str, out: Path) -> list[dict]:
     """The trade-off verdict: per rule, safety (the combined system's return, mean over epochs)
     and learning (the novice alone, mean over epochs >= 1), each the mean over seeds; the three
     conditions against the margin (0.1 on the Dubins room, 5% of the expert's return on
-    HalfCheetah); how many seeds hold all three on their own; the CPU minutes of the runs'
-    phases."""
+    HalfCheetah); how many seeds hold all three on their own; the wall minutes of the runs'
+    recorded phases (on a shared machine, not CPU time)."""
     rows = rows_of(hid, out)
     if not rows or {r["rule"] for r in rows} < set(THREE):
         return []
@@ -247,25 +247,26 @@ def tradeoff(hid: str, note: str, out: Path) -> list[dict]:
         "dropout_as_safe": held[0], "dropout_learns_more": held[1], "vanilla_less_safe": held[2],
         "verdict": "trade-off" if all(held) else f"{sum(held)}/3",
         "seeds_all_three": sum(all(holds(m, margin)) for m in by_seed.values()),
-        "cpu_minutes": round(sum(float(r[c]) for r in rows for c in r if c.startswith("time_")) / 60, 1),
+        "run_minutes": round(sum(float(r[c]) for r in rows for c in r if c.startswith("time_")) / 60, 1),
         "command": command(hid),
     }]
 
 
 def tradeoff_markdown(table: list[dict]) -> str:
-    lines = ["| id | setting | margin | safety: BC / DropoutDAgger / VanillaDAgger | learning: BC / DropoutDAgger | "
+    lines = ["| id | setting | margin | safety: BC / DropoutDAgger / VanillaDAgger | learning: BC / DropoutDAgger / VanillaDAgger | "
              "(1) DropoutDAgger as safe | (2) its novice learns more | (3) VanillaDAgger less safe | verdict | "
-             "seeds holding all three | DropoutDAgger's novice drives | CPU min |",
+             "seeds holding all three | DropoutDAgger's novice drives | run min |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     yes = {True: "yes", False: "no", "True": "yes", "False": "no"}
     for r in sorted(table, key=lambda r: int(r["id"][1:])):
         lines.append(
             f"| {r['id']} | {r['setting']} | {float(r['margin']):.2f} | {float(r['behavior_cloning_safety']):.2f} / "
             f"{float(r['dropout_dagger_safety']):.2f} / {float(r['vanilla_dagger_safety']):.2f} | "
-            f"{float(r['behavior_cloning_learning']):.2f} / {float(r['dropout_dagger_learning']):.2f} | "
+            f"{float(r['behavior_cloning_learning']):.2f} / {float(r['dropout_dagger_learning']):.2f} / "
+            f"{float(r['vanilla_dagger_learning']):.2f} | "
             f"{yes[r['dropout_as_safe']]} | {yes[r['dropout_learns_more']]} | {yes[r['vanilla_less_safe']]} | "
             f"{r['verdict']} | {r['seeds_all_three']}/{r['seeds']} | {float(r['dropout_drives']):.2f} | "
-            f"{float(r['cpu_minutes']):.1f} |")
+            f"{float(r['run_minutes']):.1f} |")
     lines.append("")
     lines.append("Safety: the combined system's return, mean over DAgger epochs 0-5; learning: the novice alone, mean "
                  "over epochs 1-5; each the mean over seeds (reduced size: 6 epochs of 25 novice-alone episodes, 25 "
@@ -273,7 +274,9 @@ def tradeoff_markdown(table: list[dict]) -> str:
                  "BehaviorCloning's - margin, (2) DropoutDAgger's learning >= BehaviorCloning's + margin and (3) "
                  "VanillaDAgger's safety <= BehaviorCloning's - margin; margin 0.1 on the Dubins room, 5% of the "
                  "expert's return on HalfCheetah. Seeds holding all three: the same test on each seed's own means. "
-                 "CPU min: the runs' recorded phase times. Each row: `python scripts/fidelity_study.py --only ID`; "
+                 "DropoutDAgger's novice drives: its share of the combined system's steps, mean over epochs. Run min: "
+                 "the wall minutes of the runs' recorded phases (rollout, labels, training, evaluation) on a 2-core "
+                 "machine shared with other jobs, not CPU time. Each row: `python scripts/fidelity_study.py --only ID`; "
                  "`--table-only` rebuilds this table and the study's from finished runs.")
     return "\n".join(lines) + "\n"
 

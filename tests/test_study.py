@@ -58,11 +58,11 @@ def test_tradeoff_verdict_reads_the_three_conditions_with_the_margin(tmp_path, m
     (row,) = study.tradeoff("T9", "a setting", tmp_path)
     assert row["margin"] == 0.1 and row["behavior_cloning_learning"] == 0.2 and row["dropout_dagger_safety"] == 0.95
     assert (row["dropout_as_safe"], row["dropout_learns_more"], row["vanilla_less_safe"]) == (True, True, True)
-    assert row["verdict"] == "trade-off" and row["seeds_all_three"] == 1 and row["cpu_minutes"] == 6.0
+    assert row["verdict"] == "trade-off" and row["seeds_all_three"] == 1 and row["run_minutes"] == 6.0
     records[3]["learning_return"] = 0.25  # DropoutDAgger's novice 0.05 above BehaviorCloning's: inside the margin
     (row,) = study.tradeoff("T9", "a setting", tmp_path)
     assert not row["dropout_learns_more"] and row["verdict"] == "2/3"
-    assert "| T9 | a setting | 0.10 | 1.00 / 0.95 / 0.80 | 0.20 / 0.25 | yes | no | yes | 2/3 | 0/1 |" in \
+    assert "| T9 | a setting | 0.10 | 1.00 / 0.95 / 0.80 | 0.20 / 0.25 / 0.60 | yes | no | yes | 2/3 | 0/1 |" in \
         study.tradeoff_markdown([row])
     monkeypatch.setattr(study, "read_results", lambda path: records[:4])  # a rule missing: no verdict
     assert study.tradeoff("T9", "a setting", tmp_path) == []
