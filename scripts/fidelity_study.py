@@ -265,7 +265,7 @@ def tradeoff_markdown(table: list[dict]) -> str:
             f"{float(r['behavior_cloning_learning']):.2f} / {float(r['dropout_dagger_learning']):.2f} / "
             f"{float(r['vanilla_dagger_learning']):.2f} | "
             f"{yes[r['dropout_as_safe']]} | {yes[r['dropout_learns_more']]} | {yes[r['vanilla_less_safe']]} | "
-            f"{r['verdict']} | {r['seeds_all_three']}/{r['seeds']} | {float(r['dropout_drives']):.2f} | "
+            f"{r['verdict']} | {int(float(r['seeds_all_three']))}/{int(float(r['seeds']))} | {float(r['dropout_drives']):.2f} | "
             f"{float(r['run_minutes']):.1f} |")
     lines.append("")
     lines.append("Safety: the combined system's return, mean over DAgger epochs 0-5; learning: the novice alone, mean "
