@@ -121,6 +121,8 @@ TRADEOFF: list[tuple[str, str, tuple[str, ...], list[str], dict]] = [
      {"dropout_dagger": {"tau": TAU_SQRT6}}),
     ("T7", f"HalfCheetah, H3's budget, tau = {TAU_SQRT6} (L2), 5 combined episodes per epoch", ("fig3",),
      WARM_100 + SMALL, {"dropout_dagger": {"tau": TAU_SQRT6}}),
+    ("T9", "HalfCheetah, H3's budget, DropoutDAgger's tau = 0.65 (L2), between H13's 0.6 and T4's", ("fig3",),
+     WARM_100, {"dropout_dagger": {"tau": 0.65}}),
     ("T8", "gym's HalfCheetah-v1, 5 passes from scratch (H16), 5 combined episodes per epoch", ("fig3",),
      ["novice.train_epochs=5", "task_kwargs.convention=\"gym\""] + SMALL, {}),
 ]
