@@ -43,7 +43,6 @@ def boolean(name: str, value: object) -> bool:
     return bool(value)
 
 
-
 def _array(name: str, value: object, shape: tuple[int, ...], kinds: str, expected: str) -> np.ndarray:
     """`value` as an array if its dtype kind is one of `kinds` and its shape `shape`, else ValueError."""
     try:

@@ -64,7 +64,7 @@ def demo(out: Path, seed: int = 0, video: bool = False, say: Callable[[str], Non
     """Draws a Dubins-room expert episode and a HalfCheetah filmstrip (and with `video`, both
     as animations); returns the files. `say` hears a line before each step that takes a while."""
     if video:
-        extras.require("notebooks", "dropdagger demo --video", ("imageio", "imageio_ffmpeg"))
+        extras.require("notebooks", "dropdagger demo --video", extras.VIDEO)
     out.mkdir(parents=True, exist_ok=True)
     written = videos(out, seed, say=say) if video else []
     say("drawing a Dubins-room expert episode")

@@ -42,7 +42,7 @@ def write_video(frames: Sequence[np.ndarray], path: str | Path, fps: int = 25) -
     """Writes RGB frames (H, W, 3) as an mp4 (H.264 via imageio-ffmpeg); returns the path."""
     from dropdagger import extras
 
-    extras.require("notebooks", "writing an mp4", ("imageio", "imageio_ffmpeg"))
+    extras.require("notebooks", "writing an mp4", extras.VIDEO)
     import imageio.v2 as imageio
 
     if not len(frames):

@@ -11,6 +11,8 @@ EXTRAS: dict[str, tuple[str, ...]] = {
     "sweep": ("dask", "distributed"),
 }
 """Each extra's importable modules (pyproject.toml's optional dependencies)."""
+VIDEO = ("imageio", "imageio_ffmpeg")
+"""What writing an mp4 needs of the notebooks extra."""
 
 
 def missing(extra: str, modules: tuple[str, ...] | None = None) -> list[str]:
