@@ -20,7 +20,7 @@ from dropdagger.drawing import write_video
 from dropdagger.experts.base import Expert
 from dropdagger.rollout import (CombinedController, Controller, EnvBatch, EnvFactory, ExpertController,
                                 NoviceController, Step, env_factory, episode_seeds, run_episodes, stream)
-from dropdagger.rules import DecisionRule, DropoutDAgger, SamplingRule
+from dropdagger.rules import DecisionRule, SamplingRule
 
 EXPERT_RGB, NOVICE_RGB = (31, 119, 180), (255, 127, 14)
 
@@ -48,8 +48,9 @@ class Recorder(Controller):
         self.acted = "novice" if bool(step.novice_acted[0]) else "expert"
         if isinstance(self.inner, CombinedController) and isinstance(self.inner.rule, SamplingRule):
             query, rule = self.inner.last_query, self.inner.rule
-            if query is not None and hasattr(rule, "tau"):  # DropoutDAgger and the rules like it
-                self.p_hat = float(DropoutDAgger.p_hat(query.samples, query.expert_action, rule.tau, query.space)[0])
+            confidence = None if query is None else rule.confidence(query)
+            if confidence is not None:  # DropoutDAgger and the rules like it: p_hat
+                self.p_hat = float(np.asarray(confidence).reshape(-1)[0])
         return step
 
 
@@ -132,7 +133,7 @@ def record(
     else:
         rng = np.random.default_rng(stream(seed, epoch, "rule"))
         controller = CombinedController(expert, novice, rule, epoch, rng, batch.view.space)
-    p = float(rule.p) if isinstance(rule, SamplingRule) and hasattr(rule, "p") else None
+    p = rule.threshold if isinstance(rule, SamplingRule) else None
     recorder = Recorder(controller)
     frames: list[np.ndarray] = []
     progress = {"step": 0, "total": 0.0}

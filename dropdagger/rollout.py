@@ -20,7 +20,7 @@ import numpy as np
 from dm_control.suite import base
 from dm_env import specs
 
-from dropdagger import plugins
+from dropdagger.tasks import plugins
 from dropdagger.experts.base import Expert
 from dropdagger.novice import Novice
 from dropdagger.rules import CONTINUOUS, ActionSpace, DecisionRule, DiscreteActions, Query

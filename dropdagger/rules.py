@@ -31,7 +31,8 @@ from typing import ClassVar
 import numpy as np
 import torch
 
-from dropdagger import checks, plugins
+from dropdagger import checks
+from dropdagger.tasks import plugins
 from dropdagger.novice import Novice
 from dropdagger.novice.model import MAX_SAMPLES
 
@@ -268,6 +269,16 @@ class SamplingRule(DecisionRule):
     def novice_action(self, q: Query) -> np.ndarray:
         return q.space.center(q.samples) if self.acts_with == "mean" else q.novice_action
 
+    def confidence(self, q: Query) -> np.ndarray | None:
+        """Per state, the statistic the rule compares with `threshold` (displays show it
+        beside the threshold); None for a rule without one."""
+        return None
+
+    @property
+    def threshold(self) -> float | None:
+        """The value `confidence` must reach for the novice to act; None without one."""
+        return None
+
 
 @dataclasses.dataclass
 class DropoutDAgger(SamplingRule):
@@ -298,11 +309,18 @@ class DropoutDAgger(SamplingRule):
             del params["norm"]
         return params
 
-    def novice_acts(self, q: Query) -> np.ndarray:
+    def confidence(self, q: Query) -> np.ndarray:
+        """p_hat: the fraction of the samples inside this rule's ball (its norm) per state."""
         if self.norm == "max" and not isinstance(q.space, DiscreteActions):
-            inside = np.abs(q.samples - np.asarray(q.expert_action)[None]).max(-1) <= self.tau
-            return inside.mean(0) >= self.p
-        return self.p_hat(q.samples, q.expert_action, self.tau, q.space) >= self.p
+            return (np.abs(q.samples - np.asarray(q.expert_action)[None]).max(-1) <= self.tau).mean(0)
+        return self.p_hat(q.samples, q.expert_action, self.tau, q.space)
+
+    @property
+    def threshold(self) -> float:
+        return float(self.p)
+
+    def novice_acts(self, q: Query) -> np.ndarray:
+        return self.confidence(q) >= self.p
 
 
 @dataclasses.dataclass
@@ -417,7 +435,18 @@ def _classifier(inputs: int) -> torch.nn.Module:
                                torch.nn.Linear(64, 1))
 
 
-RULES: dict[str, type[DecisionRule]] = {}
+def _checked_rule(cls: object, name: str) -> type[DecisionRule]:
+    """`cls` if it is a DecisionRule dataclass with an id, else ValueError naming it."""
+    if not (isinstance(cls, type) and issubclass(cls, DecisionRule) and dataclasses.is_dataclass(cls)):
+        raise ValueError(f"{name} is not a DecisionRule dataclass (got {cls!r})")
+    if not cls.id:
+        raise ValueError(f"{cls.__name__} needs a non-empty class attribute `id`")
+    return cls
+
+
+RULES: plugins.Registry[type[DecisionRule]] = plugins.Registry("rule", "dropdagger.rules", _checked_rule, DecisionRule,
+                                                               form="module:Class")
+"""Rule classes by id: the package's, those `register`ed here, installed packages' on first use."""
 
 
 def register(cls: type[DecisionRule]) -> type[DecisionRule]:
@@ -425,20 +454,17 @@ def register(cls: type[DecisionRule]) -> type[DecisionRule]:
     of this process; for worker processes, name it as "module:Class" or by an entry point)."""
     if not (isinstance(cls, type) and issubclass(cls, DecisionRule)):
         raise ValueError(f"a rule must be a DecisionRule subclass, got {cls!r}")
-    if not cls.id:
-        raise ValueError(f"{cls.__name__} needs a non-empty class attribute `id`")
-    RULES[cls.id] = cls
-    return cls
+    return RULES.add(cls.id, cls)
 
 
 for _cls in (BehaviorCloning, ExpertLabelsOnly, VanillaDAgger, SafeDAggerStar, DropoutDAgger, EnsembleDAgger, SafeDAgger):
-    register(_cls)
+    RULES.add(_cls.id, _cls, builtin=True)
 
 
 def available() -> list[str]:
     """Every rule id: the package's, those registered here, and installed packages' (entry
     points of the group ``dropdagger.rules``)."""
-    return sorted(set(RULES) | set(plugins.entry_points("dropdagger.rules")))
+    return RULES.names()
 
 
 def rule_class(rule_id: str) -> type[DecisionRule]:
@@ -447,18 +473,7 @@ def rule_class(rule_id: str) -> type[DecisionRule]:
     Raises:
       ValueError: for an unknown id, naming the valid ones, or an object that is not a rule.
     """
-    if rule_id in RULES:
-        return RULES[rule_id]
-    installed = plugins.entry_points("dropdagger.rules")
-    if rule_id in installed:
-        cls = plugins.load_entry_point(installed[rule_id], "rule", DecisionRule)
-    elif plugins.is_spec(rule_id):
-        cls = plugins.import_object(rule_id, "rule", DecisionRule)
-    else:
-        raise ValueError(f"unknown rule {rule_id!r}; valid rules: {available()}, or 'module:Class'")
-    if not (isinstance(cls, type) and issubclass(cls, DecisionRule) and dataclasses.is_dataclass(cls)):
-        raise ValueError(f"rule {rule_id!r} is not a DecisionRule dataclass (got {cls!r})")
-    return cls
+    return RULES.get(rule_id)
 
 
 def make_rule(rule_id: str, **params: object) -> DecisionRule:

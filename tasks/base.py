@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import collections
 from collections.abc import Sequence
+from typing import ClassVar
 
 import numpy as np
 from dm_control.rl import control
@@ -20,6 +21,10 @@ from dm_env import specs
 
 class ImitationTask(base.Task):
     """A dm_control task with the declarations an imitation loop reads."""
+
+    expert: ClassVar[str | None] = None
+    """The registered expert that labels this task (`dropdagger.experts.load(env=env)` reads
+    it); None where the task's domain name is its expert's."""
 
     def __init__(
         self,

@@ -383,7 +383,7 @@ def _model_addresses(physics: half_cheetah.Physics) -> tuple[int, ...]:
 @functools.cache
 def _normals_kernel() -> ctypes.CDLL | None:
     """tasks/normals.cpp (numpy's legacy normals for many streams), or None: numpy draws them."""
-    from dropdagger import compiled
+    from . import compiled
 
     library = compiled.optional(Path(__file__).with_name("normals.cpp"), (*compiled.OPTIMISE, "-ffp-contract=off"),
                                 "the batches' noise draws")

@@ -24,6 +24,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import math
+from typing import ClassVar
 
 import numpy as np
 from dm_control.rl import control
@@ -53,6 +54,8 @@ __all__ = ["DubinsExit", "DubinsExitDiscrete", "Physics", "RoomConfig", "SIGMA_1
 
 class DubinsExit(ImitationTask):
     """Drive out of the room through the exit without touching a wall."""
+
+    expert: ClassVar[str | None] = "dubins_room"
 
     def __init__(self, sigma_1: float = SIGMA_1, sigma_2: float = SIGMA_2, random: object = None,
                  action_values: np.ndarray | None = None) -> None:
@@ -126,6 +129,8 @@ class DubinsExitDiscrete(DubinsExit):
     An index that is not an integer in [0, levels) raises `ValueError` (indices are not
     clipped: a nearest category is not a meaningful correction).
     """
+
+    expert: ClassVar[str | None] = "dubins_room_discrete"
 
     def __init__(self, levels: int = 3, max_angular_velocity: float = RoomConfig.max_angular_velocity,
                  **kwargs: object) -> None:

@@ -35,6 +35,7 @@ import functools
 import glob
 import os
 from pathlib import Path
+from typing import ClassVar
 
 import mujoco as _mujoco
 import numpy as np
@@ -202,7 +203,7 @@ def _batch_kernel() -> tuple[ctypes.CDLL, np.ndarray] | None:
     """The compiled step of many models (tasks/half_cheetah.cpp) and MuJoCo's mj_step, mj_step1
     and mj_step2 from the library the bindings load; None where either is missing (the batch
     then steps each model through `Physics.step`)."""
-    from dropdagger import compiled
+    from . import compiled
 
     found = sorted(glob.glob(os.path.join(os.path.dirname(_mujoco.__file__), "*mujoco*.so*")))
     library = compiled.optional(Path(__file__).with_suffix(".cpp"), compiled.OPTIMISE, "HalfCheetah's batched step")
@@ -220,6 +221,8 @@ def _batch_kernel() -> tuple[ctypes.CDLL, np.ndarray] | None:
 class HalfCheetah(ImitationTask):
     """Run forward as fast as possible for 100 steps; the expert reads ``state``, the novice
     ``novice_state``; no episode counts as a crash."""
+
+    expert: ClassVar[str | None] = "half_cheetah"
 
     def __init__(
         self,

@@ -175,7 +175,7 @@ _HANDLES = ("cpSpaceSegmentQueryFirst", "cpBodySetVelocity", "cpBodySetAngularVe
 def _room_kernel() -> ctypes.CDLL | None:
     """The compiled step and scan (tasks/room.cpp), or None where they cannot be used (no
     compiler, $DROPDAGGER_COMPILED=0, or structs unlike pymunk's): Python runs them instead."""
-    from dropdagger import compiled
+    from . import compiled
 
     library = compiled.optional(Path(__file__).with_name("room.cpp"), (*compiled.OPTIMISE, "-ffp-contract=off"),
                                 "the room's step and lidar")

@@ -12,28 +12,43 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 from dm_control.rl import control  # noqa: E402
 
-from . import batch, dubins_room, half_cheetah  # noqa: E402
+from . import batch, dubins_room, half_cheetah, plugins  # noqa: E402
 from .base import ImitationTask  # noqa: E402
 
-_DOMAINS: dict[str, object] = {"dubins_room": dubins_room, "half_cheetah": half_cheetah}
 ENTRY_POINTS = "dropdagger.tasks"  # installed packages' domains: name -> a module with a SUITE
 
-ALL_TASKS: tuple[tuple[str, str], ...] = tuple(
-    (domain, task) for domain in sorted(_DOMAINS) for task in _DOMAINS[domain].SUITE
-)
-"""Every (domain, task) pair, as dm_control.suite.ALL_TASKS."""
-TASKS_BY_DOMAIN: dict[str, tuple[str, ...]] = {
-    domain: tuple(_DOMAINS[domain].SUITE) for domain in sorted(_DOMAINS)
-}
-"""Task names by domain, as dm_control.suite.TASKS_BY_DOMAIN."""
-PAPER: tuple[tuple[str, str], ...] = tuple(
-    (domain, task) for domain in sorted(_DOMAINS) for task in _DOMAINS[domain].SUITE.tagged("paper")
-)
-"""The tasks of the paper's figures (tag "paper"), as dm_control.suite.BENCHMARKING."""
-BEYOND: tuple[tuple[str, str], ...] = tuple(
-    (domain, task) for domain in sorted(_DOMAINS) for task in _DOMAINS[domain].SUITE.tagged("beyond")
-)
-"""The tasks beyond the paper (tag "beyond"), as dm_control.suite.EXTRA."""
+
+def _checked_domain(domain: object, name: str) -> object:
+    suite = getattr(domain, "SUITE", None)
+    if not isinstance(suite, Mapping) or not all(callable(f) for f in suite.values()):
+        raise ValueError(f"{name} needs a SUITE of task factories (a TaggedTasks), got {domain!r}")
+    return domain
+
+
+DOMAINS: plugins.Registry[object] = plugins.Registry("domain", ENTRY_POINTS, _checked_domain, form=None, plugin=False)
+"""Task domains by name (modules with a ``SUITE``): the package's, those `register`ed here and
+installed packages' (loaded on first use)."""
+DOMAINS.add("dubins_room", dubins_room, builtin=True)
+DOMAINS.add("half_cheetah", half_cheetah, builtin=True)
+
+
+def _pairs(tag: str | None = None) -> tuple[tuple[str, str], ...]:
+    suites = {domain: DOMAINS[domain].SUITE for domain in sorted(DOMAINS)}
+    return tuple((d, t) for d, suite in suites.items() for t in (suite if tag is None else suite.tagged(tag)))
+
+
+def __getattr__(name: str) -> object:
+    """The registry's tuples, as dm_control.suite's, computed at access so that `register`
+    never leaves them stale: ALL_TASKS (every (domain, task) pair), TASKS_BY_DOMAIN, PAPER
+    (the tasks of the paper's figures, tag "paper", as BENCHMARKING) and BEYOND (tag
+    "beyond", as EXTRA)."""
+    if name == "ALL_TASKS":
+        return _pairs()
+    if name == "TASKS_BY_DOMAIN":
+        return {domain: tuple(DOMAINS[domain].SUITE) for domain in sorted(DOMAINS)}
+    if name in ("PAPER", "BEYOND"):
+        return _pairs(name.lower())
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def register(domain_name: str, domain: object) -> None:
@@ -43,35 +58,12 @@ def register(domain_name: str, domain: object) -> None:
     Raises:
       ValueError: for a name that is taken or malformed, or a domain without a SUITE.
     """
-    global ALL_TASKS, TASKS_BY_DOMAIN
-    if not isinstance(domain_name, str) or not domain_name.isidentifier():
-        raise ValueError(f"a domain name must be an identifier, got {domain_name!r}")
-    if domain_name in ("dubins_room", "half_cheetah"):
-        raise ValueError(f"domain {domain_name!r} is the package's own; choose another name")
-    suite = getattr(domain, "SUITE", None)
-    if not isinstance(suite, Mapping) or not all(callable(f) for f in suite.values()):
-        raise ValueError(f"domain {domain_name!r} needs a SUITE of task factories (a TaggedTasks), got {domain!r}")
-    _DOMAINS[domain_name] = domain
-    ALL_TASKS = tuple((d, t) for d in sorted(_DOMAINS) for t in _DOMAINS[d].SUITE)
-    TASKS_BY_DOMAIN = {d: tuple(_DOMAINS[d].SUITE) for d in sorted(_DOMAINS)}
-
-
-def _installed() -> dict:
-    from importlib import metadata
-
-    return {ep.name: ep for ep in metadata.entry_points(group=ENTRY_POINTS)}
+    DOMAINS.add(domain_name, domain)
 
 
 def _domain(domain_name: str) -> object:
     """The domain module of `domain_name`, loading an installed package's on first use."""
-    if domain_name not in _DOMAINS:
-        installed = _installed()
-        if domain_name in installed:
-            register(domain_name, installed[domain_name].load())
-    if domain_name not in _DOMAINS:
-        valid = sorted(set(_DOMAINS) | set(_installed()))
-        raise ValueError(f"unknown domain {domain_name!r}; valid domains: {valid}")
-    return _DOMAINS[domain_name]
+    return DOMAINS.get(domain_name)
 
 
 def load(
@@ -163,9 +155,9 @@ def load_batch(
 def parse_task(name: str) -> tuple[str, str]:
     """Splits ``"domain/task"`` and checks it names a registered task."""
     domain, sep, task = str(name).partition("/")
-    known = sep and (domain in _DOMAINS or domain in _installed()) and task in _domain(domain).SUITE
+    known = sep and domain in DOMAINS.names() and task in _domain(domain).SUITE
     if not known:
-        names = [f"{d}/{t}" for d, t in ALL_TASKS] + [f"{d}/..." for d in sorted(set(_installed()) - set(_DOMAINS))]
+        names = [f"{d}/{t}" for d, t in _pairs()] + [f"{d}/..." for d in sorted(set(DOMAINS.installed()) - set(DOMAINS))]
         raise ValueError(f"unknown task {name!r}; valid tasks: {', '.join(names)}, or 'module:factory'")
     return domain, task
 

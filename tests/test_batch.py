@@ -10,7 +10,7 @@ import dm_env
 import numpy as np
 import pytest
 
-from dropdagger import compiled as compiled_code
+from dropdagger.tasks import compiled as compiled_code
 from dropdagger import experts, rollout, tasks
 from dropdagger.tasks import batch, dubins_room, half_cheetah, room
 

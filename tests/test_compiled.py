@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from dropdagger import compiled
+from dropdagger.tasks import compiled
 
 needs_compiler = pytest.mark.skipif(compiled.compiler() is None, reason="no C++ compiler")
 
@@ -31,7 +31,7 @@ def _load(source: Path, cache: Path, env: dict | None = None) -> subprocess.Comp
     """Builds (or loads) `source` in a fresh process with the cache at `cache`; prints the answer and path."""
     script = textwrap.dedent(f"""
         from pathlib import Path
-        from dropdagger import compiled
+        from dropdagger.tasks import compiled
         lib = compiled.build(Path({str(source)!r}), ("-O1", "-shared", "-fPIC"))
         print(lib.answer(), compiled.library_path(Path({str(source)!r}), ("-O1", "-shared", "-fPIC")))
     """)
@@ -105,7 +105,7 @@ def test_concurrent_first_builds_compile_once(tmp_path: Path) -> None:
         exec {compiled.compiler()} "$@"
     """))
     wrapper.chmod(wrapper.stat().st_mode | stat.S_IXUSR)
-    script = (f"from pathlib import Path; from dropdagger import compiled; "
+    script = (f"from pathlib import Path; from dropdagger.tasks import compiled; "
               f"print(compiled.build(Path({str(source)!r}), ('-O1', '-shared', '-fPIC')).answer())")
     env = {**os.environ, "DROPDAGGER_CACHE": str(cache), "CXX": str(wrapper)}
     processes = [subprocess.Popen([sys.executable, "-c", script], env=env, stdout=subprocess.PIPE,
@@ -129,7 +129,7 @@ def test_without_a_compiler_everything_runs_in_python_and_torch(tmp_path: Path) 
     script = textwrap.dedent("""
         import warnings
         from pathlib import Path
-        from dropdagger import compiled
+        from dropdagger.tasks import compiled
         from dropdagger.novice import NoviceConfig, native, training
         assert compiled.compiler() is None
         with warnings.catch_warnings(record=True) as caught:

@@ -70,10 +70,15 @@ def test_registering_in_python(monkeypatch) -> None:
     from coursework import hover
     from coursework.rules import CloseEnough
 
+    from dropdagger.tasks import suite
+
+    for registry in (suite.DOMAINS, experts.EXPERTS, rules.RULES):  # the registrations end with the test
+        monkeypatch.setattr(registry, "_items", dict(registry._items))
+    seen_before = tasks.ALL_TASKS  # read at access: a registration shows in later reads
     tasks.register("hover_here", hover)
     experts.register("hover_here", hover.expert)
     rules.register(CloseEnough)
-    assert ("hover_here", "stay") in tasks.ALL_TASKS
+    assert ("hover_here", "stay") in tasks.ALL_TASKS and ("hover_here", "stay") not in seen_before
     (entry,) = resolve(single_run("hover_here/stay", "close_enough", {"tolerance": 0.05},
                                   dagger={"epochs": 1, "episodes": 1, "eval_episodes": 1},
                                   novice={"train_epochs": 1}), [0])
@@ -104,7 +109,16 @@ def test_a_novice_network_of_ones_own(tmp_path: Path, monkeypatch) -> None:
     loaded = dagger.load_run(tmp_path)["novice"]
     assert loaded.act(loaded.obs_mean[None].numpy()).shape == (1, 1)
     with pytest.raises(ValueError, match="module"):
-        NoviceConfig(module="no_colon")
+        NoviceConfig(module="")
+    from dropdagger.novice import custom
+
+    with pytest.raises(ValueError, match="unknown novice module factory 'no_colon'"):
+        custom.ModuleNovice(3, 1, NoviceConfig(module="no_colon"))
+    monkeypatch.setattr(custom.MODULES, "_items", {})
+    from coursework.novices import wide_net
+
+    custom.register("wide", wide_net)  # a registered name works as the module's
+    assert custom.ModuleNovice(3, 1, NoviceConfig(module="wide")).factory is wide_net
 
 
 def test_both_kinds_of_novice_implement_the_novice_interface(monkeypatch) -> None:

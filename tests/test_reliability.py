@@ -600,7 +600,7 @@ def test_a_deep_or_wrongly_shaped_preset_names_its_file(tmp_path: Path, text: st
 
 
 def test_only_plugins_are_loaded_by_name_and_checked_before_a_call(tmp_path: Path, monkeypatch, capsys) -> None:
-    from dropdagger import plugins
+    from dropdagger.tasks import plugins
 
     with pytest.raises(ValueError, match="novice module factory 'builtins:print' must be a class or a function of your own, got <built-in"):
         dagger.run(TASK, experts.load("dubins_room"), rules.BehaviorCloning(),

@@ -248,7 +248,7 @@ def test_every_kernel_build_agrees_with_the_torch_trainer(monkeypatch) -> None:
 
 
 def test_kernel_build_follows_the_resolved_target(monkeypatch) -> None:
-    from dropdagger import compiled
+    from dropdagger.tasks import compiled
 
     for found, expected in (({"avx2", "fma", "avx512f"}, "avx512"), ({"avx2", "fma"}, "avx2"), ({"avx2"}, "generic"),
                             (set(), "generic")):

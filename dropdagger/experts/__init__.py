@@ -1,7 +1,9 @@
-"""Experts by domain: `load("dubins_room")`, `load("half_cheetah")`.
+"""Experts by name: `load("dubins_room")`, `load("half_cheetah")`, or `load(env=env)` for
+the expert a task declares (`ImitationTask.expert`).
 
 An expert is a callable on a task's observation dict that reads only the expert's view;
-`expert.batch(observations)` labels a stack of observations at once.
+`expert.batch(observations)` labels a stack of observations at once. Every expert, the
+package's own included, is a loader ``(env=None, **options) -> Expert`` in `EXPERTS`.
 """
 
 from __future__ import annotations
@@ -9,66 +11,98 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from dropdagger.experts.base import Expert
+from dropdagger.tasks import plugins
+from dropdagger.tasks.base import ImitationTask
 
-from dropdagger import plugins
-
-DOMAINS = ("dubins_room", "half_cheetah")
-_LOADERS: dict[str, Callable[..., Expert]] = {}
-ENTRY_POINTS = "dropdagger.experts"  # installed packages' experts: domain -> loader(env=None, **options)
+ENTRY_POINTS = "dropdagger.experts"  # installed packages' experts: name -> loader(env=None, **options)
+Loader = Callable[..., Expert]
 
 
-def register(domain_name: str, loader: Callable[..., Expert]) -> None:
-    """Makes `load(domain_name, env, **options)` call `loader(env=env, **options)`: the expert
-    of a task domain of your own (see `tasks.register`)."""
+def _checked_loader(loader: object, name: str) -> Loader:
     if not callable(loader):
-        raise ValueError(f"an expert loader must be callable (env=None, **options) -> Expert, got {loader!r}")
-    if domain_name in DOMAINS:
-        raise ValueError(f"domain {domain_name!r} is the package's own; choose another name")
-    _LOADERS[domain_name] = loader
+        raise ValueError(f"{name}: an expert loader must be callable (env=None, **options) -> Expert, got {loader!r}")
+    return loader
 
 
-def load(domain_name: str, env: object | None = None, load: str | None = None, **options: object) -> Expert:
-    """Returns the expert for `domain_name`.
+EXPERTS: plugins.Registry[Loader] = plugins.Registry("expert", ENTRY_POINTS, _checked_loader, Expert,
+                                                     form="module:function")
+"""Expert loaders by name: the package's, those `register`ed here, installed packages'."""
+
+
+def _dubins(env: object = None, **options: object) -> Expert:
+    """The Dubins-path planner, for the room of `env` (its parameters) or the default room."""
+    from dropdagger.experts.dubins import DubinsExpert
+
+    return DubinsExpert(**options) if env is None else DubinsExpert.for_task(env, **options)
+
+
+def _dubins_discrete(env: object = None, **options: object) -> Expert:
+    """The planner's action snapped to the nearest of a discrete room's declared levels."""
+    from dropdagger.experts.dubins_discrete import DiscreteDubinsExpert
+
+    if env is None:
+        raise ValueError("the dubins_room_discrete expert needs the environment (its action levels)")
+    return DiscreteDubinsExpert.for_task(env, **options)
+
+
+def _half_cheetah(env: object = None, **options: object) -> Expert:
+    """The shipped TRPO policy matching `env`'s frame skip and convention (default: rllab's, 5)."""
+    from dropdagger.experts.half_cheetah import HalfCheetahExpert
+
+    return HalfCheetahExpert.load(**options) if env is None else HalfCheetahExpert.for_task(env, **options)
+
+
+for _name, _loader in (("dubins_room", _dubins), ("dubins_room_discrete", _dubins_discrete),
+                       ("half_cheetah", _half_cheetah)):
+    EXPERTS.add(_name, _loader, builtin=True)
+DOMAINS = ("dubins_room", "half_cheetah")  # the package's task domains, each with its expert
+
+
+def register(name: str, loader: Loader) -> None:
+    """Makes `load(name, env, **options)` call `loader(env=env, **options)`: the expert of a
+    task domain of your own (see `tasks.register`)."""
+    EXPERTS.add(name, loader)
+
+
+def declared(env: object) -> str | None:
+    """The expert `env`'s task declares (`ImitationTask.expert`), or None."""
+    task = getattr(env, "task", None)
+    return task.expert if isinstance(task, ImitationTask) else None
+
+
+def load(domain_name: str | None = None, env: object | None = None, load: str | None = None,
+         **options: object) -> Expert:
+    """Returns the expert of `domain_name`, or the one `env`'s task declares.
 
     Args:
-      domain_name: "dubins_room", "half_cheetah", a domain registered with `register`, or one
-        an installed package names (entry points of the group ``dropdagger.experts``).
+      domain_name: a registered expert ("dubins_room", "half_cheetah", one added with
+        `register` or by an installed package under the entry points ``dropdagger.experts``);
+        a task domain whose task declares another expert of that domain (the room's discrete
+        task, "dubins_room_discrete") gets the declared one. None: the declared one.
       env: an environment of the task, to match a task built with non-default parameters.
       load: "module:function", a loader of your own to call as `function(env=env, **options)`
         instead (for a task given as "module:factory").
       **options: the expert's own settings (its class's keyword arguments).
 
     Raises:
-      ValueError: for an unknown domain, or a loader that does not give an Expert.
+      ValueError: for an unknown expert, no name and no declaration, or a loader that does
+        not give an Expert.
     """
     if load is not None:
-        expert = plugins.import_object(load, "expert loader", Expert)(env=env, **options)
-    elif domain_name == "dubins_room":
-        from dropdagger.experts.dubins import DubinsExpert
-        from dropdagger.experts.dubins_discrete import DiscreteDubinsExpert
-
-        if env is None:
-            return DubinsExpert(**options)
-        if getattr(env.task, "action_values", None) is not None:  # exit_discrete declares its actions' values
-            return DiscreteDubinsExpert.for_task(env, **options)
-        return DubinsExpert.for_task(env, **options)
-    elif domain_name == "half_cheetah":
-        from dropdagger.experts.half_cheetah import HalfCheetahExpert
-
-        if env is None:
-            return HalfCheetahExpert.load(**options)
-        return HalfCheetahExpert.for_task(env, **options)
+        loader: Loader = plugins.import_object(load, "expert loader", Expert)
+        name = load
     else:
-        installed = plugins.entry_points(ENTRY_POINTS)
-        if domain_name not in _LOADERS and domain_name in installed:
-            register(domain_name, plugins.load_entry_point(installed[domain_name], "expert loader", Expert))
-        if domain_name not in _LOADERS:
-            valid = sorted(set(DOMAINS) | set(_LOADERS) | set(installed))
-            raise ValueError(f"unknown domain {domain_name!r}; valid domains: {valid}, or load='module:function'")
-        expert = _LOADERS[domain_name](env=env, **options)
+        task_expert = declared(env)
+        if domain_name is None and task_expert is None:
+            raise ValueError(f"no expert named, and {env!r} declares none (ImitationTask.expert)")
+        name = domain_name if domain_name is not None else task_expert
+        if task_expert is not None and domain_name is not None and task_expert.startswith(domain_name + "_"):
+            name = task_expert  # a domain's variant task names its own expert
+        loader = EXPERTS.get(name)
+    expert = loader(env=env, **options)
     if not isinstance(expert, Expert):
-        raise ValueError(f"the expert loader for {domain_name!r} gave {expert!r}, not an Expert")
+        raise ValueError(f"the expert loader for {name!r} gave {expert!r}, not an Expert")
     return expert
 
 
-__all__ = ["DOMAINS", "Expert", "load", "register"]
+__all__ = ["DOMAINS", "EXPERTS", "Expert", "declared", "load", "register"]

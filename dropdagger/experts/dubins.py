@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dropdagger import compiled
+from dropdagger.tasks import compiled
 from dropdagger.experts import dubins_paths
 from dropdagger.experts.base import Expert
 from dropdagger.tasks.dubins_room import RoomConfig

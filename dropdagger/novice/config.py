@@ -79,8 +79,8 @@ class NoviceConfig:
         checks.real("concrete_init", self.concrete_init, lambda v: 0.0 < v < 1.0, "a number in (0, 1)")
         for name in ("concrete_temperature", "concrete_length_scale", "concrete_precision"):
             checks.real(name, getattr(self, name), lambda v: v > 0, "a finite number > 0")
-        if self.module is not None and not (isinstance(self.module, str) and ":" in self.module):
-            raise ValueError(f"module must be 'package.module:function' or None, got {self.module!r}")
+        if self.module is not None and not (isinstance(self.module, str) and self.module):
+            raise ValueError(f"module must be 'package.module:function', a registered name or None, got {self.module!r}")
         if self.device not in DEVICES:
             raise ValueError(f"device must be one of {list(DEVICES)}, got {self.device!r}")
 

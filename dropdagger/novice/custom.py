@@ -1,4 +1,5 @@
-"""A novice of your own: any torch module, named by its factory ("module:function", called as
+"""A novice of your own: any torch module, named by its factory ("module:function", a name
+`register`ed here or an installed package's entry point of ``dropdagger.novices``; called as
 ``function(obs_size, act_size)``), in place of the built-in batched MLP.
 
 MC dropout comes from the module's own dropout layers: `act` runs it in eval mode, `sample` in
@@ -15,9 +16,27 @@ import dataclasses
 import numpy as np
 import torch
 
-from dropdagger import plugins
+from dropdagger.tasks import plugins
 from dropdagger.novice import streams
 from dropdagger.novice.config import NoviceConfig
+
+
+def _checked_factory(factory: object, name: str) -> object:
+    if not callable(factory):
+        raise ValueError(f"{name} must be callable (obs_size, act_size) -> torch.nn.Module, got {factory!r}")
+    return factory
+
+
+MODULES: plugins.Registry = plugins.Registry("novice module factory", "dropdagger.novices", _checked_factory,
+                                             form="module:function")
+"""Novice module factories by name: those `register`ed here, installed packages' (entry points
+``dropdagger.novices``) and "module:function"."""
+
+
+def register(name: str, factory: object) -> None:
+    """Makes ``NoviceConfig(module=name)`` build the novice with `factory(obs_size, act_size)`
+    (in this process; for workers, name it "module:function" or by an entry point)."""
+    MODULES.add(name, factory)
 
 
 class ModuleNovice:
@@ -28,7 +47,7 @@ class ModuleNovice:
     def __init__(self, obs_size: int, act_size: int, config: NoviceConfig, seed: int = 0) -> None:
         if config.concrete or config.ensemble_size != 1:
             raise ValueError("a module novice has its own dropout layers: concrete and ensembles are the MLP's options")
-        self.factory = plugins.import_object(config.module, "novice module factory")
+        self.factory = MODULES.get(config.module)
         self.obs_size, self.act_size, self.config = int(obs_size), int(act_size), config
         self.sizes = config.module  # what novices must share to be trained in one call
         self.reinitialise(seed)

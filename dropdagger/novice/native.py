@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dropdagger import compiled
+from dropdagger.tasks import compiled
 from dropdagger.files import atomic_write
 
 SOURCE = Path(__file__).with_name("kernel.cpp")
