@@ -35,80 +35,8 @@ from dropdagger import checks
 from dropdagger.tasks import plugins
 from dropdagger.novice import Novice
 from dropdagger.novice.model import MAX_SAMPLES
-
-
-@dataclasses.dataclass(frozen=True)
-class ContinuousActions:
-    """Actions in R^A, shape (B, A): L2 distance, samples summarised by their mean."""
-
-    def distance(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        return np.linalg.norm(np.asarray(a) - np.asarray(b), axis=-1)
-
-    def center(self, samples: np.ndarray) -> np.ndarray:
-        """The action a set of samples (N, B, A) stands for: their mean."""
-        return samples.mean(0)
-
-    def spread(self, samples: np.ndarray) -> np.ndarray:
-        """L2 norm of the per-dimension standard deviation of samples (N, B, A), (B,)."""
-        return np.linalg.norm(samples.std(0), axis=-1)
-
-
-@dataclasses.dataclass(frozen=True)
-class DiscreteActions:
-    """Action indices, shape (B,), into `values` (e.g. angular velocities): the distance is
-    |values[a] - values[b]|, so a tau below the smallest gap means "the same action"; samples
-    (N, B) are summarised by their most frequent action."""
-
-    values: tuple[float, ...]
-
-    def distance(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        values = np.asarray(self.values)
-        return np.abs(values[np.asarray(a, dtype=int)] - values[np.asarray(b, dtype=int)])
-
-    def center(self, samples: np.ndarray) -> np.ndarray:
-        """The majority action of samples (N, B); ties go to the lowest index."""
-        counts = (samples[..., None] == np.arange(len(self.values))).sum(0)
-        return counts.argmax(-1)
-
-    def spread(self, samples: np.ndarray) -> np.ndarray:
-        """The share of samples that disagree with the majority, (B,)."""
-        return 1.0 - (samples == self.center(samples)[None]).mean(0)
-
-
-CONTINUOUS = ContinuousActions()
-ActionSpace = ContinuousActions | DiscreteActions
-
-
-@dataclasses.dataclass
-class Query:
-    """What a rule sees for a batch of B states: actions have shape (B, A), or (B,) indices
-    for a discrete action space."""
-
-    epoch: int
-    novice_observation: np.ndarray
-    novice_action: np.ndarray
-    """The novice's deterministic action (dropout off)."""
-    expert_action: np.ndarray
-    samples: np.ndarray | None
-    """MC-dropout samples (N, B, A) or (N, B) when the rule's `n_samples` > 0."""
-    rng: np.random.Generator
-    space: ActionSpace = CONTINUOUS
-    """The action space's distance and summary of samples."""
-
-
-@dataclasses.dataclass
-class Decision:
-    """The outcome for a batch: the action taken and who took it."""
-
-    action: np.ndarray
-    novice_acted: np.ndarray
-    expert_queried: np.ndarray
-    """States where the expert's action was needed (it acted, or its label is kept)."""
-
-
-def distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """L2 distance between continuous actions along the last axis."""
-    return CONTINUOUS.distance(a, b)
+# Re-exported: a rule's inputs and answer are part of the rules' interface.
+from dropdagger.decisions import CONTINUOUS, ActionSpace, ContinuousActions, Decision, DiscreteActions, Query, distance  # noqa: F401
 
 
 def _check(name: str, value: object, ok: Callable[[float], bool], expected: str) -> None:

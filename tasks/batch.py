@@ -265,11 +265,11 @@ class RoomBatch(BatchEnvironment):
         self._flags = np.zeros(self.num_envs, dtype=np.int32)  # room.cpp's bits: 1 crashed, 2 exited
         self._sigmas = (task.sigma_1, task.sigma_2)
         rays = self._config.n_rays
-        self._z = np.zeros((self.num_envs, 2, rays))  # room._standard_normals' rows: z1, z2 (0 for a zero sigma)
+        self._z = np.zeros((self.num_envs, 2, rays))  # room.standard_normals' rows: z1, z2 (0 for a zero sigma)
         offset = 0 if task.sigma_1 > 0 else rays
         count = rays * ((task.sigma_1 > 0) + (task.sigma_2 > 0))
         self._noise = NoiseStreams(self.num_envs, count, self._z.reshape(self.num_envs, 2 * rays)[:, offset:],
-                                   self._z, lambda stream: room._standard_normals(stream, (rays,), *self._sigmas))
+                                   self._z, lambda stream: room.standard_normals(stream, (rays,), *self._sigmas))
         self._levels = task.action_values if isinstance(task, DubinsExitDiscrete) else None
 
     def _started(self, slot: int) -> None:

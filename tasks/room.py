@@ -1,5 +1,6 @@
-"""The Dubins car's room in pymunk: its parameters, exact kinematics, lidar and its noise,
-the `control.Physics` that steps it, and a top-down rendering (used by `tasks.dubins_room`).
+"""The Dubins car's room in pymunk: its parameters, exact kinematics, the lidar and the
+`control.Physics` that steps it (used by `tasks.dubins_room`); the parameters and kinematics
+are in `room_geometry`, the lidar's noise in `lidar_noise`, the drawing in `room_drawing`.
 
 Geometry: the room is [0, room_size]^2, walls are zero-thickness pymunk segments on its
 boundary, with one gap of `exit_width` centred in the top wall (y = room_size). The car is a
@@ -10,7 +11,6 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
-import dataclasses
 import functools
 import math
 import warnings
@@ -20,151 +20,17 @@ from pathlib import Path
 import numpy as np
 import pymunk
 from dm_control.rl import control
-from PIL import Image, ImageDraw
 from pymunk._chipmunk import ffi as _ffi
 from pymunk._chipmunk import lib as _cp
 
-START_FRACTION = 0.6  # the start square's side, as a fraction of the room's
-MAX_RAYS = 10_000  # a bound on a scan's cost (each ray is one pymunk query)
-# Arcs are swept for collisions as chords whose sagitta is at most this many metres.
-SWEEP_TOLERANCE = 1e-4
+from . import room_drawing
+from .lidar_noise import noisy_lidar, standard_normals
+# Re-exported: the room module has always offered its parameters and kinematics.
+from .room_geometry import MAX_RAYS, START_FRACTION, SWEEP_TOLERANCE, RoomConfig, _chord, arc_step, positive, wrap_angle  # noqa: F401
 
 _WALL_CATEGORY = 0b01
 _CAR_CATEGORY = 0b10
 _WALLS_ONLY = pymunk.ShapeFilter(mask=_WALL_CATEGORY)
-
-
-def positive(name: str, value: float) -> float:
-    """`value` as a float if it is a finite number > 0, else ValueError naming it."""
-    if isinstance(value, bool) or not (isinstance(value, (int, float, np.number)) and np.isfinite(value) and value > 0):
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-    return float(value)
-
-
-@dataclasses.dataclass(frozen=True)
-class RoomConfig:
-    """Room, car and lidar parameters, checked once; the expert reads the same object."""
-
-    room_size: float = 100.0
-    exit_width: float = 20.0
-    n_rays: int = 100
-    lidar_range: float = 100.0
-    speed: float = 10.0
-    control_timestep: float = 0.1
-    max_angular_velocity: float = 1.0
-    car_radius: float = 1.0
-
-    def __post_init__(self) -> None:
-        for field in dataclasses.fields(self):
-            if field.name != "n_rays":
-                value = positive(field.name, getattr(self, field.name))
-                object.__setattr__(self, field.name, value)
-        rays = self.n_rays
-        if isinstance(rays, bool) or not isinstance(rays, (int, np.integer)) or not 1 <= rays <= MAX_RAYS:
-            raise ValueError(f"n_rays must be an integer in [1, {MAX_RAYS}], got {rays!r}")
-        object.__setattr__(self, "n_rays", int(self.n_rays))
-        margin = (1.0 - START_FRACTION) / 2 * self.room_size
-        if self.car_radius >= margin:
-            raise ValueError(
-                f"car_radius must be < {margin} (the start square's distance to the walls), "
-                f"got {self.car_radius!r}"
-            )
-        low, high = 2 * self.car_radius, self.room_size - 2 * self.car_radius
-        if not low < self.exit_width < high:
-            raise ValueError(
-                f"exit_width must be in ({low}, {high}): wider than the car and leaving wall "
-                f"on both sides of the gap, got {self.exit_width!r}"
-            )
-
-    @property
-    def exit_span(self) -> tuple[float, float]:
-        """The gap's x range in the top wall."""
-        half = self.exit_width / 2
-        return self.room_size / 2 - half, self.room_size / 2 + half
-
-    @property
-    def walls(self) -> tuple[tuple[tuple[float, float], tuple[float, float]], ...]:
-        """Wall segments as ((x0, y0), (x1, y1)): bottom, right, left, top left, top right."""
-        size, (gap_low, gap_high) = self.room_size, self.exit_span
-        return (
-            ((0.0, 0.0), (size, 0.0)),
-            ((size, 0.0), (size, size)),
-            ((0.0, 0.0), (0.0, size)),
-            ((0.0, size), (gap_low, size)),
-            ((gap_high, size), (size, size)),
-        )
-
-    @functools.cached_property
-    def wall_boxes(self) -> tuple[tuple[float, float, float, float], ...]:
-        """The walls as (x_min, y_min, x_max, y_max) boxes (each is axis-aligned), the form
-        distance checks want; computed once per config (the expert's checks read it per batch)."""
-        return tuple((min(a[0], b[0]), min(a[1], b[1]), max(a[0], b[0]), max(a[1], b[1])) for a, b in self.walls)
-
-    @property
-    def turning_radius(self) -> float:
-        """Minimum turning radius, speed / max_angular_velocity."""
-        return self.speed / self.max_angular_velocity
-
-    @property
-    def start_box(self) -> tuple[float, float]:
-        """Range of the start positions' x and y."""
-        margin = (1.0 - START_FRACTION) / 2 * self.room_size
-        return margin, self.room_size - margin
-
-
-def arc_step(pose: np.ndarray, omega: float, speed: float, dt: float) -> np.ndarray:
-    """Exact Dubins kinematics over `dt` at constant angular velocity `omega`.
-
-    The car moves along the chord of its arc: length `speed * dt * sinc(omega * dt / 2)`, in
-    the direction of the mean heading. One formula for arcs and straights, no cancellation at
-    small omega.
-    """
-    x, y, heading = pose
-    dx, dy = _chord(heading, omega, speed, dt)
-    return np.array([x + dx, y + dy, wrap_angle(heading + omega * dt)])
-
-
-def _chord(heading: float, omega: float, speed: float, dt: float) -> tuple[float, float]:
-    half = omega * dt / 2
-    length = speed * dt * (math.sin(half) / half if half != 0.0 else 1.0)
-    return length * math.cos(heading + half), length * math.sin(heading + half)
-
-
-def wrap_angle(angle: float | np.ndarray) -> float | np.ndarray:
-    """An angle (float or array) wrapped into [-pi, pi)."""
-    if isinstance(angle, float):
-        return (angle + math.pi) % (2 * math.pi) - math.pi
-    return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
-
-
-def noisy_lidar(
-    clean: np.ndarray,
-    sigma_1: float,
-    sigma_2: float,
-    lidar_range: float,
-    random: np.random.RandomState,
-) -> np.ndarray:
-    """The paper's lidar noise: clip(z1 + (1 + z2) x, 0, lidar_range), fresh z per ray.
-
-    z1 ~ N(0, sigma_1) is drawn before z2 ~ N(0, sigma_2); a zero sigma draws nothing.
-    `lidar_range` may be inf (no clipping).
-    """
-    clean = np.asarray(clean, dtype=np.float64)
-    z = _standard_normals(random, clean.shape, sigma_1, sigma_2)
-    return np.minimum(np.maximum(sigma_1 * z[0] + (1.0 + sigma_2 * z[1]) * clean, 0.0), lidar_range)
-
-
-def _standard_normals(random: np.random.RandomState, shape: tuple[int, ...], sigma_1: float,
-                      sigma_2: float) -> np.ndarray:
-    """The noise's draws, (2, *shape): z1's row, then z2's; a zero sigma draws nothing (its row is 0)."""
-    if sigma_1 > 0 and sigma_2 > 0:  # one draw of both: the same numbers as two in turn
-        return random.standard_normal((2, *shape))
-    z = np.zeros((2, *shape))
-    if sigma_1 > 0:
-        z[0] = random.standard_normal(shape)
-    if sigma_2 > 0:
-        z[1] = random.standard_normal(shape)
-    return z
 
 
 _HANDLES = ("cpSpaceSegmentQueryFirst", "cpBodySetVelocity", "cpBodySetAngularVelocity", "cpBodySetPosition",
@@ -391,7 +257,7 @@ class Physics(control.Physics):
         lidar_range, random)`: the same draws and numbers, scan and noise in one compiled call."""
         if self._kernel is None:
             return noisy_lidar(self.lidar(), sigma_1, sigma_2, self.config.lidar_range, random)
-        z = _standard_normals(random, (self.config.n_rays,), sigma_1, sigma_2)
+        z = standard_normals(random, (self.config.n_rays,), sigma_1, sigma_2)
         ranges = np.empty(self.config.n_rays)
         self._kernel.dd_room_noisy_lidar(*self._addresses, self._rays_address, z.ctypes.data, sigma_1, sigma_2,
                                          ranges.ctypes.data)
@@ -472,7 +338,6 @@ class Physics(control.Physics):
         low, high = self.config.exit_span
         return y > self.config.room_size and low < x < high
 
-    # --- rendering ----------------------------------------------------------------------
     def render(self, height: int = 240, width: int = 320, camera_id: int | str = -1, overlays: tuple = (),
                depth: bool = False, segmentation: bool = False, scene_option: object = None,
                render_flag_overrides: dict | None = None) -> np.ndarray:
@@ -485,44 +350,8 @@ class Physics(control.Physics):
         set MuJoCo's visual flags and have nothing to act on here. A 2-D room has no depth
         buffer, segmentation or text overlays: asking for them is a ValueError.
         """
-        if depth or segmentation:
-            raise ValueError(f"the Dubins room renders RGB only (a 2-D drawing has no depth or segmentation), "
-                             f"got depth={depth!r}, segmentation={segmentation!r}")
-        if overlays:
-            raise ValueError(f"the Dubins room draws no text overlays, got {overlays!r}")
-        if camera_id not in (-1, 0, "top") or isinstance(camera_id, bool):
-            raise ValueError(f"camera_id must be -1, 0 or 'top' (the top-down view), got {camera_id!r}")
-        if not all(isinstance(n, (int, np.integer)) and not isinstance(n, bool) and n >= 1 for n in (height, width)):
-            raise ValueError(f"height and width must be integers >= 1, got {height!r} x {width!r}")
-        cfg = self.config
-        margin = 0.05 * cfg.room_size
-        scale = min(height, width) / (cfg.room_size + 2 * margin)
-        off_x = (width - scale * cfg.room_size) / 2
-        off_y = (height - scale * cfg.room_size) / 2
-
-        def px(x: float, y: float) -> tuple[float, float]:
-            return off_x + scale * x, height - (off_y + scale * y)
-
-        image = Image.new("RGB", (width, height), (245, 245, 240))
-        draw = ImageDraw.Draw(image)
-        x, y, heading = self._pose
-        for r, angle in zip(self.lidar(), self._ray_angles + heading):
-            end = (x + r * math.cos(angle), y + r * math.sin(angle))
-            draw.line([px(x, y), px(*end)], fill=(250, 170, 160), width=1)
-        wall_width = max(1, round(scale * 1.0))
-        for a, b in cfg.walls:
-            draw.line([px(*a), px(*b)], fill=(40, 40, 40), width=wall_width)
-        low, high = cfg.exit_span
-        gap = [px(low, cfg.room_size), px(high, cfg.room_size)]
-        draw.line(gap, fill=(60, 180, 75), width=wall_width)
-        radius = max(2.0, scale * cfg.car_radius)
-        cx, cy = px(x, y)
-        colour = (200, 30, 30) if self._crashed else (30, 90, 200)
-        draw.ellipse([cx - radius, cy - radius, cx + radius, cy + radius], fill=colour)
-        nose_length = 3 * cfg.car_radius
-        nose = px(x + nose_length * math.cos(heading), y + nose_length * math.sin(heading))
-        draw.line([(cx, cy), nose], fill=(20, 20, 20), width=max(1, round(radius / 2)))
-        return np.asarray(image, dtype=np.uint8)
+        room_drawing.check_render_arguments(height, width, camera_id, overlays, depth, segmentation)
+        return room_drawing.draw(self.config, self._pose, self._ray_angles, self.lidar(), self._crashed, height, width)
 
 
 class NamedView:

@@ -44,6 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from dropdagger.tasks import compiled
+from dropdagger.experts.dubins_plans import Plans
 from dropdagger.experts import dubins_paths
 from dropdagger.experts.base import Expert
 from dropdagger.tasks.dubins_room import RoomConfig
@@ -78,51 +79,6 @@ def _episode_ids(episodes: np.ndarray, batch: int) -> np.ndarray:
     if len(np.unique(ids)) != batch:
         raise ValueError(f"episodes must not repeat an id within a batch, got {ids.tolist()}")
     return ids
-
-
-class _Plans:
-    """Per-episode plans in rows of flat arrays, so a batch gathers them in one index.
-
-    Rows of ended episodes are reused; `put` for a known id overwrites its row (ids are
-    unique only within one phase of episodes).
-    """
-
-    def __init__(self) -> None:
-        self.rows: dict[int, int] = {}
-        self.free: list[int] = []
-        self.signs, self.segments = np.zeros((0, 3)), np.zeros((0, 3))
-        self.lengths, self.steps = np.zeros(0), np.zeros(0, dtype=np.int64)
-        self.predicted = np.zeros((0, 3))  # where the car is if it followed the plan so far
-
-    def slots(self, ids: np.ndarray) -> np.ndarray:
-        """Rows (B,) of ids, -1 for unknown ones."""
-        return np.array([self.rows.get(i, -1) for i in ids.tolist()], dtype=np.intp)
-
-    def put(self, ids: np.ndarray, signs: np.ndarray, segments: np.ndarray,
-            lengths: np.ndarray, starts: np.ndarray) -> None:
-        """Stores fresh plans (at step 0, predicted at their start) for ids."""
-        for i in ids.tolist():
-            if i not in self.rows:
-                if not self.free:
-                    self._grow()
-                self.rows[i] = self.free.pop()
-        slots = self.slots(ids)
-        self.signs[slots], self.segments[slots], self.lengths[slots] = signs, segments, lengths
-        self.steps[slots], self.predicted[slots] = 0, starts
-
-    def drop(self, ids: np.ndarray) -> None:
-        for i in ids.tolist():
-            row = self.rows.pop(int(i), None)
-            if row is not None:
-                self.free.append(row)
-
-    def _grow(self) -> None:
-        old = len(self.lengths)
-        extra = max(old, 64)
-        for name in ("signs", "segments", "lengths", "steps", "predicted"):
-            value = getattr(self, name)
-            setattr(self, name, np.concatenate([value, np.zeros((extra, *value.shape[1:]), value.dtype)]))
-        self.free.extend(range(old + extra - 1, old - 1, -1))
 
 
 class DubinsExpert(Expert):
@@ -168,7 +124,7 @@ class DubinsExpert(Expert):
                 f"plan), got {replan_distance!r}"
             )
         self.replan_distance = float(replan_distance)
-        self._plans = _Plans()
+        self._plans = Plans()
         self.config = cfg = config or RoomConfig()
         self._wall_boxes = np.array(cfg.wall_boxes, dtype=np.float64)
         self.radius = cfg.turning_radius
