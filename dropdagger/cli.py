@@ -111,6 +111,12 @@ def _plot(args: argparse.Namespace) -> None:
         for path in plot_fans(results_rows(args.dir), out):
             print(path)
         return
+    if args.tradeoff:
+        from dropdagger.tradeoff import plot_frontiers
+
+        for path in plot_frontiers(results_rows(args.dir), out):
+            print(path)
+        return
     for path in plot_results(results_rows(args.dir), out):
         print(f"{path} (and .pdf)")
 
@@ -123,6 +129,11 @@ def _report(args: argparse.Namespace) -> None:
         from dropdagger.seeds import markdown as per_seed
 
         print(per_seed(results_rows(args.dir), claims_only=args.claims))
+        return
+    if args.tradeoff:
+        from dropdagger import tradeoff
+
+        print(tradeoff.markdown(results_rows(args.dir)))
         return
     from dropdagger.report import checks_markdown, markdown
 
@@ -213,6 +224,9 @@ def _add_plot(sub: argparse._SubParsersAction, formatter: type) -> None:
     p.add_argument("--quiet", action="store_true", help="no status lines on stderr")
     p.add_argument("--fans", action="store_true", help="instead, per figure FIG_fans.png: each line's single seeds, "
                                                        "their 10-90%% band and the published run on top")
+    p.add_argument("--tradeoff", action="store_true",
+                   help="instead, per figure FIG_tradeoff.png: safety against learning of BehaviorCloning, "
+                        "VanillaDAgger and each DropoutDAgger setting, and where the trade-off holds")
     p.set_defaults(func=_plot)
 
 
@@ -225,6 +239,9 @@ def _add_report(sub: argparse._SubParsersAction, formatter: type) -> None:
     p.add_argument("--per-seed", action="store_true",
                    help="instead, each published point's percentile among the single seeds, and on how many seeds "
                         "each claim holds (with --claims, only the claims)")
+    p.add_argument("--tradeoff", action="store_true",
+                   help="instead, per DropoutDAgger setting: is it as safe as BehaviorCloning, does its novice "
+                        "learn more, is VanillaDAgger less safe (dropdagger.tradeoff)")
     p.set_defaults(func=_report)
 
 

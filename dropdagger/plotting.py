@@ -147,6 +147,35 @@ def figure_title(figure: str, title: str = "", quick: bool = False) -> str:
     return f"{name}: {title}" + (" (quick size)" if quick else "") if title else name + (" (quick size)" if quick else "")
 
 
+def _legend_entries(axes: Sequence, paper_marks: Mapping[str, str]) -> tuple[list, list[str]]:
+    """The figure legend's handles and labels: the first panel's, entries only later panels
+    have (the expert's ceiling), and one dotted entry per published dropout rate."""
+    handles, labels = axes[0].get_legend_handles_labels()
+    for ax in axes[1:]:  # entries only some panels have (the expert's ceiling)
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            if label not in labels:
+                handles.append(handle)
+                labels.append(label)
+    for marker, rate in paper_marks.items():
+        handles.append(plt.Line2D([], [], color="grey", lw=1.0, alpha=0.6, linestyle=":", marker=marker or None,
+                                  mfc="none", ms=3))
+        labels.append(f"paper, d={rate} (dotted)" if marker else "paper (published, dotted)")
+    return handles, labels
+
+
+def _style_panel(ax: plt.Axes, panel: str, last_epoch: float) -> None:
+    """A curve panel's title, labels, grid and limits."""
+    heading, ylabel = PANEL_TITLES.get(panel, (panel, panel))
+    ax.set_title(heading)
+    ax.set_xlabel("DAgger epoch")
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
+    ax.set_xlim(-0.3, last_epoch + 0.3)
+    if panel == "novice_fraction":
+        ax.set_ylim(-0.03, 1.03)
+
+
 def plot_figure(rows: Sequence[Mapping], figure: str, panels: Sequence[str] | None = None, title: str = "",
                 show_paper: bool = True, quick: bool = False) -> plt.Figure:
     """One figure of the paper from its rows of the results table."""
@@ -164,6 +193,11 @@ def plot_figure(rows: Sequence[Mapping], figure: str, panels: Sequence[str] | No
     seeds = 0
     paper_marks = {}
     for ax, panel in zip(axes[0], panels):
+        if panel == "tradeoff":  # safety against learning, where the trade-off holds (dropdagger.tradeoff)
+            from dropdagger.tradeoff import plot_frontier
+
+            plot_frontier(rows, figure, ax, title="safety against learning", legend=False)
+            continue
         metric = {"safety": "safety_return", "learning": "learning_return"}.get(panel, panel)
         stats = aggregate(rows, metric)
         for line in order:
@@ -187,25 +221,8 @@ def plot_figure(rows: Sequence[Mapping], figure: str, panels: Sequence[str] | No
             ceiling = aggregate([{**r, "setting": "expert"} for r in rows], "expert_return")["expert"]
             ax.plot(ceiling[0], ceiling[1], color="0.4", lw=1.0, ls="--", zorder=1, label="expert, same starts")
         _note_coinciding(ax, stats, order, info)
-        heading, ylabel = PANEL_TITLES.get(panel, (panel, panel))
-        ax.set_title(heading)
-        ax.set_xlabel("DAgger epoch")
-        ax.set_ylabel(ylabel)
-        ax.grid(alpha=0.3)
-        ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
-        ax.set_xlim(-0.3, last_epoch + 0.3)
-        if panel == "novice_fraction":
-            ax.set_ylim(-0.03, 1.03)
-    handles, labels = axes[0][0].get_legend_handles_labels()
-    for ax in axes[0][1:]:  # entries only some panels have (the expert's ceiling)
-        for handle, label in zip(*ax.get_legend_handles_labels()):
-            if label not in labels:
-                handles.append(handle)
-                labels.append(label)
-    for marker, rate in paper_marks.items():
-        handles.append(plt.Line2D([], [], color="grey", lw=1.0, alpha=0.6, linestyle=":", marker=marker or None,
-                                  mfc="none", ms=3))
-        labels.append(f"paper, d={rate} (dotted)" if marker else "paper (published, dotted)")
+        _style_panel(ax, panel, last_epoch)
+    handles, labels = _legend_entries(axes[0], paper_marks)
     right = 1 - legend_width / fig.get_figwidth()
     fig.legend(handles, labels, loc="center left", bbox_to_anchor=(right, 0.5), fontsize=8, frameon=False)
     held = ", ".join(f"{s:g}" for s in sorted({float(r["seed"]) for r in rows}))  # which seeds, not only how many

@@ -125,6 +125,32 @@ def _cell(value: float | None, sd: float | None = None, digits: int = 2) -> str:
     return f"{text} ± {sd:.{digits}f}" if sd is not None and sd > 0 else text
 
 
+def _grid_table(figure: str, grid: Sequence[Mapping], digits: int) -> list[str]:
+    """The tau/p sensitivity table's lines, per dropout rate."""
+    parts = [f"Sensitivity to tau and p ({figure}): per dropout rate, the range over the tau/p settings "
+             "of each setting's mean over epochs and seeds.\n",
+             "| dropout | settings | learning: min - max | learning: sd over settings | "
+             "safety: min - max | novice's share: min - max |", "|---|---|---|---|---|---|"]
+    for g in grid:
+        parts.append(f"| {g['dropout']} | {g['settings']} | {g['learning_min']:.{digits}f} - "
+                     f"{g['learning_max']:.{digits}f} | {g['learning_sd']:.{digits}f} | "
+                     f"{g['safety_min']:.{digits}f} - {g['safety_max']:.{digits}f} | "
+                     f"{g['share_min']:.2f} - {g['share_max']:.2f} |")
+    return parts + [""]
+
+
+def _rates_table(figure: str, rates: Mapping[str, Mapping[int, float]]) -> list[str]:
+    """The learned dropout rates' table lines, a row per layer and a column per epoch."""
+    epochs = sorted({e for per_epoch in rates.values() for e in per_epoch})
+    parts = [f"Learned dropout rates ({figure}): mean over Concrete Dropout runs and seeds, "
+             "layer 0 being the input layer.\n",
+             "| layer | " + " | ".join(f"epoch {e}" for e in epochs) + " |", "|---|" + "---|" * len(epochs)]
+    for layer, per_epoch in rates.items():
+        parts.append(f"| {layer} | " + " | ".join(f"{per_epoch[e]:.3f}" if e in per_epoch else "-"
+                                                for e in epochs) + " |")
+    return parts + [""]
+
+
 def markdown(results: str | Path | Sequence[Mapping]) -> str:
     """The report's tables as Markdown, from a results table (a path, or its rows)."""
     rows = read_results(Path(results)) if isinstance(results, (str, Path)) else check_results(results)
@@ -162,28 +188,9 @@ def markdown(results: str | Path | Sequence[Mapping]) -> str:
                          "epochs: " + ", ".join(f"{m} {np.mean(v):.{digits}f}" for m, v in gap.items() if v) + ".")
         parts.append("")
         if figure in grids:
-            parts.append(f"Sensitivity to tau and p ({figure}): per dropout rate, the range over the tau/p settings "
-                         "of each setting's mean over epochs and seeds.\n")
-            parts.append("| dropout | settings | learning: min - max | learning: sd over settings | "
-                         "safety: min - max | novice's share: min - max |")
-            parts.append("|---|---|---|---|---|---|")
-            for g in grids[figure]:
-                parts.append(f"| {g['dropout']} | {g['settings']} | {g['learning_min']:.{digits}f} - "
-                             f"{g['learning_max']:.{digits}f} | {g['learning_sd']:.{digits}f} | "
-                             f"{g['safety_min']:.{digits}f} - {g['safety_max']:.{digits}f} | "
-                             f"{g['share_min']:.2f} - {g['share_max']:.2f} |")
-            parts.append("")
-        rates = all_rates.get(figure)
-        if rates:
-            epochs = sorted({e for per_epoch in rates.values() for e in per_epoch})
-            parts.append(f"Learned dropout rates ({figure}): mean over Concrete Dropout runs and seeds, "
-                         "layer 0 being the input layer.\n")
-            parts.append("| layer | " + " | ".join(f"epoch {e}" for e in epochs) + " |")
-            parts.append("|---|" + "---|" * len(epochs))
-            for layer, per_epoch in rates.items():
-                parts.append(f"| {layer} | " + " | ".join(f"{per_epoch[e]:.3f}" if e in per_epoch else "-"
-                                                        for e in epochs) + " |")
-            parts.append("")
+            parts += _grid_table(figure, grids[figure], digits)
+        if all_rates.get(figure):
+            parts += _rates_table(figure, all_rates[figure])
     checked = checks_markdown(rows)
     if checked:
         parts += ["### The paper's claims\n", checked, ""]

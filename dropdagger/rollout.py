@@ -333,6 +333,24 @@ class _Tally:
             seconds_expert=seconds_expert, trajectories=self.trajectories, lengths=self.lengths)
 
 
+def _start_episodes(batch: EnvBatch, seeds: Sequence[int | None], live: dict[int, tuple[int, dm_env.TimeStep]],
+                    next_episode: int, controller: Controller,
+                    on_step: Callable[[int, dm_env.Environment, dm_env.TimeStep], None] | None) -> int:
+    """Resets every free slot to the next episodes (while any are left), tells the controller
+    they began, and returns the number of the next episode to start."""
+    started = [slot for slot in range(len(batch.envs)) if slot not in live][: len(seeds) - next_episode]
+    for slot in started:
+        seed = seeds[next_episode]
+        live[slot] = (next_episode, batch.reset(slot, None if seed is None else int(seed), next_episode))
+        if on_step is not None:
+            on_step(next_episode, batch.envs[slot], live[slot][1])
+        next_episode += 1
+    if started:
+        controller.begin(np.array([live[s][0] for s in started]),
+                         batch.split([live[s][1].observation for s in started])[1])
+    return next_episode
+
+
 def run_episodes(
     batch: EnvBatch,
     seeds: Sequence[int | None],
@@ -362,16 +380,7 @@ def run_episodes(
     next_episode, finished = 0, 0
     expert_before = controller.expert_seconds
     while live or next_episode < n:
-        started = [slot for slot in range(len(batch.envs)) if slot not in live][: n - next_episode]
-        for slot in started:
-            seed = seeds[next_episode]
-            live[slot] = (next_episode, batch.reset(slot, None if seed is None else int(seed), next_episode))
-            if on_step is not None:
-                on_step(next_episode, batch.envs[slot], live[slot][1])
-            next_episode += 1
-        if started:
-            controller.begin(np.array([live[s][0] for s in started]),
-                             batch.split([live[s][1].observation for s in started])[1])
+        next_episode = _start_episodes(batch, seeds, live, next_episode, controller, on_step)
         order = sorted(live)
         novice_obs, expert_obs = batch.split([live[s][1].observation for s in order])
         step = controller(novice_obs, expert_obs, np.array([live[s][0] for s in order]))

@@ -331,6 +331,25 @@ def train(config: TrainConfig, out: Path, export: Path | str | None = None, prog
         return _train(config, out, export, progress)
 
 
+def _finish(config: TrainConfig, model: object, normalizer: object, out: Path, export: Path, as_dict: dict,
+            wall: float) -> dict:
+    """The trained expert: the best periodic evaluation's policy (else the final one), its
+    record in the folder, the policy and record at `export`."""
+    policy = export_policy(model, normalizer)
+    if (out / "best_policy.pt").exists():  # the best periodic evaluation, else the final policy
+        policy = _load_best(policy, out / "best_policy.pt")
+    record = {
+        "algorithm": {"trpo": "TRPO (sb3-contrib)", "sac": "SAC (stable-baselines3)",
+                      "ars": "ARS (sb3-contrib)"}[config.algorithm],
+        "config": as_dict,
+        "train_wall_s": round(wall, 1),
+        **evaluation_record(policy, config.frame_skip, config.convention, config.final_eval_episodes),
+    }
+    (out / "record.json").write_text(json.dumps(record, indent=2) + "\n")
+    save_policy(policy, export, record)
+    return record
+
+
 def _train(config: TrainConfig, out: Path, export: Path | str | None, progress: bool) -> dict:
     """`train`'s work, with torch's threads already set."""
     from dropdagger import extras
@@ -384,16 +403,4 @@ def _train(config: TrainConfig, out: Path, export: Path | str | None, progress: 
         model.learn(remaining, callback=Monitor(), reset_num_timesteps=False, progress_bar=progress)
         save()
 
-    policy = export_policy(model, normalizer)
-    if (out / "best_policy.pt").exists():  # the best periodic evaluation, else the final policy
-        policy = _load_best(policy, out / "best_policy.pt")
-    record = {
-        "algorithm": {"trpo": "TRPO (sb3-contrib)", "sac": "SAC (stable-baselines3)",
-                      "ars": "ARS (sb3-contrib)"}[config.algorithm],
-        "config": as_dict,
-        "train_wall_s": round(state["wall"], 1),
-        **evaluation_record(policy, config.frame_skip, config.convention, config.final_eval_episodes),
-    }
-    (out / "record.json").write_text(json.dumps(record, indent=2) + "\n")
-    save_policy(policy, export, record)
-    return record
+    return _finish(config, model, normalizer, out, export, as_dict, state["wall"])

@@ -30,6 +30,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from dropdagger import claims, experiments, presets  # noqa: E402
+from dropdagger.tradeoff import verdicts as tradeoff_verdicts  # noqa: E402
 from dropdagger.tables import read_results, write_csv  # noqa: E402
 
 SEEDS = (0, 1, 2)
@@ -126,7 +127,6 @@ TRADEOFF: list[tuple[str, str, tuple[str, ...], list[str], dict]] = [
     ("T8", "gym's HalfCheetah-v1, 5 passes from scratch (H16), 5 combined episodes per epoch", ("fig3",),
      ["novice.train_epochs=5", "task_kwargs.convention=\"gym\""] + SMALL, {}),
 ]
-MARGIN = {"dubins": 0.1, "half_cheetah": 0.05}  # in returns; HalfCheetah: a fraction of the expert's return
 
 
 def presets_of(hid: str, figures: tuple[str, ...], overrides: list[str], run_changes: dict) -> list[dict]:
@@ -213,42 +213,22 @@ def hand_over(rows: list[dict]) -> dict[str, float]:
 
 
 def tradeoff(hid: str, note: str, out: Path) -> list[dict]:
-    """The trade-off verdict: per rule, safety (the combined system's return, mean over epochs)
-    and learning (the novice alone, mean over epochs >= 1), each the mean over seeds; the three
-    conditions against the margin (0.1 on the Dubins room, 5% of the expert's return on
-    HalfCheetah); how many seeds hold all three on their own; the wall minutes of the runs'
-    recorded phases (on a shared machine, not CPU time)."""
+    """The trade-off verdict (`dropdagger.tradeoff`) of the row's DropoutDAgger run, with the
+    wall minutes of the runs' recorded phases (on a shared machine, not CPU time)."""
     rows = rows_of(hid, out)
-    if not rows or {r["rule"] for r in rows} < set(THREE):
+    found = tradeoff_verdicts(rows) if rows else []
+    if not found:
         return []
-    seeds = sorted({int(r["seed"]) for r in rows})
-
-    def per_seed(rule: str, metric: str, seed: int) -> float:
-        return float(np.mean([float(r[f"{metric}_return"]) for r in rows if r["rule"] == rule
-                              and int(r["seed"]) == seed and (metric == "safety" or int(r["epoch"]) >= 1)]))
-
-    def holds(m: dict[tuple[str, str], float], margin: float) -> tuple[bool, bool, bool]:
-        bc_safety = m["behavior_cloning", "safety"]
-        return (m["dropout_dagger", "safety"] >= bc_safety - margin,
-                m["dropout_dagger", "learning"] >= m["behavior_cloning", "learning"] + margin,
-                m["vanilla_dagger", "safety"] <= bc_safety - margin)
-
-    cheetah = str(rows[0].get("task", "")).startswith("half_cheetah")
-    expert = [float(r["expert_return"]) for r in rows if r.get("expert_return") not in (None, "")]
-    margin = MARGIN["half_cheetah"] * float(np.mean(expert)) if cheetah else MARGIN["dubins"]
-    by_seed = {s: {(rule, metric): per_seed(rule, metric, s) for rule in THREE for metric in ("safety", "learning")}
-               for s in seeds}
-    mean = {k: float(np.mean([m[k] for m in by_seed.values()])) for k in by_seed[seeds[0]]}
-    held = holds(mean, margin)
-    dropout = [float(r["novice_fraction"]) for r in rows if r["rule"] == "dropout_dagger"]
+    (v,) = found
     return [{
-        "id": hid, "setting": note, "figure": rows[0]["figure"], "seeds": len(seeds),
-        "epochs": max(int(r["epoch"]) for r in rows) + 1, "margin": round(margin, 3),
-        **{f"{rule}_{metric}": round(v, 3) for (rule, metric), v in mean.items()},
-        "dropout_drives": round(float(np.mean(dropout)), 3),
-        "dropout_as_safe": held[0], "dropout_learns_more": held[1], "vanilla_less_safe": held[2],
-        "verdict": "trade-off" if all(held) else f"{sum(held)}/3",
-        "seeds_all_three": sum(all(holds(m, margin)) for m in by_seed.values()),
+        "id": hid, "setting": note, "figure": rows[0]["figure"], "seeds": len(v.seeds),
+        "epochs": max(int(float(r["epoch"])) for r in rows) + 1, "margin": round(v.margin, 3),
+        **{f"{rule}_{metric}": round(values[rule], 3) for metric, values in (("safety", v.safety), ("learning", v.learning))
+           for rule in THREE},
+        "dropout_drives": round(v.drives, 3),
+        "dropout_as_safe": v.held[0], "dropout_learns_more": v.held[1], "vanilla_less_safe": v.held[2],
+        "verdict": "trade-off" if v.holds else f"{sum(v.held)}/3",
+        "seeds_all_three": v.seeds_holding,
         "run_minutes": round(sum(float(r[c]) for r in rows for c in r if c.startswith("time_")) / 60, 1),
         "command": command(hid),
     }]

@@ -1,0 +1,61 @@
+"""The trade-off verdicts (dropdagger.tradeoff): each condition against the margin, on shared
+seeds, with ties within the margin not counted as wins."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import pytest  # noqa: E402
+
+from dropdagger import tradeoff  # noqa: E402
+
+
+def _rows(rule: str, safety: float, learning: float, seeds=(0, 1, 2), setting: str | None = None,
+          figure: str = "f", task: str = "dubins_room/exit", expert: float | str = "", **params) -> list[dict]:
+    return [{"figure": figure, "task": task, "rule": rule, "setting": setting or rule, "seed": s, "epoch": e,
+             "safety_return": safety, "learning_return": learning if e >= 1 else -5.0, "novice_fraction": 0.5,
+             "expert_return": expert, "dropout": 0.05, **params}
+            for s in seeds for e in range(3)]
+
+
+def _table(dd_safety: float, dd_learning: float, vd_safety: float = 0.7, **kwargs) -> list[dict]:
+    return (_rows("behavior_cloning", 1.0, 0.0, **kwargs) + _rows("vanilla_dagger", vd_safety, 0.5, **kwargs)
+            + _rows("dropout_dagger", dd_safety, dd_learning, setting="dd-1", tau=1.0, p=0.9, **kwargs))
+
+
+def test_all_three_conditions_hold_and_are_reported() -> None:
+    (v,) = tradeoff.verdicts(_table(0.95, 0.3))
+    assert v.held == (True, True, True) and v.holds and v.seeds == (0, 1, 2) and v.seeds_holding == 3
+    assert v.learning["behavior_cloning"] == 0.0  # epoch 0 is left out of learning
+    assert "**yes**" in tradeoff.markdown(_table(0.95, 0.3))
+
+
+@pytest.mark.parametrize("dd_safety, dd_learning, vd_safety, held", [
+    (0.85, 0.3, 0.7, (False, True, True)),   # DropoutDAgger less safe than BC by more than the margin
+    (0.95, 0.05, 0.7, (True, False, True)),  # learns more, but within the margin: a tie, not a win
+    (0.95, 0.3, 0.95, (True, True, False)),  # VanillaDAgger as safe: no trade-off to show
+])
+def test_each_condition_fails_on_its_own(dd_safety: float, dd_learning: float, vd_safety: float, held: tuple) -> None:
+    (v,) = tradeoff.verdicts(_table(dd_safety, dd_learning, vd_safety))
+    assert v.held == held and not v.holds
+
+
+def test_only_shared_seeds_count_and_the_cheetah_margin_is_the_experts() -> None:
+    rows = (_rows("behavior_cloning", 400.0, 100.0, seeds=(0, 1), task="half_cheetah/run", expert=460.0)
+            + _rows("vanilla_dagger", 300.0, 200.0, seeds=(0, 1, 2), task="half_cheetah/run", expert=460.0)
+            + _rows("dropout_dagger", 390.0, 124.0, seeds=(1, 2), setting="dd", task="half_cheetah/run",
+                    expert=460.0))
+    (v,) = tradeoff.verdicts(rows)
+    assert v.seeds == (1,) and v.margin == pytest.approx(23.0)
+    assert v.held == (True, True, True)
+    assert tradeoff.verdicts([r for r in rows if r["rule"] != "vanilla_dagger"]) == []
+
+
+def test_a_figure_without_the_baselines_says_so(tmp_path) -> None:
+    assert "nothing to test" in tradeoff.markdown(_rows("dropout_dagger", 1.0, 0.0, setting="dd"))
+    with pytest.raises(ValueError, match="no figure"):
+        tradeoff.plot_frontiers(_rows("dropout_dagger", 1.0, 0.0, setting="dd"), tmp_path)
+    (path,) = tradeoff.plot_frontiers(_table(0.95, 0.3), tmp_path)
+    assert path.name == "f_tradeoff.png" and path.stat().st_size > 10_000
