@@ -1,5 +1,5 @@
 # Two commands do all set-up on a fresh machine (see README.md):
-#   make reproduce   - create .venv, install, run the main job (a quick reproduction)
+#   make reproduce   - create .venv, install, run the main job (the trade-off, smoke-sized)
 #   make test        - create .venv, install, run the whole test suite (notebooks and docs too)
 PYTHON ?= python3
 VENV ?= .venv
@@ -29,9 +29,11 @@ browser:
 		(apt-get update -q && apt-get install -y -q chromium) >/dev/null \
 		|| echo "chromium could not be installed: the browser test will be skipped"; fi
 
+# The main job: DropoutDAgger's trade-off on the Dubins room (car at 5 m/s), smoke-sized, 3 seeds.
 reproduce: install
-	$(BIN)/dropdagger reproduce fig5 --quick --out $(OUT)
-	@echo "The picture: $(OUT)/figures/fig5.png"
+	$(BIN)/dropdagger reproduce tradeoff_dubins --quick --out $(OUT) --workers 2
+	$(BIN)/dropdagger report $(OUT) --tradeoff --quiet
+	@echo "The picture: $(OUT)/figures/tradeoff_dubins.png"
 
 demo: install
 	$(BIN)/dropdagger demo --out results/demo

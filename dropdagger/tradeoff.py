@@ -50,6 +50,14 @@ class Verdict:
     def holds(self) -> bool:
         return all(self.held)
 
+    def exchange(self, line: str) -> float:
+        """Learning gained over BehaviorCloning per unit of safety lost against it, for `line`
+        (DropoutDAgger's or VanillaDAgger's); inf where it loses no safety. A rule that hands
+        over where it matters gains more learning per safety lost than a coin flip does."""
+        lost = self.safety[BASELINE] - self.safety[line]
+        gained = self.learning[line] - self.learning[BASELINE]
+        return float("inf") if lost <= 0 else gained / lost
+
 
 def margin_of(rows: Sequence[Mapping]) -> float:
     """The figure's margin: 5% of the mean expert return on HalfCheetah, 0.1 elsewhere."""
@@ -84,7 +92,9 @@ def _setting(row: Mapping) -> str:
 
 def _label(row: Mapping) -> str:
     parts = [f"{name} {row[name]}" for name in ("tau", "p") if row.get(name) not in (None, "")]
-    return "DropoutDAgger " + ", ".join(parts) + (f", d {row['dropout']}" if row.get("dropout") not in (None, "") else "")
+    per_dimension = "_normmax_" in str(row.get("setting", ""))  # the ball read per dimension (norm = "max")
+    return ("DropoutDAgger " + ", ".join(parts) + (" per dimension" if per_dimension else "")
+            + (f", d {row['dropout']}" if row.get("dropout") not in (None, "") else ""))
 
 
 def verdicts(rows: Sequence[Mapping]) -> list[Verdict]:
@@ -119,6 +129,10 @@ def verdicts(rows: Sequence[Mapping]) -> list[Verdict]:
     return out
 
 
+def _ratio(value: float) -> str:
+    return "inf" if value == float("inf") else f"{value:.2f}"
+
+
 def markdown(rows: Sequence[Mapping]) -> str:
     """The verdicts as a Markdown table, a row per DropoutDAgger setting."""
     found = verdicts(rows)
@@ -127,21 +141,24 @@ def markdown(rows: Sequence[Mapping]) -> str:
                 "seeds: nothing to test.")
     lines = ["| figure | setting | seeds | margin | safety: BC / DropoutDAgger / VanillaDAgger | "
              "learning: BC / DropoutDAgger / VanillaDAgger | (1) as safe | (2) learns more | (3) VanillaDAgger "
-             "less safe | all three | seeds holding all three | novice drives |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "less safe | all three | seeds holding all three | novice drives | learning per safety lost: "
+             "DropoutDAgger / VanillaDAgger |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for v in found:
         digits = 2 if v.margin < 1 else 1
         cell = lambda m: " / ".join(f"{m[k]:.{digits}f}" for k in (BASELINE, RULE, RISKY))  # noqa: E731
         yes = ["yes" if h else "no" for h in v.held]
         lines.append(f"| {v.figure} | {v.label} | {len(v.seeds)} | {v.margin:.{digits}f} | {cell(v.safety)} | "
                      f"{cell(v.learning)} | {' | '.join(yes)} | {'**yes**' if v.holds else 'no'} | "
-                     f"{v.seeds_holding}/{len(v.seeds)} | {v.drives:.2f} |")
+                     f"{v.seeds_holding}/{len(v.seeds)} | {v.drives:.2f} | "
+                     f"{_ratio(v.exchange(RULE))} / {_ratio(v.exchange(RISKY))} |")
     lines.append("\nSafety: the combined system's return, mean over epochs; learning: the novice alone, mean over "
                  "epochs >= 1; both the mean over the seeds the three lines share. The trade-off holds where (1) "
                  "DropoutDAgger's safety >= BehaviorCloning's - margin, (2) its learning >= BehaviorCloning's + "
                  "margin and (3) VanillaDAgger's safety <= BehaviorCloning's - margin. Seeds holding all three: the "
                  "same test on each seed's own means. Novice drives: DropoutDAgger's novice's share of the combined "
-                 "system's steps.")
+                 "system's steps. Learning per safety lost: (learning - BehaviorCloning's) / (BehaviorCloning's "
+                 "safety - safety); inf where no safety is lost.")
     return "\n".join(lines)
 
 

@@ -42,3 +42,20 @@ collect gym5 results/gym5 fig3 fig4 --set 'task_kwargs.convention="gym"' "${LITE
 collect sigma2_1 results/sigma2_1 fig5 --set task_kwargs.sigma_2=1.0 "${SMALL[@]}"
 collect sigma2_1_full results/sigma2_1_full fig5 --set task_kwargs.sigma_2=1.0 "${LITERAL[@]}"
 collect sigma2_0.1 results/sigma2_0.1 fig5 --set task_kwargs.sigma_2=0.1 "${SMALL[@]}"
+# Single seeds (20 each) against the published runs, and the trade-off's tables; their seeds are
+# fixed, whatever SEEDS says.
+many() {  # many NAME OUT FIRST LAST PRESETS...: seeds FIRST..LAST of presets, copied with their per-seed pages
+  local name=$1 out=$2 first=$3 last=$4; shift 4
+  "$BIN/dropdagger" reproduce "$@" --seeds $(seq "$first" "$last") --out "$out" --workers 2 --quiet
+  mkdir -p "docs/results/$name"
+  cp "$out/results.csv" "$out/reproduce.json" "docs/results/$name/"
+  cp "$out"/figures/*.png "docs/results/$name/"
+  "$BIN/dropdagger" report "$out" --per-seed > "docs/results/$name/per_seed.md"
+  "$BIN/dropdagger" plot "$out" --fans --out "docs/results/$name"
+  "$BIN/dropdagger" report "$out" --tradeoff > "docs/results/$name/tradeoff.md"
+}
+many fig5_seeds20 results/fig5_seeds20 0 19 fig5
+many fig3_seeds20 results/fig3_seeds20 0 19 fig3
+many tradeoff_dubins results/tradeoff_dubins 0 19 tradeoff_dubins
+many tradeoff_cheetah results/tradeoff_cheetah 0 19 tradeoff_cheetah
+many tradeoff_cheetah_grid results/tradeoff_cheetah_grid 0 2 tradeoff_cheetah_grid

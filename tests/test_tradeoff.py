@@ -30,6 +30,9 @@ def test_all_three_conditions_hold_and_are_reported() -> None:
     assert v.held == (True, True, True) and v.holds and v.seeds == (0, 1, 2) and v.seeds_holding == 3
     assert v.learning["behavior_cloning"] == 0.0  # epoch 0 is left out of learning
     assert "**yes**" in tradeoff.markdown(_table(0.95, 0.3))
+    assert v.exchange("dropout_dagger") == pytest.approx(0.3 / 0.05) and v.exchange("vanilla_dagger") == pytest.approx(0.5 / 0.3)
+    (safe,) = tradeoff.verdicts(_table(1.0, 0.3))
+    assert safe.exchange("dropout_dagger") == float("inf") and "| inf /" in tradeoff.markdown(_table(1.0, 0.3))
 
 
 @pytest.mark.parametrize("dd_safety, dd_learning, vd_safety, held", [
