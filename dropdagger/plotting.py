@@ -61,7 +61,7 @@ def curve_key(row: Mapping, per_setting: bool = False) -> tuple[str, str, str]:
     """A line's (rule, label, key of the paper's curve): by rule, or by (tau, p, d) setting."""
     rule, tau, p = row["rule"], _fmt(row.get("tau")), _fmt(row.get("p"))
     d = rate_label(row)
-    if per_setting:
+    if per_setting and (tau or p):  # a rule without tau and p (BehaviorCloning, VanillaDAgger) keeps its name
         return rule, f"tau={tau}, p={p}, d={d}", f"{rule} tau={tau} p={p} d={d}"
     return rule, NAMES.get(rule, rule), rule
 
@@ -96,19 +96,22 @@ def _styles(order: Sequence[str], info: Mapping[str, tuple[str, str, str]], per_
     colors = plt.get_cmap("tab10").colors
     markers = ["o", "s", "^", "D", "v", "P", "X", "*", "<", ">"]
     styles = {}
-    if not per_setting:
-        for i, line in enumerate(order):
-            rule = info[line][0]
-            styles[line] = {"color": COLORS.get(rule, colors[i % 10]), "linestyle": "-",
-                            "marker": markers[(list(NAMES).index(rule) if rule in NAMES else i) % len(markers)]}
+    named = [line for line in order if not per_setting or "tau=" not in info[line][1]]
+    for i, line in enumerate(named):  # by rule: the rule's colour and marker
+        rule = info[line][0]
+        styles[line] = {"color": COLORS.get(rule, colors[i % 10]), "linestyle": "-",
+                        "marker": markers[(list(NAMES).index(rule) if rule in NAMES else i) % len(markers)]}
+    if len(named) == len(order):
         return styles
-    labels = {line: info[line][1] for line in order}
+    taken = {styles[line]["color"] for line in named}
+    colors = [c for c in colors if c not in taken]  # settings' colours apart from the named rules'
+    labels = {line: info[line][1] for line in order if line not in styles}
     heads = sorted({lab.rsplit(",", 1)[0] for lab in labels.values()})
     rates = sorted({lab.rsplit("d=", 1)[-1].split(" ")[0] for lab in labels.values()}, key=lambda d: (d == "concrete", d))
     dashes = ["-", "--", "-.", (0, (1, 1))]
     for line, lab in labels.items():
         head, rate = lab.rsplit(",", 1)[0], lab.rsplit("d=", 1)[-1].split(" ")[0]
-        styles[line] = {"color": colors[heads.index(head) % 10], "linestyle": dashes[rates.index(rate) % len(dashes)],
+        styles[line] = {"color": colors[heads.index(head) % len(colors)], "linestyle": dashes[rates.index(rate) % len(dashes)],
                         "marker": markers[rates.index(rate) % len(markers)]}
     return styles
 

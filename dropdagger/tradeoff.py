@@ -52,11 +52,14 @@ class Verdict:
 
     def exchange(self, line: str) -> float:
         """Learning gained over BehaviorCloning per unit of safety lost against it, for `line`
-        (DropoutDAgger's or VanillaDAgger's); inf where it loses no safety. A rule that hands
-        over where it matters gains more learning per safety lost than a coin flip does."""
+        (DropoutDAgger's or VanillaDAgger's); inf where it gains without losing safety, nan where
+        it loses none and gains none. A rule that hands over where it matters gains more learning
+        per safety lost than a coin flip does."""
         lost = self.safety[BASELINE] - self.safety[line]
         gained = self.learning[line] - self.learning[BASELINE]
-        return float("inf") if lost <= 0 else gained / lost
+        if lost <= 0:
+            return float("inf") if gained > 0 else float("nan")
+        return gained / lost
 
 
 def margin_of(rows: Sequence[Mapping]) -> float:
@@ -130,7 +133,7 @@ def verdicts(rows: Sequence[Mapping]) -> list[Verdict]:
 
 
 def _ratio(value: float) -> str:
-    return "inf" if value == float("inf") else f"{value:.2f}"
+    return "-" if np.isnan(value) else "inf" if value == float("inf") else f"{value:.2f}"
 
 
 def markdown(rows: Sequence[Mapping]) -> str:
@@ -158,7 +161,7 @@ def markdown(rows: Sequence[Mapping]) -> str:
                  "margin and (3) VanillaDAgger's safety <= BehaviorCloning's - margin. Seeds holding all three: the "
                  "same test on each seed's own means. Novice drives: DropoutDAgger's novice's share of the combined "
                  "system's steps. Learning per safety lost: (learning - BehaviorCloning's) / (BehaviorCloning's "
-                 "safety - safety); inf where no safety is lost.")
+                 "safety - safety); inf where it gains without losing safety, - where it neither loses nor gains.")
     return "\n".join(lines)
 
 

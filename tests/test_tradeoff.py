@@ -7,6 +7,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 
+import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from dropdagger import tradeoff  # noqa: E402
@@ -33,6 +34,8 @@ def test_all_three_conditions_hold_and_are_reported() -> None:
     assert v.exchange("dropout_dagger") == pytest.approx(0.3 / 0.05) and v.exchange("vanilla_dagger") == pytest.approx(0.5 / 0.3)
     (safe,) = tradeoff.verdicts(_table(1.0, 0.3))
     assert safe.exchange("dropout_dagger") == float("inf") and "| inf /" in tradeoff.markdown(_table(1.0, 0.3))
+    (idle,) = tradeoff.verdicts(_table(1.0, 0.0))
+    assert np.isnan(idle.exchange("dropout_dagger")) and "| - /" in tradeoff.markdown(_table(1.0, 0.0))
 
 
 @pytest.mark.parametrize("dd_safety, dd_learning, vd_safety, held", [
