@@ -51,6 +51,7 @@ many() {  # many NAME OUT FIRST LAST PRESETS...: seeds FIRST..LAST of presets, c
   cp "$out/results.csv" "$out/reproduce.json" "docs/results/$name/"
   cp "$out"/figures/*.png "docs/results/$name/"
   "$BIN/dropdagger" report "$out" --per-seed > "docs/results/$name/per_seed.md"
+  "$BIN/dropdagger" report "$out" --per-seed --claims > "docs/results/$name/claims_per_seed.md"
   "$BIN/dropdagger" plot "$out" --fans --out "docs/results/$name"
   "$BIN/dropdagger" report "$out" --tradeoff > "docs/results/$name/tradeoff.md"
 }
@@ -59,3 +60,5 @@ many fig3_seeds20 results/fig3_seeds20 0 19 fig3
 many tradeoff_dubins results/tradeoff_dubins 0 19 tradeoff_dubins
 many tradeoff_cheetah results/tradeoff_cheetah 0 19 tradeoff_cheetah
 many tradeoff_cheetah_grid results/tradeoff_cheetah_grid 0 2 tradeoff_cheetah_grid
+many tradeoff_dubins_grid results/tradeoff_dubins_grid 0 2 tradeoff_dubins_grid
+many tradeoff_fig5_grid results/tradeoff_fig5_grid 0 2 tradeoff_fig5_grid
