@@ -30,6 +30,7 @@ nav:
       - Sensitivity to tau, p and d: notebooks/05_sensitivity.ipynb
       - "For a course: your own rule and task": notebooks/06_course_exercises.ipynb
       - You are the expert: notebooks/07_you_are_the_expert.ipynb
+      - "From imitation: a gymnasium task, an SB3 expert": notebooks/08_gymnasium_bridge.ipynb
   - API reference:
       - dropdagger.tasks: api/tasks.md
       - dropdagger.rules: api/rules.md
@@ -38,7 +39,7 @@ nav:
       - dropdagger.experts: api/experts.md
       - "presets, experiments, claims": api/experiments.md
       - "plotting, report, drawing": api/plotting.md
-      - "train_expert, gym_adapter": api/training.md
+      - "train_expert, gym_adapter, bridge": api/training.md
       - dropdagger.tutorial: api/tutorial.md
 plugins:
   - search

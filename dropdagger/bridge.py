@@ -1,0 +1,130 @@
+"""gymnasium tasks and Stable-Baselines3 policies in dropdagger's DAgger loop.
+
+For those who know the `imitation` library's idiom (a gymnasium environment, an SB3 expert
+policy, a trainer): `gym_task` turns a gymnasium environment into the loop's task (a seed ->
+`dm_env.Environment` factory) and `PolicyExpert` turns any policy with SB3's
+``predict(observation, deterministic=True)`` into its expert::
+
+    task = bridge.gym_task("Pendulum-v1")
+    expert = bridge.PolicyExpert.for_env(model, task(0))      # model: e.g. stable_baselines3.SAC
+    records = dagger.run(task, expert, rules.DropoutDAgger(), dagger.DaggerConfig(epochs=5))
+
+Both views (the expert's and the novice's) are the gymnasium observation, under the key
+``"observation"``; actions are a `gymnasium.spaces.Box`, clipped to its bounds. gymnasium's
+termination ends an episode with discount 0 and its truncation (a time limit) with discount 1,
+as dm_env has them.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import dm_env
+import numpy as np
+from dm_env import specs
+
+from dropdagger.experts.base import Expert
+
+KEY = "observation"
+"""The observation key both the expert and the novice read."""
+
+
+def _box(space: Any, what: str, env: Any) -> Any:
+    import gymnasium
+
+    if not isinstance(space, gymnasium.spaces.Box):
+        raise ValueError(f"{env!r}: its {what} space must be a gymnasium Box (continuous), got {space!r}")
+    return space
+
+
+class DmEnvFromGym(dm_env.Environment):
+    """A gymnasium environment behind the dm_env API; its first reset uses `seed`."""
+
+    def __init__(self, env: Any, seed: int | None = None) -> None:
+        self.env, self._seed, self._done = env, seed, True
+        self._obs_space = _box(env.observation_space, "observation", env)
+        self._act_space = _box(env.action_space, "action", env)
+
+    def reset(self) -> dm_env.TimeStep:
+        observation, _ = self.env.reset(seed=self._seed)
+        self._seed, self._done = None, False  # later episodes continue the environment's stream
+        return dm_env.restart({KEY: np.asarray(observation, dtype=np.float64)})
+
+    def step(self, action: np.ndarray) -> dm_env.TimeStep:
+        if self._done:
+            return self.reset()
+        action = np.clip(np.asarray(action, dtype=self._act_space.dtype).reshape(self._act_space.shape),
+                         self._act_space.low, self._act_space.high)
+        observation, reward, terminated, truncated, _ = self.env.step(action)
+        observation = {KEY: np.asarray(observation, dtype=np.float64)}
+        self._done = bool(terminated or truncated)
+        if terminated:
+            return dm_env.termination(float(reward), observation)
+        if truncated:
+            return dm_env.truncation(float(reward), observation)
+        return dm_env.transition(float(reward), observation)
+
+    def observation_spec(self) -> dict[str, specs.Array]:
+        return {KEY: specs.Array(self._obs_space.shape, np.float64, name=KEY)}
+
+    def action_spec(self) -> specs.BoundedArray:
+        space = self._act_space
+        return specs.BoundedArray(space.shape, np.float64, space.low.astype(np.float64),
+                                  space.high.astype(np.float64), name="action")
+
+    def close(self) -> None:
+        self.env.close()
+
+
+def gym_task(env: str | Callable[[], Any], **make_kwargs: Any) -> Callable[[int], DmEnvFromGym]:
+    """The loop's task for a gymnasium environment: seed -> a fresh `DmEnvFromGym` whose
+    first episode is ``reset(seed=seed)``. `env` is an id for `gymnasium.make` (with
+    `make_kwargs`) or a function returning an environment."""
+    from dropdagger import extras
+
+    extras.require("train", "a gymnasium task")
+    import gymnasium
+
+    def make(seed: int) -> DmEnvFromGym:
+        return DmEnvFromGym(gymnasium.make(env, **make_kwargs) if isinstance(env, str) else env(), seed)
+
+    make(0).close()  # refuse an unknown id or a non-Box space now, before any work
+    make.__qualname__ = f"gym_task({env if isinstance(env, str) else getattr(env, '__qualname__', env)!r})"
+    return make
+
+
+class PolicyExpert(Expert):
+    """A policy with SB3's ``predict(observation, deterministic=True)`` as the expert."""
+
+    domain = "gymnasium"
+
+    def __init__(self, policy: Any, observation_shape: tuple[int, ...], action_shape: tuple[int, ...]) -> None:
+        if not callable(getattr(policy, "predict", None)):
+            raise ValueError(f"the policy must have a predict(observation, deterministic=True) method, got {policy!r}")
+        self.policy = policy
+        self.observation_shapes = {KEY: tuple(observation_shape)}
+        self.action_shape = tuple(action_shape)
+
+    @classmethod
+    def for_env(cls, policy: Any, env: dm_env.Environment) -> PolicyExpert:
+        """The expert for an environment of `gym_task` (its observation and action shapes)."""
+        return cls(policy, env.observation_spec()[KEY].shape, env.action_spec().shape)
+
+    def _act(self, observations: Mapping[str, np.ndarray]) -> np.ndarray:
+        batch = observations[KEY]
+        actions, _ = self.policy.predict(batch.astype(np.float32), deterministic=True)
+        return np.asarray(actions, dtype=np.float64).reshape(len(batch), *self.action_shape)
+
+    def identity(self) -> dict:
+        """The policy's class and a digest of its parameters (where it has torch ones)."""
+        digest = hashlib.sha256()
+        params = getattr(getattr(self.policy, "policy", None), "state_dict", None)
+        for name, value in (params() if callable(params) else {}).items():
+            digest.update(name.encode())
+            digest.update(value.detach().cpu().numpy().tobytes())
+        return {"expert": type(self).__name__, "policy": type(self.policy).__name__, "weights": digest.hexdigest()[:16]}
+
+
+__all__ = ["KEY", "DmEnvFromGym", "PolicyExpert", "gym_task"]

@@ -1,0 +1,63 @@
+"""gymnasium tasks and SB3-style policies in the loop (dropdagger.bridge)."""
+
+from __future__ import annotations
+
+import gymnasium
+import numpy as np
+import pytest
+
+from dropdagger import bridge, dagger, rules
+
+
+class Proportional:
+    """A policy with SB3's predict: torque against the pendulum's angle and speed (it cannot swing it up)."""
+
+    def predict(self, observation: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, None]:
+        cos, sin, speed = np.moveaxis(np.atleast_2d(observation), -1, 0)
+        return np.clip(-(2.0 * np.arctan2(sin, cos) + 0.5 * speed), -2, 2)[:, None].astype(np.float32), None
+
+
+def test_the_adapter_keeps_dm_envs_ending_kinds_and_the_seed() -> None:
+    task = bridge.gym_task("Pendulum-v1")
+    env = task(7)
+    first = env.reset()
+    assert first.first() and first.observation[bridge.KEY].shape == (3,)
+    assert env.observation_spec()[bridge.KEY].shape == (3,) and env.action_spec().maximum.tolist() == [2.0]
+    again = task(7).reset()
+    np.testing.assert_array_equal(first.observation[bridge.KEY], again.observation[bridge.KEY])  # same seed, same start
+    steps = [env.step(np.array([5.0])) for _ in range(200)]  # clipped to the bound
+    assert steps[-1].last() and steps[-1].discount == 1.0  # Pendulum's time limit is a truncation
+    assert all(s.mid() for s in steps[:-1]) and env.step(np.zeros(1)).first()  # then a new episode
+
+    class Falls(gymnasium.Env):
+        observation_space = gymnasium.spaces.Box(-1, 1, (1,))
+        action_space = gymnasium.spaces.Box(-1, 1, (1,))
+
+        def reset(self, *, seed=None, options=None):
+            return np.zeros(1, np.float32), {}
+
+        def step(self, action):
+            return np.zeros(1, np.float32), 1.0, True, False, {}
+
+    ended = bridge.DmEnvFromGym(Falls())
+    ended.reset()
+    assert ended.step(np.zeros(1)).discount == 0.0  # a termination
+
+
+def test_bad_spaces_and_policies_are_named() -> None:
+    with pytest.raises(ValueError, match="action space must be a gymnasium Box"):
+        bridge.gym_task("CartPole-v1")
+    with pytest.raises(ValueError, match="predict"):
+        bridge.PolicyExpert(object(), (3,), (1,))
+
+
+def test_dropout_dagger_runs_on_a_gymnasium_task_with_a_policy_expert() -> None:
+    task = bridge.gym_task("Pendulum-v1")
+    expert = bridge.PolicyExpert.for_env(Proportional(), task(0))
+    config = dagger.DaggerConfig(epochs=2, episodes=2, eval_episodes=2)
+    records = dagger.run(task, expert, rules.DropoutDAgger(tau=0.5), config, seed=0)
+    again = dagger.run(task, expert, rules.DropoutDAgger(tau=0.5), config, seed=0)
+    strip = lambda rows: [{k: v for k, v in r.items() if not k.startswith("time_")} for r in rows]  # noqa: E731
+    assert len(records) == 2 and strip(records) == strip(again)  # reproducible from the seed
+    assert records[0]["novice_fraction"] == 0.0 and records[1]["dataset_size"] == 800  # 2 epochs of 2 x 200 states
+    assert np.isfinite(records[0]["expert_return"]) and records[0]["expert_return"] < 0  # Pendulum pays costs
