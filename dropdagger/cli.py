@@ -209,7 +209,7 @@ def _add_reproduce(sub: argparse._SubParsersAction, formatter: type) -> None:
     p.add_argument("--out", default="results/reproduce", help="output folder (runs, results.csv, figures)")
     p.add_argument("--quick", action="store_true", help="smoke-sized runs (the presets' [quick] sections)")
     p.add_argument("--workers", type=int, default=1, help="local worker processes")
-    p.add_argument("--threads", type=int, help="training threads per process (default: cores / workers)")
+    p.add_argument("--threads", type=int, help="training threads per process (default: cores / workers; with --workers 1, torch's own)")
     p.add_argument("--scheduler", help="Dask scheduler address, e.g. tcp://host:8786")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a preset value, e.g. task_kwargs.sigma_2=10 or dagger.epochs=5")

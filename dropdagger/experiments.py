@@ -169,10 +169,13 @@ def execute(
         _check_devices(entries)
     out = prepare_folder(Path(out))
     units = plan_units(entries, workers if executor is None else max(workers, 2))
-    threads = threads or default_threads(workers)
     release: Callable[[], None] = lambda: None  # noqa: E731
     if executor is None:
         executor, release = executor_for(workers, scheduler)
+    if not threads:  # in this process: its own torch setting (a notebook's one); workers share the cores
+        import torch
+
+        threads = torch.get_num_threads() if executor is None else default_threads(workers)
     from tqdm.auto import tqdm
 
     bar = tqdm(total=len(units), disable=not progress, desc="run groups")
@@ -339,7 +342,8 @@ def reproduce(
       progress: show progress bars.
       plot: draw the figures.
       executor: run groups on this executor instead.
-      threads: training threads per process (default: the cores shared among workers).
+      threads: training threads per process (default: run here, the process's torch setting; in
+        worker processes, the cores shared among them).
     """
     out = prepare_folder(Path(out))
     groups = {"all": list(FIGURES), "beyond": [n for n in preset_names() if n not in FIGURES]}
