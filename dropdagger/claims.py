@@ -13,7 +13,7 @@ from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
-from dropdagger.plotting import curve_key, paper_curves
+from dropdagger.curves import curve_key, paper_curves
 
 Means = dict[str, dict[str, dict[str, np.ndarray]]]  # figure -> line key -> metric -> per-epoch means
 

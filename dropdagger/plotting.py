@@ -8,8 +8,6 @@ the share of steps on which the novice acted.
 
 from __future__ import annotations
 
-import json
-from collections import defaultdict
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -17,18 +15,11 @@ import matplotlib.pyplot as plt
 import matplotlib.ticker
 import numpy as np
 
-from dropdagger.tables import check_results, line_of, read_results
+# Re-exported: the curves' arithmetic lives in dropdagger.curves (no matplotlib), drawn here.
+from dropdagger.curves import (NAMES, PAPER_CURVES, aggregate, by_setting, curve_key, line_of, lines,  # noqa: F401
+                               paper_curves, rate_label)
+from dropdagger.tables import check_results, read_results
 
-PAPER_CURVES = Path(__file__).resolve().parent / "data" / "paper_curves.json"
-NAMES = {
-    "dropout_dagger": "DropoutDAgger",
-    "vanilla_dagger": "VanillaDAgger",
-    "safe_dagger_star": "SafeDAgger*",
-    "behavior_cloning": "BehaviorCloning",
-    "expert_labels_only": "ExpertLabelsOnly",
-    "ensemble_dagger": "EnsembleDAgger",
-    "safe_dagger": "SafeDAgger",
-}
 COLORS = dict(zip(NAMES, plt.get_cmap("tab10").colors))
 PANEL_TITLES = {
     "safety": ("Safety: the combined system", "avg. total return (combined system)"),
@@ -41,53 +32,6 @@ READING = ("Safety: the return of the combined system, in which the rule picks a
            "the novice acts (labels always come from the expert). Learning: the return of the novice driving alone. "
            "Dotted: the paper's published run; dashed grey: the expert.")
 """The one-line key to the panels written under every figure, for readers who have not read the paper."""
-
-
-def paper_curves() -> dict:
-    """The published curves, by figure and curve key (see scripts/extract_paper_curves.py)."""
-    return json.loads(PAPER_CURVES.read_text())["figures"]
-
-
-def _fmt(value: object) -> str:
-    return f"{float(value):g}" if value not in ("", None) else ""
-
-
-def rate_label(row: Mapping) -> str:
-    """A row's dropout rate as labels show it: d (e.g. "0.05"), or "concrete" where learned."""
-    return "concrete" if row["dropout"] == "concrete" else _fmt(row["dropout"])
-
-
-def curve_key(row: Mapping, per_setting: bool = False) -> tuple[str, str, str]:
-    """A line's (rule, label, key of the paper's curve): by rule, or by (tau, p, d) setting."""
-    rule, tau, p = row["rule"], _fmt(row.get("tau")), _fmt(row.get("p"))
-    d = rate_label(row)
-    if per_setting and (tau or p):  # a rule without tau and p (BehaviorCloning, VanillaDAgger) keeps its name
-        return rule, f"tau={tau}, p={p}, d={d}", f"{rule} tau={tau} p={p} d={d}"
-    return rule, NAMES.get(rule, rule), rule
-
-
-def by_setting(rows: Sequence[Mapping]) -> bool:
-    """Whether lines are told apart by (tau, p, d) rather than by rule: where a rule appears
-    with several settings, or in the paper's Figure 6."""
-    settings: dict[str, set] = defaultdict(set)
-    for row in rows:
-        settings[row["rule"]].add((row.get("tau"), row.get("p"), row["dropout"]))
-    return any(row.get("figure") == "fig6" for row in rows) or any(len(v) > 1 for v in settings.values())
-
-
-def lines(rows: Sequence[Mapping]) -> dict[str, tuple[str, str, str]]:
-    """line -> (rule, label, key of the paper's curve), labels made unique: lines that would
-    share a label (settings that differ only in a hyperparameter the label does not show, or
-    runs of two configurations) get their setting appended."""
-    per_setting = by_setting(rows)
-    out: dict[str, tuple[str, str, str]] = {}
-    for row in rows:
-        out.setdefault(line_of(row), curve_key(row, per_setting))
-    counts = defaultdict(int)
-    for _, label, _ in out.values():
-        counts[label] += 1
-    return {line: (rule, label if counts[label] == 1 else f"{label} [{line}]", key)
-            for line, (rule, label, key) in out.items()}
 
 
 def _styles(order: Sequence[str], info: Mapping[str, tuple[str, str, str]], per_setting: bool) -> dict[str, dict]:
@@ -114,34 +58,6 @@ def _styles(order: Sequence[str], info: Mapping[str, tuple[str, str, str]], per_
         styles[line] = {"color": colors[heads.index(head) % len(colors)], "linestyle": dashes[rates.index(rate) % len(dashes)],
                         "marker": markers[rates.index(rate) % len(markers)]}
     return styles
-
-
-def _metric(row: Mapping, metric: str) -> float | None:
-    if metric == "dropout_rate":  # Concrete Dropout's learned rate, mean over layers
-        rates = [float(v) for k, v in row.items() if k.startswith("dropout_rate_") and v not in ("", None)]
-        return float(np.mean(rates)) if rates else None
-    return float(row[metric])
-
-
-def aggregate(rows: Sequence[Mapping], metric: str) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, int]]:
-    """line -> (epochs, mean over seeds, std over seeds, number of seeds)."""
-    by_line: dict[str, dict[float, list[float]]] = defaultdict(lambda: defaultdict(list))
-    for row in rows:
-        value = _metric(row, metric)
-        if value is not None:
-            by_line[line_of(row)][float(row["epoch"])].append(value)
-    out = {}
-    for line, per_epoch in by_line.items():
-        epochs = np.array(sorted(per_epoch))
-        values = [per_epoch[e] for e in epochs]
-        counts = {len(v) for v in values}
-        if len(counts) > 1:
-            short = [int(e) for e, v in zip(epochs, values) if len(v) < max(counts)]
-            raise ValueError(f"line {line}: epochs {short} have fewer seeds than the others ({metric}); a row is "
-                             "missing from the table (an unfinished or damaged run), so its means would mix seeds")
-        out[line] = (epochs, np.array([np.mean(v) for v in values]), np.array([np.std(v) for v in values]),
-                     min(len(v) for v in values))
-    return out
 
 
 def figure_title(figure: str, title: str = "", quick: bool = False) -> str:

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from dropdagger import claims
-from dropdagger.plotting import line_of, lines, paper_curves, rate_label
+from dropdagger.curves import line_of, lines, paper_curves, rate_label
 from dropdagger.tables import check_results, read_results
 
 

@@ -19,7 +19,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from dropdagger import claims
-from dropdagger.plotting import by_setting, curve_key, paper_curves
+from dropdagger.curves import by_setting, curve_key, paper_curves
 
 METRICS = ("safety", "learning")
 """The panels with published curves: safety (combined system) and learning (novice alone)."""

@@ -48,3 +48,13 @@ def test_the_checker_finds_what_it_looks_for(tmp_path: Path) -> None:
     module = tmp_path / "m.py"
     module.write_text("from dropdagger import rules\nimport dropdagger.tasks.base\n")
     assert _imports(module) == {"dropdagger", "dropdagger.tasks.base"}
+
+
+def test_the_text_reports_do_without_matplotlib() -> None:
+    import subprocess
+    import sys
+
+    code = ("import sys; import dropdagger.report, dropdagger.claims, dropdagger.seeds, dropdagger.tradeoff; "
+            "print('matplotlib' in sys.modules)")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert result.stdout.strip() == "False"
