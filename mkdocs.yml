@@ -38,7 +38,7 @@ nav:
       - "dagger, rollout, runs": api/dagger.md
       - dropdagger.experts: api/experts.md
       - "presets, experiments, claims": api/experiments.md
-      - "plotting, report, drawing": api/plotting.md
+      - "plotting, curves, report, tradeoff, drawing": api/plotting.md
       - "train_expert, gym_adapter, bridge": api/training.md
       - dropdagger.tutorial: api/tutorial.md
 plugins:
