@@ -40,9 +40,10 @@ class WorkerDied(RuntimeError):
 def expert_for(task: str, task_kwargs: Mapping, options: Mapping = ()):
     """The expert of `task` with its parameters and the preset's [expert] settings."""
     from dropdagger import experts
-    from dropdagger.rollout import env_factory
+    from dropdagger.environments import TaskFactory, env_factory
 
-    env = env_factory(task, task_kwargs)(0)
+    factory = env_factory(task, task_kwargs)
+    env = factory.probe() if isinstance(factory, TaskFactory) else factory(0)  # the one that validated them
     domain = task.split("/")[0] if "/" in task else task
     try:
         return experts.load(domain, env=env, **dict(options))

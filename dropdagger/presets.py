@@ -219,7 +219,7 @@ def check_preset(preset: Mapping) -> None:
 
 def resolve(preset: Mapping, seeds: Iterable[int], quick: bool = False) -> list[RunEntry]:
     """Expands a preset into validated runs (bad names or values raise before any work)."""
-    from dropdagger.rollout import env_factory
+    from dropdagger.environments import env_factory
 
     check_preset(preset)
     if quick:

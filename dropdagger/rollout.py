@@ -18,101 +18,16 @@ from collections.abc import Callable, Mapping, Sequence
 import dm_env
 import numpy as np
 from dm_control.suite import base
-from dm_env import specs
 
-from dropdagger.tasks import plugins
 from dropdagger.experts.base import Expert
 from dropdagger.novice import Novice
-from dropdagger.rules import CONTINUOUS, ActionSpace, DecisionRule, DiscreteActions, Query
+from dropdagger.rules import CONTINUOUS, ActionSpace, DecisionRule, Query
 from dropdagger import tasks
-from dropdagger.tasks import ImitationTask
+# Re-exported: how the loop resolves and sees a task (dropdagger.environments) was first here.
+from dropdagger.environments import EnvFactory, TaskFactory, View, crashed, env_factory  # noqa: F401
 
-EnvFactory = Callable[[int], dm_env.Environment]
 EVAL_POLICIES = ("deterministic", "sample", "mean")
 MEAN_SAMPLES = 50  # MC-dropout samples averaged by the "mean" evaluation policy (DropoutDAgger's N)
-
-
-def env_factory(task: str | EnvFactory, task_kwargs: Mapping | None = None) -> EnvFactory:
-    """Returns a seed -> environment function for a registered "domain/task" name or a factory.
-
-    Raises:
-      ValueError: for an unknown task, bad task parameters, or a ``random`` parameter (the
-        loop seeds every episode itself).
-    """
-    if callable(task):
-        return task
-    if "random" in dict(task_kwargs or {}):
-        raise ValueError(f"task_kwargs['random'] = {dict(task_kwargs)['random']!r} would be ignored: the loop seeds "
-                         "every episode from the run's seed; set the seed instead (`seed=`, `--seed`, `--seeds`)")
-    if plugins.is_spec(task):  # a task factory of your own, "module:factory", called like a SUITE's
-        factory = plugins.import_object(task, "task")
-        if not callable(factory):
-            raise ValueError(f"task {task!r} is not a callable task factory")
-        kwargs = dict(task_kwargs or {})
-        factory(random=0, **kwargs)  # refuse bad parameters before any work
-        return lambda seed: factory(random=seed, **kwargs)
-    domain, name = tasks.parse_task(task)
-    kwargs = dict(task_kwargs or {})
-    tasks.load(domain, name, task_kwargs=kwargs)  # refuse bad parameters before any work
-    return TaskFactory(domain, name, kwargs)
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class TaskFactory:
-    """seed -> ``tasks.load(domain, name, task_kwargs={**kwargs, "random": seed})``, a registered
-    task's `EnvFactory`; an `EnvBatch` of one steps its environments as a `tasks.load_batch`."""
-
-    domain: str
-    name: str
-    kwargs: Mapping
-
-    def __call__(self, seed: int) -> dm_env.Environment:
-        return tasks.load(self.domain, self.name, task_kwargs={**self.kwargs, "random": seed})
-
-
-@dataclasses.dataclass(frozen=True)
-class View:
-    """How the loop sees an environment: the novice's and the expert's observation keys,
-    the action space, and the task (for its crash test)."""
-
-    novice_keys: tuple[str, ...]
-    expert_keys: tuple[str, ...]
-    obs_size: int
-    space: ActionSpace
-    act_size: int
-    """Continuous: the action's size; discrete: the number of actions (the novice's logits)."""
-    label_size: int
-    """Continuous: the action's size; discrete: 1 (labels are indices)."""
-
-    @classmethod
-    def of(cls, env: dm_env.Environment) -> View:
-        """The view of `env`, from its task's declarations if it is an `ImitationTask`."""
-        task = getattr(env, "task", None)
-        spec = env.observation_spec()
-        declared = isinstance(task, ImitationTask)
-        novice_keys = task.novice_keys if declared else tuple(spec)
-        expert_keys = task.expert_keys if declared else tuple(spec)
-        missing = sorted(set(novice_keys + expert_keys) - set(spec))
-        if missing:
-            raise ValueError(f"the task declares observation keys {missing} that its observation_spec "
-                             f"lacks (it has {sorted(spec)}); with flat_observation, use the task's own keys")
-        obs_size = int(sum(np.prod(spec[k].shape, dtype=int) for k in novice_keys))
-        action_spec = env.action_spec()
-        if isinstance(action_spec, specs.DiscreteArray):
-            values = task.action_values if declared and task.action_values is not None else np.arange(
-                action_spec.num_values)
-            if len(values) != action_spec.num_values:
-                raise ValueError(f"the task declares {len(values)} action values for {action_spec.num_values} actions")
-            return cls(novice_keys, expert_keys, obs_size, DiscreteActions(tuple(float(v) for v in values)),
-                       int(action_spec.num_values), 1)
-        size = int(np.prod(action_spec.shape, dtype=int))
-        return cls(novice_keys, expert_keys, obs_size, CONTINUOUS, size, size)
-
-
-def crashed(env: dm_env.Environment) -> bool:
-    """Whether `env`'s finished episode counts as a crash, as its task declares (else never)."""
-    task = getattr(env, "task", None)
-    return bool(task.crashed(env.physics)) if isinstance(task, ImitationTask) else False
 
 
 class EnvBatch:
