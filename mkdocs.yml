@@ -35,7 +35,7 @@ nav:
       - dropdagger.tasks: api/tasks.md
       - dropdagger.rules: api/rules.md
       - dropdagger.novice: api/novice.md
-      - "dagger, rollout, runs": api/dagger.md
+      - "dagger, rollout, environments, runs": api/dagger.md
       - dropdagger.experts: api/experts.md
       - "presets, experiments, claims": api/experiments.md
       - "plotting, curves, report, tradeoff, drawing": api/plotting.md
