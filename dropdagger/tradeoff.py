@@ -180,8 +180,7 @@ def plot_frontier(rows: Sequence[Mapping], figure: str, ax: object = None, title
     ax = ax if ax is not None else plt.subplots(figsize=(5.4, 4.2))[1]
     fig_rows = [r for r in rows if str(r["figure"]) == figure]
     seeds = sorted(set.intersection(*(set(v.seeds) for v in found)))
-    first, margin = found[0], found[0].margin
-    bc_safety, bc_learning = first.safety[BASELINE], first.learning[BASELINE]
+    margin = found[0].margin
 
     def point(line_rows: Sequence[Mapping], label: str | None, color: str, marker: str, filled: bool) -> tuple:
         per = _per_seed([r for r in line_rows if int(float(r["seed"])) in seeds])
@@ -191,13 +190,16 @@ def plot_frontier(rows: Sequence[Mapping], figure: str, ax: object = None, title
                     mfc=color if filled else "white", capsize=2, label=label, zorder=3)
         return s.mean(), l_.mean()
 
-    point([r for r in fig_rows if r["rule"] == BASELINE], "BehaviorCloning", COLORS[BASELINE], "s", True)
+    # the region is drawn from BehaviorCloning's point: the seeds every setting shares
+    bc_safety, bc_learning = point([r for r in fig_rows if r["rule"] == BASELINE], "BehaviorCloning",
+                                   COLORS[BASELINE], "s", True)
     point([r for r in fig_rows if r["rule"] == RISKY], "VanillaDAgger", COLORS[RISKY], "^", True)
     labelled = {True: False, False: False}
     for v in sorted(found, key=lambda v: not v.holds):
         label = None if labelled[v.holds] else "DropoutDAgger" + (" (trade-off holds)" if v.holds else "")
         labelled[v.holds] = True
-        x, y = point([r for r in fig_rows if r["setting"] == v.setting], label, COLORS[RULE], "o", v.holds)
+        x, y = point([r for r in fig_rows if r["rule"] == RULE and _setting(r) == v.setting], label, COLORS[RULE], "o",
+                     v.holds)
         if len(found) > 1:  # which setting each point is
             ax.annotate(v.label.removeprefix("DropoutDAgger "), (x, y), fontsize=6, xytext=(4, 3),
                         textcoords="offset points", color="0.3")

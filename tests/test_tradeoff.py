@@ -65,3 +65,11 @@ def test_a_figure_without_the_baselines_says_so(tmp_path) -> None:
         tradeoff.plot_frontiers(_rows("dropout_dagger", 1.0, 0.0, setting="dd"), tmp_path)
     (path,) = tradeoff.plot_frontiers(_table(0.95, 0.3), tmp_path)
     assert path.name == "f_tradeoff.png" and path.stat().st_size > 10_000
+
+
+def test_the_frontier_reads_rows_without_a_setting_column(tmp_path) -> None:
+    rows = [{k: v for k, v in r.items() if k != "setting"} for r in _table(0.95, 0.3)]
+    (verdict,) = tradeoff.verdicts(rows)
+    assert verdict.holds
+    ax = tradeoff.plot_frontier(rows, "f")
+    assert len(ax.collections) >= 1 and ax.get_title().startswith("f: 3 seeds")
