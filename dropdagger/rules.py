@@ -401,7 +401,7 @@ def rule_class(rule_id: str) -> type[DecisionRule]:
     Raises:
       ValueError: for an unknown id, naming the valid ones, or an object that is not a rule.
     """
-    return RULES.get(rule_id)
+    return RULES.lookup(rule_id)
 
 
 def make_rule(rule_id: str, **params: object) -> DecisionRule:

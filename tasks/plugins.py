@@ -97,13 +97,13 @@ class Registry(MutableMapping[str, T], Generic[T]):
     packages' (entry points of `group`, loaded on first use) and ``"module:attribute"`` names.
 
     As a mapping it holds the built-ins and additions; `names` also lists what installed
-    packages offer (loaded by `get` on first use and kept apart). `check(obj, name)` returns the object to keep or raises
+    packages offer (loaded by `lookup` on first use and kept apart). `check(obj, name)` returns the object to keep or raises
     ValueError; it runs on every addition, so a registered object is always a valid one.
     """
 
     def __init__(self, what: str, group: str, check: Callable[[object, str], T], kind: type | None = None,
                  form: str | None = "module:attribute", plugin: bool = True) -> None:
-        """`form`: the ``"module:attribute"`` form `get` accepts (None: none); `plugin`: whether
+        """`form`: the ``"module:attribute"`` form `lookup` accepts (None: none); `plugin`: whether
         installed objects must be classes or functions (`loadable`; a task domain is a module)."""
         self.what, self.group, self._check, self._kind, self._form = what, group, check, kind, form
         self._plugin = plugin
@@ -132,11 +132,11 @@ class Registry(MutableMapping[str, T], Generic[T]):
         return entry_points(self.group)
 
     def names(self) -> list[str]:
-        """Every name `get` accepts besides ``"module:attribute"``."""
+        """Every name `lookup` accepts besides ``"module:attribute"``."""
         return sorted(set(self._items) | set(self.installed()))
 
-    def get(self, name: str, default: object = None) -> T:  # type: ignore[override]
-        """The object of `name`: registered, installed (loaded and registered on first use) or
+    def lookup(self, name: str) -> T:
+        """The object of `name`: registered, installed (loaded on first use and kept apart) or
         ``"module:attribute"`` (imported and checked, not registered).
 
         Raises:

@@ -63,7 +63,7 @@ def register(domain_name: str, domain: object) -> None:
 
 def _domain(domain_name: str) -> object:
     """The domain module of `domain_name`, loading an installed package's on first use."""
-    return DOMAINS.get(domain_name)
+    return DOMAINS.lookup(domain_name)
 
 
 def load(

@@ -129,3 +129,27 @@ def test_both_kinds_of_novice_implement_the_novice_interface(monkeypatch) -> Non
     module = make_novice(4, 2, NoviceConfig(module="coursework.novices:wide_net"))
     assert isinstance(built_in, NovicePolicy) and isinstance(module, NovicePolicy)
     assert not isinstance(object(), NovicePolicy)
+
+
+def test_one_registry_type_guards_its_builtins_and_names_what_it_knows() -> None:
+    from dropdagger.tasks.plugins import Registry
+
+    def positive(obj: object, name: str) -> int:
+        if not isinstance(obj, int) or obj <= 0:
+            raise ValueError(f"{name} must be a positive integer, got {obj!r}")
+        return obj
+
+    numbers = Registry("number", "dropdagger.no_such_group", positive, form=None)
+    numbers.add("one", 1, builtin=True)
+    numbers["two"] = 2
+    assert numbers.lookup("two") == 2 and numbers.get("three") is None and sorted(numbers) == ["one", "two"]
+    with pytest.raises(ValueError, match="package's own"):
+        numbers.add("one", 11)
+    with pytest.raises(ValueError, match="cannot be removed"):
+        del numbers["one"]
+    with pytest.raises(ValueError, match="number 'minus' must be a positive integer, got -1"):
+        numbers.add("minus", -1)
+    with pytest.raises(ValueError, match=r"unknown number 'three'; valid numbers: \['one', 'two'\]$"):
+        numbers.lookup("three")
+    del numbers["two"]
+    assert numbers.names() == ["one"]

@@ -98,7 +98,7 @@ def load(domain_name: str | None = None, env: object | None = None, load: str | 
         name = domain_name if domain_name is not None else task_expert
         if task_expert is not None and domain_name is not None and task_expert.startswith(domain_name + "_"):
             name = task_expert  # a domain's variant task names its own expert
-        loader = EXPERTS.get(name)
+        loader = EXPERTS.lookup(name)
     expert = loader(env=env, **options)
     if not isinstance(expert, Expert):
         raise ValueError(f"the expert loader for {name!r} gave {expert!r}, not an Expert")

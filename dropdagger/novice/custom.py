@@ -47,7 +47,7 @@ class ModuleNovice:
     def __init__(self, obs_size: int, act_size: int, config: NoviceConfig, seed: int = 0) -> None:
         if config.concrete or config.ensemble_size != 1:
             raise ValueError("a module novice has its own dropout layers: concrete and ensembles are the MLP's options")
-        self.factory = MODULES.get(config.module)
+        self.factory = MODULES.lookup(config.module)
         self.obs_size, self.act_size, self.config = int(obs_size), int(act_size), config
         self.sizes = config.module  # what novices must share to be trained in one call
         self.reinitialise(seed)
