@@ -39,6 +39,8 @@ REDUCED = ["dagger.epochs=6", "dagger.episodes=25", "dagger.eval_episodes=25"]
 # Table II's lidar noise (the presets moved from it to what this study found).
 LITERAL = ["novice.train_steps=", "novice.warm_start=false"]
 DUBINS = ["task_kwargs.sigma_2=1.0"]  # the study's Dubins baseline noise (Table II's 10 is D1)
+WARM_100 = ["novice.train_steps=100", "novice.warm_start=true"]  # the presets' budget (D7, H3)
+SCAN = 'task_kwargs.noise_draw="scan"'
 
 # id, what it tests, figures, --set overrides, changes to some [[runs]] entries {rule: {param: value}}
 HYPOTHESES: list[tuple[str, str, tuple[str, ...], list[str], dict]] = [
@@ -65,6 +67,19 @@ HYPOTHESES: list[tuple[str, str, tuple[str, ...], list[str], dict]] = [
     ("D14", "DropoutDAgger with N = 10 samples", ("fig5",), DUBINS, {"dropout_dagger": {"n": 10}}),
     ("D15", "the novice evaluated with dropout on (one MC sample per step)", ("fig5",),
      DUBINS + ["dagger.eval_policy=\"sample\""], {}),
+    ("D17", "lidar noise drawn once per scan (z1, z2 shared by the 100 rays), sigma_2 = 1", ("fig5",),
+     DUBINS + [SCAN], {}),
+    ("D18", "lidar noise drawn once per scan, sigma_2 = 10 (Table II)", ("fig5",), ["task_kwargs.sigma_2=10.0", SCAN], {}),
+    ("D19", "lidar noise drawn once per scan, sigma_2 = 1, the presets' budget (D7: 100 updates, warm start)",
+     ("fig5",), DUBINS + WARM_100 + [SCAN], {}),
+    ("D20", "lidar noise drawn once per scan, sigma_2 = 10, the presets' budget (D7)", ("fig5",),
+     ["task_kwargs.sigma_2=10.0", SCAN] + WARM_100, {}),
+    ("D21", "dropout on the hidden layers only (the observations whole), d = 0.05", ("fig5",),
+     DUBINS + ["novice.dropout_inputs=false"], {}),
+    ("D22", "dropout on the hidden layers only, d = 0.1", ("fig5",),
+     DUBINS + ["novice.dropout_inputs=false", "novice.dropout=0.1"], {}),
+    ("D23", "the novice's output bounded by tanh to the action range (+-1 rad/s), not linear and clipped",
+     ("fig5",), DUBINS + ["novice.output_bound=1.0"], {}),
     ("H0", "HalfCheetah baseline: frame skip 5, rllab task, deterministic expert, 100 passes from scratch",
      ("fig3",), [], {}),
     ("H1", "gym's HalfCheetah-v1 as rllab ran it (17 observations, root velocity reward, uniform reset), "
@@ -97,13 +112,18 @@ HYPOTHESES: list[tuple[str, str, tuple[str, ...], list[str], dict]] = [
     ("H16", "H5 (5 passes from scratch) on gym's HalfCheetah-v1 (H1)", ("fig3",),
      ["novice.train_epochs=5", "task_kwargs.convention=\"gym\""], {}),
     ("H17", "20 passes per training, from scratch", ("fig3",), ["novice.train_epochs=20"], {}),
+    ("H18", "dropout on the hidden layers only (the observations whole), d = 0.05", ("fig3",),
+     ["novice.dropout_inputs=false"], {}),
+    ("H19", "dropout on the hidden layers only, d = 0.1", ("fig3",),
+     ["novice.dropout_inputs=false", "novice.dropout=0.1"], {}),
+    ("H20", "the novice's output bounded by tanh to the action range (+-1), not linear and clipped", ("fig3",),
+     ["novice.output_bound=1.0"], {}),
 ]
 
 # Trade-off rows: a setting where DropoutDAgger is as safe as BehaviorCloning, its novice learns
 # more than BehaviorCloning's and VanillaDAgger is less safe (`tradeoff`). Only those three rules
 # run; the same reduced size and literal reading underneath, the hypotheses' ids start with T.
 THREE = ("behavior_cloning", "dropout_dagger", "vanilla_dagger")
-WARM_100 = ["novice.train_steps=100", "novice.warm_start=true"]  # H3's budget: HalfCheetah novices start low
 SMALL = ["dagger.episodes=5"]  # 5 combined episodes per epoch (the novice-alone ones stay 25)
 TAU_SQRT6 = round(0.3 * math.sqrt(6), 3)  # tau = 0.3 per action dimension, as an L2 radius in six
 TRADEOFF: list[tuple[str, str, tuple[str, ...], list[str], dict]] = [

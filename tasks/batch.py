@@ -266,10 +266,13 @@ class RoomBatch(BatchEnvironment):
         self._sigmas = (task.sigma_1, task.sigma_2)
         rays = self._config.n_rays
         self._z = np.zeros((self.num_envs, 2, rays))  # room.standard_normals' rows: z1, z2 (0 for a zero sigma)
-        offset = 0 if task.sigma_1 > 0 else rays
-        count = rays * ((task.sigma_1 > 0) + (task.sigma_2 > 0))
-        self._noise = NoiseStreams(self.num_envs, count, self._z.reshape(self.num_envs, 2 * rays)[:, offset:],
-                                   self._z, lambda stream: room.standard_normals(stream, (rays,), *self._sigmas))
+        # Drawn per ray into _z, or (noise_draw "scan") one pair per car into _pairs, spread to its rays.
+        drawn = rays if task.noise_draw == "ray" else 1
+        self._pairs = self._z if drawn == rays else np.zeros((self.num_envs, 2, 1))
+        offset = 0 if task.sigma_1 > 0 else drawn
+        count = drawn * ((task.sigma_1 > 0) + (task.sigma_2 > 0))
+        self._noise = NoiseStreams(self.num_envs, count, self._pairs.reshape(self.num_envs, 2 * drawn)[:, offset:],
+                                   self._pairs, lambda stream: room.standard_normals(stream, (drawn,), *self._sigmas))
         self._levels = task.action_values if isinstance(task, DubinsExitDiscrete) else None
 
     def _started(self, slot: int) -> None:
@@ -287,6 +290,8 @@ class RoomBatch(BatchEnvironment):
         mask = np.zeros(self.num_envs, dtype=np.uint8)
         mask[live] = 1
         self._noise.draw(live, mask)
+        if self._pairs is not self._z:
+            self._z[live] = self._pairs[live]
         lidar, pose = observation["lidar"], observation["pose"]
         self._kernel.dd_rooms_step(self.num_envs, self._rooms.ctypes.data, mask.ctypes.data, omegas.ctypes.data,
                                    self._flags.ctypes.data, self._ray_angles.ctypes.data, self._z.ctypes.data,

@@ -9,7 +9,7 @@ Observation keys:
     equally spaced over 360 degrees, cast from the car's centre up to `lidar_range` (no hit,
     e.g. through the exit: `lidar_range`). Noisy: x_hat = clip(z1 + (1 + z2) x, 0, L) with
     z1 ~ N(0, sigma_1^2) and z2 ~ N(0, sigma_2^2) (sigma_i are standard deviations),
-    independent per ray and step.
+    independent per ray and step (`noise_draw="scan"`: one pair per step, shared by the rays).
   * ``pose`` - the expert's view: exact (x, y, heading), heading in [-pi, pi).
 
 Reward: +1 when the car's centre leaves through the exit, -1 when its disc overlaps a wall
@@ -33,6 +33,7 @@ from dm_env import specs
 
 from .actions import validate_action
 from .base import Environment, ImitationTask
+from .lidar_noise import NOISE_DRAWS
 from .room import Physics, RoomConfig, arc_step, noisy_lidar, positive, wrap_angle
 
 # Lidar noise: Table II gives sigma_1 = 10 m and sigma_2 = 10 m/m; sigma_2 = 10 sends about
@@ -58,11 +59,14 @@ class DubinsExit(ImitationTask):
     expert: ClassVar[str | None] = "dubins_room"
 
     def __init__(self, sigma_1: float = SIGMA_1, sigma_2: float = SIGMA_2, random: object = None,
-                 action_values: np.ndarray | None = None) -> None:
+                 action_values: np.ndarray | None = None, noise_draw: str = "ray") -> None:
         for name, value in (("sigma_1", sigma_1), ("sigma_2", sigma_2)):
             real = isinstance(value, (int, float, np.number)) and not isinstance(value, bool)
             if not (real and value >= 0 and np.isfinite(value)):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        if noise_draw not in NOISE_DRAWS:
+            raise ValueError(f"noise_draw must be one of {list(NOISE_DRAWS)}, got {noise_draw!r}")
+        self.noise_draw = noise_draw
         super().__init__(expert_keys=("pose",), novice_keys=("lidar",), action_values=action_values,
                          random=random)
         self.sigma_1, self.sigma_2 = float(sigma_1), float(sigma_2)
@@ -107,7 +111,7 @@ class DubinsExit(ImitationTask):
         physics.set_control(validate_action(action, self._spec))
 
     def get_observation(self, physics: Physics) -> collections.OrderedDict:
-        lidar = physics.noisy_lidar(self.sigma_1, self.sigma_2, self._noise)
+        lidar = physics.noisy_lidar(self.sigma_1, self.sigma_2, self._noise, self.noise_draw)
         return collections.OrderedDict(lidar=lidar, pose=physics.pose())
 
     def get_reward(self, physics: Physics) -> float:
@@ -189,6 +193,7 @@ def exit(  # noqa: A001 - the task's name in the registry
     lidar_range: float = RoomConfig.lidar_range,
     sigma_1: float = SIGMA_1,
     sigma_2: float = SIGMA_2,
+    noise_draw: str = "ray",
     speed: float = RoomConfig.speed,
     control_timestep: float = RoomConfig.control_timestep,
     max_angular_velocity: float = RoomConfig.max_angular_velocity,
@@ -202,11 +207,12 @@ def exit(  # noqa: A001 - the task's name in the registry
     The room, car and lidar parameters default to Table II's; `sigma_2` defaults to
     `SIGMA_2` (Table II's 10 is `TABLE_II_SIGMA_2`). The episode lasts at most
     round(time_limit / control_timestep) steps; `time_limit` must be a whole number of
-    control steps.
+    control steps. `noise_draw`: "ray" (fresh noise per ray) or "scan" (one draw per scan).
     """
     room = dict(room_size=room_size, exit_width=exit_width, n_rays=n_rays, lidar_range=lidar_range, speed=speed,
                 control_timestep=control_timestep, max_angular_velocity=max_angular_velocity, car_radius=car_radius)
-    return _environment(DubinsExit(sigma_1, sigma_2, random), room, time_limit, environment_kwargs)
+    return _environment(DubinsExit(sigma_1, sigma_2, random, noise_draw=noise_draw), room, time_limit,
+                        environment_kwargs)
 
 
 @SUITE.add("beyond")
@@ -218,12 +224,12 @@ def exit_discrete(levels: int = 3, **kwargs: object) -> control.Environment:
     Raises:
       ValueError: for a parameter `exit` does not have, or a bad value.
     """
-    valid = set(ROOM_PARAMETERS) | {"sigma_1", "sigma_2", "time_limit", "random", "environment_kwargs"}
+    valid = set(ROOM_PARAMETERS) | {"sigma_1", "sigma_2", "noise_draw", "time_limit", "random", "environment_kwargs"}
     unknown = sorted(set(kwargs) - valid)
     if unknown:
         raise ValueError(f"unknown parameters {unknown} for dubins_room/exit_discrete; valid: {sorted(valid | {'levels'})}")
     room = {k: kwargs[k] for k in ROOM_PARAMETERS if k in kwargs}
     task = DubinsExitDiscrete(levels, room.get("max_angular_velocity", RoomConfig.max_angular_velocity),
                               sigma_1=kwargs.get("sigma_1", SIGMA_1), sigma_2=kwargs.get("sigma_2", SIGMA_2),
-                              random=kwargs.get("random"))
+                              random=kwargs.get("random"), noise_draw=kwargs.get("noise_draw", "ray"))
     return _environment(task, room, kwargs.get("time_limit", DEFAULT_TIME_LIMIT), kwargs.get("environment_kwargs"))

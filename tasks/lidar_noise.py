@@ -1,10 +1,15 @@
 """The paper's lidar noise on a clean scan: x~ = clip(z1 + (1 + z2) x, 0, range), with z1 ~
-N(0, sigma_1) and z2 ~ N(0, sigma_2) fresh for every ray, drawn from the episode's legacy
-`numpy.random.RandomState` (the room's compiled scan takes the same draws)."""
+N(0, sigma_1) and z2 ~ N(0, sigma_2) fresh for every ray (the package's reading), or drawn
+once per scan and shared by its rays (the paper's x is "the original measurement": the other
+reading), from the episode's legacy `numpy.random.RandomState` (the room's compiled scan takes
+the same draws)."""
 
 from __future__ import annotations
 
 import numpy as np
+
+NOISE_DRAWS = ("ray", "scan")
+"""`draw`: fresh z1, z2 for every ray, or one pair per scan shared by its rays."""
 
 
 def noisy_lidar(
@@ -13,14 +18,15 @@ def noisy_lidar(
     sigma_2: float,
     lidar_range: float,
     random: np.random.RandomState,
+    draw: str = "ray",
 ) -> np.ndarray:
-    """The paper's lidar noise: clip(z1 + (1 + z2) x, 0, lidar_range), fresh z per ray.
+    """The paper's lidar noise: clip(z1 + (1 + z2) x, 0, lidar_range), z fresh per ray or per scan.
 
     z1 ~ N(0, sigma_1) is drawn before z2 ~ N(0, sigma_2); a zero sigma draws nothing.
     `lidar_range` may be inf (no clipping).
     """
     clean = np.asarray(clean, dtype=np.float64)
-    z = standard_normals(random, clean.shape, sigma_1, sigma_2)
+    z = scan_normals(random, clean.shape, sigma_1, sigma_2, draw)
     return np.minimum(np.maximum(sigma_1 * z[0] + (1.0 + sigma_2 * z[1]) * clean, 0.0), lidar_range)
 
 
@@ -35,3 +41,15 @@ def standard_normals(random: np.random.RandomState, shape: tuple[int, ...], sigm
     if sigma_2 > 0:
         z[1] = random.standard_normal(shape)
     return z
+
+
+def scan_normals(random: np.random.RandomState, shape: tuple[int, ...], sigma_1: float, sigma_2: float,
+                 draw: str = "ray") -> np.ndarray:
+    """`standard_normals` of a scan of `shape`: one pair per ray, or (draw "scan") one pair
+    broadcast to every ray."""
+    if draw == "ray":
+        return standard_normals(random, shape, sigma_1, sigma_2)
+    if draw != "scan":
+        raise ValueError(f"noise_draw must be one of {list(NOISE_DRAWS)}, got {draw!r}")
+    pair = standard_normals(random, (1,), sigma_1, sigma_2)
+    return np.ascontiguousarray(np.broadcast_to(pair.reshape(2, *([1] * len(shape))), (2, *shape)))

@@ -24,7 +24,7 @@ from pymunk._chipmunk import ffi as _ffi
 from pymunk._chipmunk import lib as _cp
 
 from . import room_drawing
-from .lidar_noise import noisy_lidar, standard_normals
+from .lidar_noise import noisy_lidar, scan_normals, standard_normals
 # Re-exported: the room module has always offered its parameters and kinematics.
 from .room_geometry import MAX_RAYS, START_FRACTION, SWEEP_TOLERANCE, RoomConfig, _chord, arc_step, positive, wrap_angle  # noqa: F401
 
@@ -252,12 +252,13 @@ class Physics(control.Physics):
         return self.lidar_loop(x, y, x + self.config.lidar_range * np.cos(angles),
                                y + self.config.lidar_range * np.sin(angles))
 
-    def noisy_lidar(self, sigma_1: float, sigma_2: float, random: np.random.RandomState) -> np.ndarray:
+    def noisy_lidar(self, sigma_1: float, sigma_2: float, random: np.random.RandomState,
+                    draw: str = "ray") -> np.ndarray:
         """The scan with the paper's noise, `noisy_lidar(self.lidar(), sigma_1, sigma_2,
-        lidar_range, random)`: the same draws and numbers, scan and noise in one compiled call."""
+        lidar_range, random, draw)`: the same draws and numbers, scan and noise in one compiled call."""
         if self._kernel is None:
-            return noisy_lidar(self.lidar(), sigma_1, sigma_2, self.config.lidar_range, random)
-        z = standard_normals(random, (self.config.n_rays,), sigma_1, sigma_2)
+            return noisy_lidar(self.lidar(), sigma_1, sigma_2, self.config.lidar_range, random, draw)
+        z = scan_normals(random, (self.config.n_rays,), sigma_1, sigma_2, draw)
         ranges = np.empty(self.config.n_rays)
         self._kernel.dd_room_noisy_lidar(*self._addresses, self._rays_address, z.ctypes.data, sigma_1, sigma_2,
                                          ranges.ctypes.data)

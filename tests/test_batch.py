@@ -60,11 +60,13 @@ def _random_actions(env: batch.BatchEnvironment, steps: int, seed: int = 0) -> n
     return rng.uniform(1.5 * spec.minimum, 1.5 * spec.maximum, (steps, env.num_envs, *spec.shape))  # some clipped
 
 
-@pytest.mark.parametrize("noise", [{}, {"sigma_1": 0.0}, {"sigma_2": 0.0}])
+@pytest.mark.parametrize("noise", [{}, {"sigma_1": 0.0}, {"sigma_2": 0.0}, {"noise_draw": "scan"},
+                                   {"noise_draw": "scan", "sigma_1": 0.0}])
 def test_rooms_equal_single_rooms_bit_for_bit_through_crashes_exits_and_time_limits(noise: dict) -> None:
     seeds, kwargs = np.array([3, 10, 2**32 - 1, 7, 0, 5]), {**SMALL_ROOM, **noise}
     env = tasks.load_batch("dubins_room", "exit", 6, task_kwargs=kwargs, seeds=seeds)
-    assert not compiled_code.enabled() or (isinstance(env, batch.RoomBatch) and env._noise.compiled)
+    assert not compiled_code.enabled() or (isinstance(env, batch.RoomBatch) and env._noise.compiled == (
+        noise != {"noise_draw": "scan", "sigma_1": 0.0}))  # one normal per step: drawn in Python
     actions = _random_actions(env, 120)
     batched = _run(env, actions)
     reference = _reference("dubins_room", "exit", kwargs, seeds, actions)

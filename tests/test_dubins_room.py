@@ -167,6 +167,23 @@ def test_noise_is_fresh_per_ray_and_step_and_in_spec() -> None:
     assert 0.2 < np.mean((saturated == 0) | (saturated == 100)) < 0.95
 
 
+def test_noise_drawn_per_scan_is_one_pair_shared_by_the_rays() -> None:
+    """noise_draw="scan": x~ = z1 + (1 + z2) x with one (z1, z2) per step, so unclipped readings
+    lie on one line against the clean ones; the next step draws a new pair."""
+    clean_env, noisy_env = _env(random=4, sigma_1=0.0, sigma_2=0.0), _env(random=4, sigma_2=0.05,
+                                                                          noise_draw="scan")
+    lines = []
+    for t in range(3):
+        step = (lambda e: e.reset()) if t == 0 else (lambda e: e.step(np.zeros(1)))
+        clean, noisy = step(clean_env).observation["lidar"], step(noisy_env).observation["lidar"]
+        inside = (noisy > 0) & (noisy < 100)
+        assert inside.sum() > 50
+        slope, intercept = np.polyfit(clean[inside], noisy[inside], 1)
+        np.testing.assert_allclose(noisy[inside], intercept + slope * clean[inside], atol=1e-9)
+        lines.append((slope, intercept))
+    assert len({round(s, 9) for s, _ in lines}) == 3
+
+
 # --- kinematics and time -------------------------------------------------------------------
 @pytest.mark.parametrize("omega", [0.7, -1.0, 1e-9, 0.0])
 def test_a_step_ends_on_the_exact_arc(omega: float) -> None:
@@ -335,6 +352,7 @@ def test_out_of_range_actions_are_clipped() -> None:
     [
         ({"sigma_1": -1.0}, "sigma_1.*-1.0"),
         ({"sigma_2": float("nan")}, "sigma_2"),
+        ({"noise_draw": "beam"}, "noise_draw.*beam"),
         ({"exit_width": 150.0}, "exit_width.*150.0"),
         ({"exit_width": 1.5}, "exit_width.*1.5"),
         ({"exit_width": 0.0}, "exit_width"),
@@ -443,8 +461,9 @@ def test_skipping_the_sweep_far_from_walls_changes_no_step() -> None:
         np.testing.assert_array_equal(fast.pose(), full.pose())
 
 
+@pytest.mark.parametrize("draw", ["ray", "scan"])
 @pytest.mark.parametrize("sigmas", [(10.0, 1.0), (10.0, 10.0), (0.0, 0.5), (3.0, 0.0), (0.0, 0.0)])
-def test_the_compiled_noisy_scan_equals_noise_on_the_clean_scan(sigmas) -> None:
+def test_the_compiled_noisy_scan_equals_noise_on_the_clean_scan(sigmas, draw: str) -> None:
     """Physics.noisy_lidar (scan and noise in one compiled call) draws the same numbers and
     gives the same ranges, bit for bit, as noisy_lidar applied to the clean scan."""
     physics = _clean_env().physics
@@ -452,6 +471,6 @@ def test_the_compiled_noisy_scan_equals_noise_on_the_clean_scan(sigmas) -> None:
     ours, theirs = np.random.RandomState(3), np.random.RandomState(3)
     for _ in range(200):
         physics.set_pose(*rng.uniform(1.5, 98.5, 2), rng.uniform(-math.pi, math.pi))
-        expected = dubins_room.noisy_lidar(physics.lidar(), *sigmas, 100.0, theirs)
-        np.testing.assert_array_equal(physics.noisy_lidar(*sigmas, ours), expected)
+        expected = dubins_room.noisy_lidar(physics.lidar(), *sigmas, 100.0, theirs, draw)
+        np.testing.assert_array_equal(physics.noisy_lidar(*sigmas, ours, draw), expected)
     assert ours.standard_normal() == theirs.standard_normal()  # the streams stayed in step

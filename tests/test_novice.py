@@ -15,8 +15,8 @@ def _data(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     return x, np.tanh(x[:, :2] * 0.8 + 0.3 * x[:, 2:4])
 
 
-@pytest.mark.parametrize("loss", ["mse", "cross_entropy"])
-def test_hand_written_gradient_matches_autograd(loss: str) -> None:
+@pytest.mark.parametrize("loss, bound", [("mse", None), ("cross_entropy", None), ("mse", 0.7)])
+def test_hand_written_gradient_matches_autograd(loss: str, bound: float | None) -> None:
     torch.manual_seed(0)
     sizes = [(5, 7), (7, 6), (6, 3)]
     params = torch.randn(3, sum(i * o + o for i, o in sizes), requires_grad=True)
@@ -36,6 +36,8 @@ def test_hand_written_gradient_matches_autograd(loss: str) -> None:
             h = torch.baddbmm(b, h * masks[layer], w)
             if layer < len(sizes) - 1:
                 h = torch.relu(h)
+        if bound is not None:
+            h = torch.tanh(h) * bound
         if loss == "mse":
             per_example = ((h - y) ** 2).mean(-1)
         else:
@@ -44,7 +46,7 @@ def test_hand_written_gradient_matches_autograd(loss: str) -> None:
         return (per_example * scale).sum()
 
     (expected,) = torch.autograd.grad(reference(), params)
-    got = loss_gradient(params.detach(), sizes, x, y, scale, masks, loss)
+    got = loss_gradient(params.detach(), sizes, x, y, scale, masks, loss, bound)
     torch.testing.assert_close(got, expected, rtol=1e-5, atol=1e-6)
 
 
@@ -147,6 +149,10 @@ def test_save_and_load_round_trip(tmp_path) -> None:
     ({"train_epochs": 0}, "train_epochs"),
     ({"hidden": ()}, "hidden"),
     ({"learning_rate": 0}, "learning_rate"),
+    ({"output_bound": -1.0}, "output_bound.*-1.0"),
+    ({"output_bound": 1.0, "loss": "cross_entropy"}, "output_bound.*cross_entropy"),
+    ({"dropout_inputs": False, "concrete": True}, "dropout_inputs"),
+    ({"dropout_inputs": "no"}, "dropout_inputs.*no"),
 ])
 def test_bad_config(kwargs: dict, match: str) -> None:
     with pytest.raises(ValueError, match=match):

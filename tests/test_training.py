@@ -33,7 +33,8 @@ def _fit(config: NoviceConfig, data, seed: int, trainer: str, monkeypatch, obs: 
     NoviceConfig(hidden=(16, 17), dropout=0.0, train_steps=40, batch_size=5),
     NoviceConfig(hidden=(20,), dropout=0.1, ensemble_size=3, train_epochs=2, batch_size=16),
     NoviceConfig(hidden=(9, 9), dropout=0.1, loss="cross_entropy", train_epochs=2, batch_size=8),
-], ids=["dropout", "no-dropout-steps", "bootstrap-ensemble", "cross-entropy"])
+    NoviceConfig(hidden=(8, 7), dropout=0.2, dropout_inputs=False, train_epochs=3, batch_size=8),
+], ids=["dropout", "no-dropout-steps", "bootstrap-ensemble", "cross-entropy", "hidden-only-dropout"])
 def test_native_and_torch_trainers_agree(config: NoviceConfig, monkeypatch) -> None:
     x, y = _data(157)
     if config.loss == "cross_entropy":
@@ -146,6 +147,8 @@ def test_divergence_is_an_error_not_silent() -> None:
 
 def test_trainer_choice() -> None:
     assert training.trainer_for(NoviceConfig(concrete=True)) == "torch"
+    assert training.trainer_for(NoviceConfig(output_bound=1.0)) == "torch"  # the kernel's output layer is linear
+    assert training.sampler_for(NoviceConfig(output_bound=1.0)) == ("native" if native.available() else "torch")
     assert training.trainer_for(dataclasses.replace(NoviceConfig(), device="cuda")) == "torch"
     expected = "native" if native.preferred() else "torch"
     assert training.trainer_for(NoviceConfig()) == expected
@@ -161,12 +164,13 @@ def test_cuda_trainer_agrees_with_the_cpu() -> None:
     torch.testing.assert_close(cpu.params, gpu.params, rtol=1e-4, atol=2e-5)
 
 
-@pytest.mark.parametrize("members", [1, 3])
-def test_native_samples_equal_the_torch_samples(members: int) -> None:
+@pytest.mark.parametrize("members, inputs", [(1, True), (3, True), (1, False)])
+def test_native_samples_equal_the_torch_samples(members: int, inputs: bool) -> None:
     from dropdagger.novice.mlp import hashed_samples
 
     x, y = _data(70)
-    novice = Novice(5, 2, NoviceConfig(hidden=(16, 8), dropout=0.2, ensemble_size=members, train_epochs=2), seed=1)
+    novice = Novice(5, 2, NoviceConfig(hidden=(16, 8), dropout=0.2, ensemble_size=members, train_epochs=2,
+                                       dropout_inputs=inputs), seed=1)
     novice.fit(x, y)
     novice.reseed(3)
     samples = novice.sample(x, 13)
@@ -285,3 +289,31 @@ def test_the_trainer_is_measured_once_per_machine_and_recorded(tmp_path, monkeyp
             native.preferred()
     finally:
         native._measured_faster.cache_clear()
+
+
+def test_hidden_only_dropout_leaves_the_observations_whole() -> None:
+    """dropout_inputs=False: the first layer's rate is 0, so a novice whose first layer reads
+    one observation alone gives samples that never drop it (with dropout on the inputs, some do)."""
+    x, y = _data(300)
+    spreads = {}
+    for inputs in (True, False):
+        novice = Novice(5, 2, NoviceConfig(hidden=(16,), dropout=0.3, dropout_inputs=inputs, train_epochs=2), seed=2)
+        novice.fit(x, y)
+        assert novice.dropout_rates()[0, 0] == (0.3 if inputs else 0.0) and novice.dropout_rates()[0, 1] == 0.3
+        with torch.no_grad():  # the second layer reads nothing, so the output is the first layer's unit 0 alone
+            novice.params[:, 5 * 16 + 16:] = 0.0
+            novice.params[:, : 5 * 16 + 16] = 0.0  # first layer's weights and biases
+            novice.params[:, 0] = 1.0  # observation 0 -> hidden unit 0
+            novice.params[:, 5 * 16 + 16] = 1.0  # hidden unit 0 -> action 0, bias 0
+        samples = novice.sample(np.full((1, 5), 10.0), 400)[:, 0, 0]
+        spreads[inputs] = float(np.mean(samples == 0.0))
+    assert abs(spreads[False] - 0.3) < 0.07 and abs(spreads[True] - 0.51) < 0.07  # 1 - 0.7 and 1 - 0.7 ** 2
+
+
+def test_a_bounded_novice_stays_in_its_bound_and_trains_through_tanh() -> None:
+    x, y = _data(400)
+    novice = Novice(5, 2, NoviceConfig(hidden=(32, 32), train_epochs=40, output_bound=0.5), seed=1)
+    assert novice.fit(x, 0.8 * y, seed=3) == "torch"
+    target = np.clip(0.8 * y, -0.5, 0.5)
+    assert np.abs(novice.sample(x * 5.0, 20)).max() <= 0.5 and np.abs(novice.act(x * 5.0)).max() <= 0.5
+    assert np.mean((novice.act(x) - target) ** 2) < 0.01

@@ -20,6 +20,13 @@ class NoviceConfig:
     hidden: tuple[int, ...] = (64, 64, 32)
     dropout: float = 0.05
     """Dropout probability d at every weight layer, in [0, 1) (ignored when `concrete`)."""
+    dropout_inputs: bool = True
+    """Dropout on the observations too (Gal and Ghahramani's MC dropout: the input of every
+    weight layer); False: on the hidden layers' inputs only, the observations always whole."""
+    output_bound: float | None = None
+    """If set, the output layer is `output_bound * tanh(z)`: actions bounded to
+    [-output_bound, output_bound] by the network, not by the environment's clipping (None:
+    the paper's linear output; continuous actions only)."""
     ensemble_size: int = 1
     """K members; K = 1 is the paper's single dropout network."""
     bootstrap: bool = True
@@ -72,17 +79,28 @@ class NoviceConfig:
             raise ValueError(f"betas must be two numbers in [0, 1), got {self.betas!r}")
         object.__setattr__(self, "betas", tuple(float(b) for b in betas))
         checks.real("weight_decay", self.weight_decay, lambda v: v >= 0, "a finite number >= 0")
-        for name in ("bootstrap", "warm_start", "concrete"):
+        for name in ("bootstrap", "warm_start", "concrete", "dropout_inputs"):
             checks.boolean(name, getattr(self, name))
         if self.loss not in LOSSES:
             raise ValueError(f"loss must be one of {list(LOSSES)}, got {self.loss!r}")
         checks.real("concrete_init", self.concrete_init, lambda v: 0.0 < v < 1.0, "a number in (0, 1)")
         for name in ("concrete_temperature", "concrete_length_scale", "concrete_precision"):
             checks.real(name, getattr(self, name), lambda v: v > 0, "a finite number > 0")
+        if not self.dropout_inputs and self.concrete:
+            raise ValueError("dropout_inputs=False fixes the input layer's rate at 0; concrete learns every layer's")
+        if self.output_bound is not None:
+            bound = checks.real("output_bound", self.output_bound, lambda v: v > 0, "a finite number > 0 or None")
+            object.__setattr__(self, "output_bound", bound)
+            if self.loss != "mse":
+                raise ValueError(f"output_bound bounds continuous actions; loss {self.loss!r} gives logits")
         if self.module is not None and not (isinstance(self.module, str) and self.module):
             raise ValueError(f"module must be 'package.module:function', a registered name or None, got {self.module!r}")
         if self.device not in DEVICES:
             raise ValueError(f"device must be one of {list(DEVICES)}, got {self.device!r}")
+
+    def layer_rates(self, layers: int) -> tuple[float, ...]:
+        """The fixed dropout probability of each weight layer's input (the first: the observations)."""
+        return tuple(0.0 if layer == 0 and not self.dropout_inputs else self.dropout for layer in range(layers))
 
     @property
     def rate_label(self) -> float | str:
@@ -109,4 +127,4 @@ def optimiser_key(cfg: NoviceConfig) -> tuple:
     """The settings novices must share to train in one batched call (`fit_many`)."""
     return (cfg.hidden, cfg.learning_rate, cfg.betas, cfg.weight_decay, cfg.train_epochs, cfg.train_steps,
             cfg.batch_size, cfg.loss, cfg.concrete, cfg.concrete_temperature, cfg.concrete_length_scale,
-            cfg.concrete_precision, cfg.device, cfg.module)
+            cfg.concrete_precision, cfg.device, cfg.module, cfg.output_bound)

@@ -45,8 +45,9 @@ class ModuleNovice:
     members = 1
 
     def __init__(self, obs_size: int, act_size: int, config: NoviceConfig, seed: int = 0) -> None:
-        if config.concrete or config.ensemble_size != 1:
-            raise ValueError("a module novice has its own dropout layers: concrete and ensembles are the MLP's options")
+        if config.concrete or config.ensemble_size != 1 or not config.dropout_inputs or config.output_bound is not None:
+            raise ValueError("a module novice has its own dropout layers and output: concrete, ensembles, "
+                             "dropout_inputs and output_bound are the MLP's options")
         self.factory = MODULES.lookup(config.module)
         self.obs_size, self.act_size, self.config = int(obs_size), int(act_size), config
         self.sizes = config.module  # what novices must share to be trained in one call

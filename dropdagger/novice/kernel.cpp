@@ -252,7 +252,7 @@ struct Work {
   float* m;             // (P) Adam first moments
   float* v;             // (P) Adam second moments
   uint64_t mask_key, order_key;
-  float keep;           // 1 - dropout
+  const float* keeps;   // (NL) 1 - each layer's dropout
 };
 
 struct Settings {
@@ -419,9 +419,8 @@ void train_model(Buffers& buf, const Work& w, const Settings& s) {
   const int64_t steps = (n + B - 1) / B;
   int64_t t = (int64_t)s.pass_begin * steps;  // Adam steps already taken
   buf.keys.resize(n);
-  float keeps[NL];
-  std::fill(keeps, keeps + NL, w.keep);
-  const bool dropout = w.keep < 1.0f;
+  const float* keeps = w.keeps;
+  const bool dropout = std::any_of(keeps, keeps + NL, [](float k) { return k < 1.0f; });
   if (!dropout) fill_masks(buf, 0, 0, keeps);
   for (int pass = s.pass_begin; pass < s.pass_end && t < w.total; pass++) {
     const uint32_t pseed = stream_seed(w.order_key, (uint64_t)pass);
@@ -499,7 +498,7 @@ extern "C" {
 int dd_param_count() { return P; }
 
 // Trains `n_models` models over passes [pass_begin, pass_end), each up to its total steps,
-// on `threads` threads.
+// on `threads` threads; keeps (n_models x NL): each model's keep rate per layer.
 int dd_train(int n_models, int threads, const float* const* xs, const float* const* ys, const int64_t* const* boots,
              const int64_t* counts, const int64_t* totals, float* const* params, float* const* adam_m, float* const* adam_v,
              const uint64_t* mask_keys, const uint64_t* order_keys, const float* keeps, int pass_begin,
@@ -511,7 +510,7 @@ int dd_train(int n_models, int threads, const float* const* xs, const float* con
     Buffers* buf = new Buffers();
     for (int i = next++; i < n_models; i = next++) {
       const Work w{xs[i], ys[i], boots[i], counts[i], totals[i], params[i], adam_m[i], adam_v[i], mask_keys[i], order_keys[i],
-                   keeps[i]};
+                   keeps + (int64_t)i * NL};
       train_model(*buf, w, s);
     }
     delete buf;

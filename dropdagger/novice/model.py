@@ -21,7 +21,7 @@ import torch
 from dropdagger.novice import native, streams
 from dropdagger.novice.config import NoviceConfig
 from dropdagger.novice.mlp import hashed_samples, init_params, layer_sizes, stacked_forward
-from dropdagger.novice.training import fit_many, trainer_for
+from dropdagger.novice.training import fit_many, sampler_for
 
 MAX_SAMPLES = 10_000
 """The most MC-dropout samples one call draws (a bound on memory: samples x states x actions)."""
@@ -69,11 +69,11 @@ class Novice:
         """Each member's dropout probability per layer, (K, layers): learned or fixed."""
         if self.config.concrete:
             return torch.sigmoid(self.dropout_logits).double().numpy()
-        return np.full((self.members, len(self.sizes)), self.config.dropout)
+        return np.tile(self.config.layer_rates(len(self.sizes)), (self.members, 1))
 
     def keep_probabilities(self) -> torch.Tensor | None:
         """1 - dropout rate, (K, layers), or None without dropout."""
-        if not self.config.concrete and self.config.dropout == 0:
+        if not self.config.concrete and not any(self.config.layer_rates(len(self.sizes))):
             return None
         return torch.as_tensor(1.0 - self.dropout_rates(), dtype=torch.float32)
 
@@ -104,7 +104,12 @@ class Novice:
             out = stacked_forward(self.params, self.sizes, x.expand(self.members, -1, -1))
         if self.discrete:
             return torch.softmax(out, -1).mean(0).argmax(-1).numpy()
-        return out.mean(0).double().numpy()
+        return self._bounded(out).mean(0).double().numpy()
+
+    def _bounded(self, out: torch.Tensor) -> torch.Tensor:
+        """The network's actions from its last layer's outputs: `output_bound * tanh`, or as they are."""
+        bound = self.config.output_bound
+        return out if bound is None else torch.tanh(out) * bound
 
     def _sample_outputs(self, observations: np.ndarray, n: int) -> torch.Tensor:
         """(n, B, act_size) outputs of n MC-dropout passes, sample i from member i % K."""
@@ -116,16 +121,16 @@ class Novice:
         if keep is None:  # no dropout: each member's deterministic output, computed as `act` does
             with torch.no_grad():
                 out = stacked_forward(self.params, self.sizes, x.expand(self.members, -1, -1))
-            return out[torch.arange(n) % self.members]
+            return self._bounded(out[torch.arange(n) % self.members])
         keeps = keep
-        if trainer_for(self.config) == "native" or (self.config.concrete and native.available()):
+        if sampler_for(self.config) == "native":
             sizes = (self.obs_size, *self.config.hidden, self.act_size)
             out = native.sample(sizes, self.config.batch_size, self.discrete, self.params.numpy(), keeps.numpy(),
                                 x.numpy(), int(n), self.sample_key, call, torch.get_num_threads())
-            return torch.from_numpy(out)
+            return self._bounded(torch.from_numpy(out))
         with torch.no_grad():
-            return hashed_samples(self.params, self.sizes, x, keeps, int(n), self.sample_key, call,
-                                  self.config.batch_size)
+            return self._bounded(hashed_samples(self.params, self.sizes, x, keeps, int(n), self.sample_key, call,
+                                                self.config.batch_size))
 
     def sample(self, observations: np.ndarray, n: int) -> np.ndarray:
         """n stochastic actions per observation (MC dropout, members in turn): (n, B, act_size),

@@ -148,7 +148,7 @@ def measure(repeats: int = 3) -> dict[str, float]:
     params = first.params.repeat(models, 1)
 
     def schedules(total: int) -> list:
-        return [training.Schedule(x, y, None, 2 * i, 2 * i + 1, 0.95, steps, total) for i in range(models)]
+        return [training.Schedule(x, y, None, 2 * i, 2 * i + 1, (0.95,) * (len(sizes) - 1), steps, total) for i in range(models)]
 
     runs = {"native": lambda rows: training._fit_native(first, rows, params, torch.get_num_threads()),
             "torch": lambda rows: training._fit_torch(first, rows, params)}
@@ -182,14 +182,14 @@ def train(
     adam_v: np.ndarray,
     mask_keys: Sequence[int],
     order_keys: Sequence[int],
-    keeps: Sequence[float],
+    keeps: Sequence[Sequence[float]],
     passes: tuple[int, int],
     hyper: tuple[float, float, float, float, float],
     threads: int,
 ) -> None:
     """Trains models (rows of `params`, updated in place with their Adam moments) over passes
     [begin, end), model i up to Adam step totals[i]. xs[i] (n_i, in) float32, ys[i]
-    (n_i, out or 1) float32, boots[i] int64 or None; hyper = (lr, beta1, beta2, eps, weight decay)."""
+    (n_i, out or 1) float32, boots[i] int64 or None, keeps[i] model i's keep rate per weight layer; hyper = (lr, beta1, beta2, eps, weight decay)."""
     lib = library(tuple(sizes), int(batch), bool(cross_entropy))
     n = len(xs)
     for name, array, dtype in (("params", params, np.float32), ("adam_m", adam_m, np.float32),
@@ -206,7 +206,9 @@ def train(
     total = np.asarray(totals, dtype=np.int64)
     masks = np.asarray(mask_keys, dtype=np.uint64)
     orders = np.asarray(order_keys, dtype=np.uint64)
-    keep = np.asarray(keeps, dtype=np.float32)
+    keep = np.ascontiguousarray(keeps, dtype=np.float32)
+    if keep.shape != (n, len(sizes) - 1):
+        raise ValueError(f"keeps must be ({n}, {len(sizes) - 1}): a keep rate per model and weight layer, got {keep.shape}")
     code = lib.dd_train(
         n, int(threads), _pointers(xs), _pointers(ys), _pointers(boots), counts.ctypes.data, total.ctypes.data,
         _pointers(list(params)), _pointers(list(adam_m)), _pointers(list(adam_v)),

@@ -2,7 +2,7 @@
 
 `fit_many` trains every model on its own data with its own minibatch schedule: passes of
 shuffled minibatches (or a fixed number of updates), inverted dropout on every weight
-layer's input, MSE or cross-entropy, L2 weight decay, Adam. All randomness comes from the
+layer's input (or on the hidden layers' only), MSE or cross-entropy, L2 weight decay, Adam. All randomness comes from the
 counter-based streams of `streams.py`, keyed by the novice's seed and member, so a model
 ends with the same weights whether it trains alone or beside others.
 
@@ -11,7 +11,8 @@ Two trainers compute the same schedule:
     is found and a short measurement at first use finds it faster than torch on this CPU,
     `native.preferred`): each model's whole schedule runs on one thread, models spread over
     threads;
-  * "torch": batched matmuls over the models in lockstep (any device, and Concrete Dropout).
+  * "torch": batched matmuls over the models in lockstep (any device, Concrete Dropout and
+    bounded outputs).
 They agree to float rounding (tests compare them); each is deterministic.
 """
 
@@ -43,7 +44,8 @@ class Schedule:
     """Bootstrap rows (n,) that pass orders index into, or None."""
     mask_key: int
     order_key: int
-    keep: float
+    keep: tuple[float, ...]
+    """Each weight layer's keep rate, 1 - dropout (all 1 with Concrete Dropout's own masks)."""
     steps_per_pass: int
     total: int
 
@@ -56,9 +58,19 @@ def trainer_for(config: NoviceConfig) -> str:
     """Which trainer `fit_many` uses for novices with `config`: "native", "torch" or "module"."""
     if config.module is not None:
         return "module"
-    if config.concrete or config.device != "cpu" or not native.preferred():
+    if config.concrete or config.output_bound is not None or config.device != "cpu" or not native.preferred():
         return "torch"
     return "native"
+
+
+def sampler_for(config: NoviceConfig) -> str:
+    """Which kernel draws the MC-dropout samples of an MLP novice with `config`: the trainer's,
+    or the native one wherever it is built for options only the torch trainer trains (the two
+    samplers give the same samples to float rounding)."""
+    if trainer_for(config) == "native" or ((config.concrete or config.output_bound is not None)
+                                           and config.device == "cpu" and native.available()):
+        return "native"
+    return "torch"
 
 
 def normaliser(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -104,7 +116,7 @@ def _schedules(novices: Sequence, datasets: Sequence, seeds: Sequence[int]) -> l
         n = len(x)
         per_pass = -(-n // cfg.batch_size)
         total = cfg.train_steps if cfg.train_steps is not None else cfg.train_epochs * per_pass
-        keep = 1.0 if cfg.concrete else float(np.float32(1.0 - cfg.dropout))
+        keep = tuple(1.0 if cfg.concrete else float(np.float32(1.0 - d)) for d in cfg.layer_rates(len(nov.sizes)))
         rows = []
         for member in range(nov.members):
             mask_key, order_key, boot_key = streams.model_keys(seed, member)
@@ -235,10 +247,10 @@ class _TorchTrainer:
         self.counts = torch.tensor([len(r.x) for r in rows], device=device)
         self.per_pass = np.array([r.steps_per_pass for r in rows])
         self.totals = np.array([r.total for r in rows])
-        self.keep = torch.tensor([r.keep for r in rows], device=device).view(-1, 1, 1)
-        self.threshold = torch.tensor([streams.keep_threshold(r.keep) if r.keep < 1 else 2**32 for r in rows],
-                                      device=device).view(-1, 1, 1)
-        self.dropout = any(r.keep < 1 for r in rows) or cfg.concrete
+        self.keep = torch.tensor([r.keep for r in rows], device=device)  # (models, layers)
+        self.threshold = torch.tensor([[streams.keep_threshold(k) if k < 1 else 2**32 for k in r.keep] for r in rows],
+                                      device=device)
+        self.dropout = any(k < 1 for r in rows for k in r.keep) or cfg.concrete
         self.concrete = ConcreteStep(self.sizes, cfg, self.counts.to(torch.float64)) if cfg.concrete else None
         self.adam_m, self.adam_v = torch.zeros_like(self.params), torch.zeros_like(self.params)
         self.wd = 0.0 if cfg.concrete else cfg.weight_decay
@@ -275,7 +287,8 @@ class _TorchTrainer:
             if self.concrete is not None:
                 noise.append(((h >> 8).float() + 0.5) * 2.0**-24)
             else:
-                noise.append(torch.where(h < self.threshold[:k], 1.0 / self.keep[:k], 0.0))
+                noise.append(torch.where(h < self.threshold[:k, layer, None, None], 1.0 / self.keep[:k, layer, None, None],
+                                         0.0))
         return noise
 
     def step(self, orders: torch.Tensor, p: int, j: int) -> None:
@@ -296,7 +309,7 @@ class _TorchTrainer:
         if self.concrete is not None:
             grad = self.concrete.gradient(pk, x, y, scale, noise)
         else:
-            grad = loss_gradient(pk, self.sizes, x, y, scale, noise, self.cfg.loss)
+            grad = loss_gradient(pk, self.sizes, x, y, scale, noise, self.cfg.loss, self.cfg.output_bound)
         if self.wd:
             grad = grad + self.wd * pk
         live = torch.as_tensor(active[:k], device=self.device).float()[:, None]
