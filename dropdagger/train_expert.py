@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from dropdagger import tasks
+from dropdagger import checks, tasks
 from dropdagger.files import read_json
 from dropdagger.experts.half_cheetah import (
     DATA_DIR, HalfCheetahExpert, MLPPolicy, load_payload, policy_from_payload, policy_payload, save_policy,
@@ -33,25 +33,6 @@ EVAL_SEED = 20_000
 """First seed of the final 50-episode evaluation (episode i uses EVAL_SEED + i)."""
 MAX_SEED = 4_000_000
 """Environment i of a run is seeded with seed * 1000 + i, which must stay below 2**32."""
-
-
-def _is_int(value: object) -> bool:
-    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
-
-
-def _check_int(name: str, value: object, low: int, high: int | None = None) -> None:
-    if not _is_int(value) or value < low or (high is not None and value >= high):
-        expected = f"an integer >= {low}" if high is None else f"an integer in [{low}, {high})"
-        raise ValueError(f"{name} must be {expected}, got {value!r}")
-
-
-def _check_number(name: str, value: object, low: float, high: float = math.inf,
-                  low_open: bool = True, high_open: bool = False) -> None:
-    ok = (isinstance(value, (int, float, np.number)) and not isinstance(value, bool) and math.isfinite(value)
-          and (value > low if low_open else value >= low) and (value < high if high_open else value <= high))
-    if not ok:
-        interval = f"{'(' if low_open else '['}{low}, {high}{')' if high_open or high == math.inf else ']'}"
-        raise ValueError(f"{name} must be a finite number in {interval}, got {value!r}")
 
 
 @dataclasses.dataclass
@@ -109,24 +90,24 @@ class TrainConfig:
             raise ValueError(f"algorithm must be one of {list(ALGORITHMS)}, got {self.algorithm!r}")
         if self.convention not in CONVENTIONS:
             raise ValueError(f"convention must be one of {list(CONVENTIONS)}, got {self.convention!r}")
-        _check_int("seed", self.seed, 0, MAX_SEED)
+        checks.integer("seed", self.seed, 0, MAX_SEED - 1)
         for name in ("total_steps", "frame_skip", "eval_every", "eval_episodes", "final_eval_episodes",
                      "checkpoint_every", "threads", "n_envs", "batch_size", "train_freq", "n_delta", "n_top"):
-            _check_int(name, getattr(self, name), 1)
-        _check_int("batch_steps", self.batch_steps, self.n_envs)  # at least one step per environment
-        _check_int("learning_starts", self.learning_starts, 0)
+            checks.integer(name, getattr(self, name), 1)
+        checks.integer("batch_steps", self.batch_steps, self.n_envs)  # at least one step per environment
+        checks.integer("learning_starts", self.learning_starts, 0)
         if self.n_top > self.n_delta:
             raise ValueError(f"n_top must be at most n_delta ({self.n_delta}), got {self.n_top!r}")
         for name in ("learning_rate", "target_kl", "delta_std", "ars_learning_rate"):
-            _check_number(name, getattr(self, name), 0.0)
-        _check_number("gamma", self.gamma, 0.0, 1.0)
-        _check_number("tau", self.tau, 0.0, 1.0)
-        _check_number("gae_lambda", self.gae_lambda, 0.0, 1.0, low_open=False)
-        _check_number("log_std_init", self.log_std_init, -math.inf)
+            checks.interval(name, getattr(self, name), 0.0)
+        checks.interval("gamma", self.gamma, 0.0, 1.0)
+        checks.interval("tau", self.tau, 0.0, 1.0)
+        checks.interval("gae_lambda", self.gae_lambda, 0.0, 1.0, low_open=False)
+        checks.interval("log_std_init", self.log_std_init, -math.inf)
         if self.episode_seconds is not None:
-            _check_number("episode_seconds", self.episode_seconds, 0.0)
+            checks.interval("episode_seconds", self.episode_seconds, 0.0)
         hidden = tuple(self.critic_hidden) if isinstance(self.critic_hidden, (list, tuple)) else None
-        if not hidden or not all(_is_int(w) and w >= 1 for w in hidden):
+        if not hidden or not all(checks.is_integer(w) and w >= 1 for w in hidden):
             raise ValueError(f"critic_hidden must be a sequence of integers >= 1, got {self.critic_hidden!r}")
         for name in ("normalize", "use_sde"):
             if not isinstance(getattr(self, name), bool):

@@ -14,6 +14,8 @@ from collections.abc import Sequence
 from typing import ClassVar
 
 import numpy as np
+
+from . import checks
 from dm_control.rl import control
 from dm_control.suite import base
 from dm_env import specs
@@ -44,8 +46,7 @@ class ImitationTask(base.Task):
           frame_skip: physics steps per control step.
           random: seed or `numpy.random.RandomState`, as for `dm_control.suite.base.Task`.
         """
-        if isinstance(frame_skip, bool) or not isinstance(frame_skip, (int, np.integer)) or frame_skip < 1:
-            raise ValueError(f"frame_skip must be an integer >= 1, got {frame_skip!r}")
+        checks.integer("frame_skip", frame_skip, 1)
         super().__init__(random=random)
         self.expert_keys = tuple(expert_keys)
         self.novice_keys = tuple(novice_keys)

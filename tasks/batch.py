@@ -33,7 +33,7 @@ import numpy as np
 from dm_control.rl import control
 from dm_env import specs
 
-from . import half_cheetah, room
+from . import checks, half_cheetah, room
 from .actions import validate_action
 from .base import Environment
 from .dubins_room import DubinsExit, DubinsExitDiscrete
@@ -436,8 +436,7 @@ def batch_class(env: control.Environment) -> type[BatchEnvironment]:
 
 def checked_seeds(seeds: Sequence[int] | None, num_envs: int) -> np.ndarray:
     """`seeds` as num_envs integers in [0, 2**32); None: a random s and s + arange(num_envs)."""
-    if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-        raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+    checks.integer("num_envs", num_envs, 1)
     if seeds is None:
         start = int(np.random.SeedSequence().generate_state(1)[0])
         return (start + np.arange(num_envs, dtype=np.int64)) % _SEEDS

@@ -31,6 +31,7 @@ from dm_control.rl import control
 from dm_control.utils import containers
 from dm_env import specs
 
+from . import checks
 from .actions import validate_action
 from .base import Environment, ImitationTask
 from .lidar_noise import NOISE_DRAWS
@@ -61,9 +62,7 @@ class DubinsExit(ImitationTask):
     def __init__(self, sigma_1: float = SIGMA_1, sigma_2: float = SIGMA_2, random: object = None,
                  action_values: np.ndarray | None = None, noise_draw: str = "ray") -> None:
         for name, value in (("sigma_1", sigma_1), ("sigma_2", sigma_2)):
-            real = isinstance(value, (int, float, np.number)) and not isinstance(value, bool)
-            if not (real and value >= 0 and np.isfinite(value)):
-                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+            checks.real(name, value, lambda v: v >= 0, "a finite number >= 0")
         if noise_draw not in NOISE_DRAWS:
             raise ValueError(f"noise_draw must be one of {list(NOISE_DRAWS)}, got {noise_draw!r}")
         self.noise_draw = noise_draw
@@ -138,9 +137,7 @@ class DubinsExitDiscrete(DubinsExit):
 
     def __init__(self, levels: int = 3, max_angular_velocity: float = RoomConfig.max_angular_velocity,
                  **kwargs: object) -> None:
-        if isinstance(levels, bool) or not isinstance(levels, (int, np.integer)) or levels < 2:
-            raise ValueError(f"levels must be an integer >= 2, got {levels!r}")
-        self.levels = int(levels)
+        self.levels = checks.integer("levels", levels, 2)
         super().__init__(action_values=np.linspace(-1.0, 1.0, self.levels) * float(max_angular_velocity), **kwargs)
 
     def action_spec(self, physics: Physics) -> specs.DiscreteArray:

@@ -43,6 +43,7 @@ from dm_control import mujoco
 from dm_control.rl import control
 from dm_control.utils import containers
 
+from . import checks
 from .actions import validate_action
 from .base import Environment, ImitationTask
 
@@ -74,10 +75,6 @@ def get_model_and_assets() -> tuple[str, dict]:
         return f.read(), {}
 
 
-def _is_number(value: object) -> bool:
-    return isinstance(value, (int, float, np.number)) and not isinstance(value, bool) and bool(np.isfinite(value))
-
-
 def _make(
     novice_noise: float,
     time_limit: float | None,
@@ -89,8 +86,7 @@ def _make(
     task = HalfCheetah(novice_noise=novice_noise, frame_skip=frame_skip, convention=convention, random=random)
     if time_limit is None:
         time_limit = EPISODE_STEPS * PHYSICS_TIMESTEP * task.frame_skip
-    if not _is_number(time_limit) or time_limit <= 0:
-        raise ValueError(f"time_limit must be a positive number of seconds, got {time_limit!r}")
+    checks.real("time_limit", time_limit, lambda v: v > 0, "a positive number of seconds")
     environment_kwargs = dict(environment_kwargs or {})
     for key in ("n_sub_steps", "control_timestep"):
         if key in environment_kwargs:
@@ -231,8 +227,7 @@ class HalfCheetah(ImitationTask):
         convention: str = "rllab",
         random: object = None,
     ) -> None:
-        if not _is_number(novice_noise) or novice_noise < 0:
-            raise ValueError(f"novice_noise must be a finite number >= 0, got {novice_noise!r}")
+        checks.real("novice_noise", novice_noise, lambda v: v >= 0, "a finite number >= 0")
         if convention not in CONVENTIONS:
             raise ValueError(f"convention must be one of {list(CONVENTIONS)}, got {convention!r}")
         super().__init__(expert_keys=("state",), novice_keys=("novice_state",), frame_skip=frame_skip, random=random)

@@ -9,6 +9,8 @@ import math
 
 import numpy as np
 
+from . import checks
+
 
 START_FRACTION = 0.6  # the start square's side, as a fraction of the room's
 MAX_RAYS = 10_000  # a bound on a scan's cost (each ray is one pymunk query)
@@ -19,9 +21,7 @@ SWEEP_TOLERANCE = 1e-4
 
 def positive(name: str, value: float) -> float:
     """`value` as a float if it is a finite number > 0, else ValueError naming it."""
-    if isinstance(value, bool) or not (isinstance(value, (int, float, np.number)) and np.isfinite(value) and value > 0):
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-    return float(value)
+    return checks.real(name, value, lambda v: v > 0, "a finite number > 0")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,10 +42,7 @@ class RoomConfig:
             if field.name != "n_rays":
                 value = positive(field.name, getattr(self, field.name))
                 object.__setattr__(self, field.name, value)
-        rays = self.n_rays
-        if isinstance(rays, bool) or not isinstance(rays, (int, np.integer)) or not 1 <= rays <= MAX_RAYS:
-            raise ValueError(f"n_rays must be an integer in [1, {MAX_RAYS}], got {rays!r}")
-        object.__setattr__(self, "n_rays", int(self.n_rays))
+        object.__setattr__(self, "n_rays", checks.integer("n_rays", self.n_rays, 1, MAX_RAYS))
         margin = (1.0 - START_FRACTION) / 2 * self.room_size
         if self.car_radius >= margin:
             raise ValueError(

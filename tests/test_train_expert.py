@@ -26,7 +26,7 @@ TrainConfig = train_expert.TrainConfig
     ({"frame_skip": 0}, "frame_skip must be an integer >= 1, got 0"),
     ({"n_envs": 0}, "n_envs must be an integer >= 1, got 0"),
     ({"n_envs": 20, "batch_steps": 10}, "batch_steps must be an integer >= 20, got 10"),
-    ({"seed": -1}, r"seed must be an integer in \[0, 4000000\), got -1"),
+    ({"seed": -1}, r"seed must be an integer in \[0, 3999999\], got -1"),
     ({"seed": True}, "seed must be an integer"),
     ({"algorithm": "ppo"}, r"algorithm must be one of \['trpo', 'sac', 'ars'\], got 'ppo'"),
     ({"convention": "mujoco"}, r"convention must be one of \['rllab', 'gym'\], got 'mujoco'"),

@@ -43,6 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dropdagger import checks
 from dropdagger.tasks import compiled
 from dropdagger.experts.dubins_plans import Plans
 from dropdagger.experts import dubins_paths
@@ -117,13 +118,8 @@ class DubinsExpert(Expert):
         waypoints: np.ndarray | None = None,
         replan_distance: float = 0.0,
     ) -> None:
-        real = isinstance(replan_distance, (int, float, np.integer, np.floating))
-        if isinstance(replan_distance, bool) or not (real and replan_distance >= 0):
-            raise ValueError(
-                f"replan_distance must be a number of metres >= 0 (inf: never re-plan off the "
-                f"plan), got {replan_distance!r}"
-            )
-        self.replan_distance = float(replan_distance)
+        self.replan_distance = checks.real("replan_distance", replan_distance, lambda v: v >= 0,
+                                           "a number of metres >= 0 (inf: never re-plan off the plan)", finite=False)
         self._plans = Plans()
         self.config = cfg = config or RoomConfig()
         self._wall_boxes = np.array(cfg.wall_boxes, dtype=np.float64)
@@ -135,11 +131,9 @@ class DubinsExpert(Expert):
             ("goal_offset", goal_offset, True),
             ("post_exit_weight", post_exit_weight, False),
         ):
-            if not (np.isfinite(value) and (value > 0 if strict else value >= 0)):
-                bound = ">" if strict else ">="
-                raise ValueError(f"{name} must be a finite number {bound} 0, got {value!r}")
-        if isinstance(n_goals, bool) or not isinstance(n_goals, (int, np.integer)) or n_goals < 1:
-            raise ValueError(f"n_goals must be an integer >= 1, got {n_goals!r}")
+            checks.real(name, value, (lambda v: v > 0) if strict else (lambda v: v >= 0),
+                        f"a finite number {'>' if strict else '>='} 0")
+        checks.integer("n_goals", n_goals, 1)
         self.clearance = float(clearance)
         self.post_exit_weight = float(post_exit_weight)
         self.sample_step = float(sample_step)

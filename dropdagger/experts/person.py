@@ -19,6 +19,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from dropdagger import checks
 from dropdagger.experts.base import Expert
 
 
@@ -61,9 +62,8 @@ class ScriptedPerson(Expert):
 
     def __init__(self, expert: Expert, delay: int = 2, noise: float = 0.1, minimum: float = -1.0,
                  maximum: float = 1.0, seed: int = 0) -> None:
-        if not (isinstance(delay, int) and delay >= 0) or not noise >= 0:
-            raise ValueError(f"delay must be an integer >= 0 and noise >= 0, got {delay!r}, {noise!r}")
-        self.expert, self.delay, self.noise = expert, delay, float(noise)
+        self.expert, self.delay = expert, checks.integer("delay", delay, 0)
+        self.noise = checks.real("noise", noise, lambda v: v >= 0, "a finite number >= 0")
         self.minimum, self.maximum = float(minimum), float(maximum)
         self.domain, self.action_shape = expert.domain, expert.action_shape
         self.observation_shapes = dict(expert.observation_shapes)

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from dropdagger import checks
 from dropdagger.novice import native, streams
 from dropdagger.novice.config import NoviceConfig
 from dropdagger.novice.mlp import hashed_samples, init_params, layer_sizes, stacked_forward
@@ -113,8 +114,7 @@ class Novice:
 
     def _sample_outputs(self, observations: np.ndarray, n: int) -> torch.Tensor:
         """(n, B, act_size) outputs of n MC-dropout passes, sample i from member i % K."""
-        if not isinstance(n, (int, np.integer)) or isinstance(n, bool) or not 1 <= n <= MAX_SAMPLES:
-            raise ValueError(f"n must be an integer in [1, {MAX_SAMPLES}], got {n!r}")
+        checks.integer("n", n, 1, MAX_SAMPLES)
         x = self._inputs(observations)
         keep = self.keep_probabilities()
         call, self.sample_calls = self.sample_calls, self.sample_calls + 1
