@@ -18,8 +18,7 @@ from PIL import Image, ImageDraw, ImageFont
 
 from dropdagger.drawing import write_video
 from dropdagger.experts.base import Expert
-from dropdagger.rollout import (CombinedController, Controller, EnvBatch, EnvFactory, ExpertController,
-                                NoviceController, Step, env_factory, episode_seeds, run_episodes, stream)
+from dropdagger.rollout import CombinedController, Controller, EnvBatch, EnvFactory, Step, env_factory, phase, run_episodes
 from dropdagger.rules import DecisionRule, SamplingRule
 
 EXPERT_RGB, NOVICE_RGB = (31, 119, 180), (255, 127, 14)
@@ -126,15 +125,9 @@ def record(
     novice alone (`rule=None`) or the expert alone (`novice=None`), from the loop's start for
     (seed, epoch); a frame every `every` steps (and the last)."""
     batch = EnvBatch(env_factory(task, task_kwargs), 1)
-    if novice is None:
-        controller: Controller = ExpertController(expert)
-    elif rule is None:
-        controller = NoviceController(novice, space=batch.view.space)
-    else:
-        rng = np.random.default_rng(stream(seed, epoch, "rule"))
-        controller = CombinedController(expert, novice, rule, epoch, rng, batch.view.space)
+    step = phase(expert, novice, rule, seed, epoch, batch.view.space)
     p = rule.threshold if isinstance(rule, SamplingRule) else None
-    recorder = Recorder(controller)
+    recorder = Recorder(step.controller)
     frames: list[np.ndarray] = []
     progress = {"step": 0, "total": 0.0}
 
@@ -147,9 +140,7 @@ def record(
             acted = recorder.acted if novice is not None else "expert"
             frames.append(annotate(frame, acted, progress["step"], progress["total"], recorder.p_hat, p))
 
-    if isinstance(controller, CombinedController):
-        novice.reseed(stream(seed, epoch, "samples"))
-    run_episodes(batch, episode_seeds(seed, epoch, 0 if rule is not None else 1, 1), recorder, on_step=on_step)
+    run_episodes(batch, step.seeds(seed, epoch, 1), recorder, on_step=on_step)
     return frames
 
 

@@ -62,7 +62,7 @@ def _given(args: argparse.Namespace, names: tuple[str, ...]) -> dict:
 
 def _run(args: argparse.Namespace) -> None:
     from dropdagger.experiments import execute
-    from dropdagger.presets import parse_assignments, resolve, shrink, single_run, valid_seed
+    from dropdagger.presets import parse_assignments, resolve, single_run, sized, valid_seed
 
     if not valid_seed(args.seed):
         raise ValueError(f"--seed must be an integer in [0, 2**63), got {args.seed}")
@@ -75,13 +75,10 @@ def _run(args: argparse.Namespace) -> None:
         expert["load"] = args.expert
     preset = single_run(args.task, args.rule, params, task_kwargs=dict(parse_assignments(args.task_kwarg, "--task-kwarg")),
                         expert=expert)
-    if args.quick:
-        preset = shrink(preset)
     dagger = _given(args, DAGGER_OPTIONS)
     if "episodes" in dagger and "eval_episodes" not in dagger:
         dagger["eval_episodes"] = dagger["episodes"]  # --eval-episodes defaults to --episodes
-    preset["dagger"].update(dagger)  # an explicit value wins over --quick
-    preset["novice"].update(_given(args, NOVICE_OPTIONS))
+    preset = sized(preset, args.quick, settings={"dagger": dagger, "novice": _given(args, NOVICE_OPTIONS)})
     (entry,) = resolve(preset, [args.seed])
     out = Path(args.out)
     records = execute([entry], out, threads=args.threads, progress=not args.quiet)[entry.directory(Path("."))]

@@ -27,9 +27,8 @@ from dropdagger import checks
 from dropdagger.experts.base import CheckedExpert, Expert
 from dropdagger.files import read_json
 from dropdagger.novice import NoviceConfig, fit_many, make_novice, novice_from_state, optimiser_key, trainer_for
-from dropdagger.rollout import (EVAL_POLICIES, CombinedController, EnvBatch, EnvFactory, ExpertController,
-                                NoviceController, Rollouts, env_factory, episode_seeds, rollout, run_episodes,
-                                stream)
+from dropdagger.rollout import (EVAL_POLICIES, EnvBatch, EnvFactory, ExpertController, Rollouts, env_factory,
+                                episode_seeds, phase, rollout, run_episodes, stream)
 from dropdagger.rules import DecisionRule, DiscreteActions
 from dropdagger.runs import RunFolder, RunFolderError, open_runs
 
@@ -200,12 +199,9 @@ class _Run:
         """Combined-system episodes and labelling (Algorithm 1, lines 5-7)."""
         spec, epoch = self.spec, self.epoch
         tic = time.perf_counter()
-        rng = np.random.default_rng(stream(spec.seed, epoch, "rule"))
-        self.novice.reseed(stream(spec.seed, epoch, "samples"))
-        spec.expert.reseed(stream(spec.seed, epoch, "expert"))
-        controller = CombinedController(self.expert, self.novice, spec.rule, epoch, rng, self.batch.view.space)
-        rollouts = finite_returns(run_episodes(self.batch, episode_seeds(spec.seed, epoch, 0, spec.config.episodes),
-                                               controller, on_episode=on_episode), spec, "combined-system")
+        step = phase(self.expert, self.novice, spec.rule, spec.seed, epoch, self.batch.view.space)
+        rollouts = finite_returns(run_episodes(self.batch, step.seeds(spec.seed, epoch, spec.config.episodes),
+                                               step.controller, on_episode=on_episode), spec, "combined-system")
         obs, labels = rollouts.observations, rollouts.labels
         holdout = spec.rule.holdout_share()
         if holdout > 0 and len(obs):
@@ -243,9 +239,9 @@ class _Run:
             spec.rule.fit(self.novice, *fit_data, stream(spec.seed, epoch, "rule_fit"), self.batch.view.space)
         fit_seconds = time.perf_counter() - tic
         tic = time.perf_counter()
-        controller = NoviceController(self.novice, spec.config.eval_policy, self.batch.view.space)
-        evaluation = finite_returns(run_episodes(self.batch, episode_seeds(spec.seed, epoch, 1, spec.config.eval_episodes),
-                                                 controller, on_episode=on_episode), spec, "novice-alone")
+        step = phase(self.expert, self.novice, None, spec.seed, epoch, self.batch.view.space, spec.config.eval_policy)
+        evaluation = finite_returns(run_episodes(self.batch, step.seeds(spec.seed, epoch, spec.config.eval_episodes),
+                                                 step.controller, on_episode=on_episode), spec, "novice-alone")
         rates = self.novice.dropout_rates().mean(0) if self.novice.config.concrete else []
         self.records.append({
             **self.pending,

@@ -24,7 +24,7 @@ from dropdagger import checks
 from dropdagger.dagger import DaggerConfig, RunSpec, identity_columns, run_group
 from dropdagger.novice import NoviceConfig
 from dropdagger.presets import (FIGURES, RunEntry, apply_overrides, check_preset, load_preset,  # noqa: F401
-                                preset_names, resolve, shrink)
+                                preset_names, resolve, shrink, sized)
 from dropdagger.rules import make_rule
 from dropdagger.files import atomic_write, read_json
 from dropdagger.runs import folder_lock, in_progress, prepare_folder
@@ -352,8 +352,7 @@ def reproduce(
     presets = [dict(name) if isinstance(name, Mapping) else load_preset(name) for name in names]
     for preset in presets:
         check_preset(preset)  # before shrinking and overrides read its sections
-    # --set applies after --quick's shrinking, so an explicit setting wins.
-    presets = distinct_figures([apply_overrides(shrink(p) if quick else p, overrides) for p in presets])
+    presets = distinct_figures([sized(p, quick, overrides) for p in presets])  # an explicit setting wins over quick
     entries = [e for preset in presets for e in resolve(preset, list(seeds))]
     tic = time.perf_counter()
     results = execute(entries, out, workers, scheduler, executor=executor, progress=progress, threads=threads)

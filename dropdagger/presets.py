@@ -125,6 +125,17 @@ def shrink(preset: Mapping) -> dict:
     return preset
 
 
+def sized(preset: Mapping, quick: bool = False, overrides: Sequence[str] = (),
+          settings: Mapping[str, Mapping] | None = None) -> dict:
+    """A copy of `preset` at the size a run uses: its [quick] section applied if `quick`, then the
+    explicit settings (``section.key=value`` overrides, then {section: {key: value}} tables),
+    which win over `quick`. The one place that order is decided (`run` and `reproduce` call it)."""
+    preset = apply_overrides(shrink(preset) if quick else preset, overrides)
+    for section, values in (settings or {}).items():
+        preset.setdefault(section, {}).update(values)
+    return preset
+
+
 def single_run(task: str, rule: str, rule_params: Mapping, dagger: Mapping = (), novice: Mapping = (),
                task_kwargs: Mapping = (), expert: Mapping = ()) -> dict:
     """The one-run preset `dropdagger run` resolves: only the settings given, the rest default."""
@@ -222,8 +233,7 @@ def resolve(preset: Mapping, seeds: Iterable[int], quick: bool = False) -> list[
     from dropdagger.environments import env_factory
 
     check_preset(preset)
-    if quick:
-        preset = shrink(preset)
+    preset = sized(preset, quick)
     figure, task = preset.get("figure", "custom"), preset["task"]
     task_kwargs = _table(preset, "task_kwargs")
     env_factory(task, task_kwargs)  # refuses unknown tasks or bad task parameters now
@@ -251,5 +261,5 @@ def resolve(preset: Mapping, seeds: Iterable[int], quick: bool = False) -> list[
 
 
 __all__ = ["FIGURES", "PRESET_DIR", "QUICK", "RunEntry", "apply_overrides", "check_preset", "load_preset",
-           "parse_assignments", "parse_value", "preset_names", "resolve", "shrink", "single_run",
+           "parse_assignments", "parse_value", "preset_names", "resolve", "shrink", "single_run", "sized",
            "valid_seed"]

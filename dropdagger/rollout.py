@@ -335,6 +335,36 @@ def stream(seed: int, epoch: int, name: str) -> int:
     return int(np.random.SeedSequence([seed, epoch, tag]).generate_state(1)[0])
 
 
+@dataclasses.dataclass(frozen=True)
+class Phase:
+    """One phase of a DAgger epoch: its controller and which of the epoch's starts it drives."""
+
+    controller: Controller
+    starts: int
+    """`episode_seeds`' phase: 0 the combined system's starts, 1 the novice-alone evaluation's."""
+
+    def seeds(self, seed: int, epoch: int, episodes: int) -> np.ndarray:
+        return episode_seeds(seed, epoch, self.starts, episodes)
+
+
+def phase(expert: Expert, novice: Novice | None, rule: DecisionRule | None, seed: int, epoch: int,
+          space: ActionSpace, policy: str = "deterministic") -> Phase:
+    """The controller of DAgger epoch `epoch` of run seed `seed`, seeded as the loop seeds it, so
+    the loop, `rollout` and `animation.record` drive the same episodes: the combined system under
+    `rule` (the rule's stream, the novice's MC samples and the expert reseeded for the epoch), the
+    novice alone (`rule=None`, acting by `policy`, on the evaluation's starts) or the expert alone
+    (`novice=None`, reseeded as in the combined system, on its starts)."""
+    if novice is None:
+        expert.reseed(stream(seed, epoch, "expert"))
+        return Phase(ExpertController(expert), 0)
+    if rule is None:
+        return Phase(NoviceController(novice, policy, space), 1)
+    novice.reseed(stream(seed, epoch, "samples"))
+    expert.reseed(stream(seed, epoch, "expert"))
+    rng = np.random.default_rng(stream(seed, epoch, "rule"))
+    return Phase(CombinedController(expert, novice, rule, epoch, rng, space), 0)
+
+
 def rollout(
     task: str | EnvFactory,
     expert: Expert,
@@ -348,14 +378,7 @@ def rollout(
 ) -> Rollouts:
     """Episodes of the combined system under `rule`, of the novice alone (`rule=None`), or of
     the expert alone (`novice=None`), keeping each step's expert observation and who acted
-    (``Rollouts.trajectories``). The starts are the loop's for (seed, epoch)."""
+    (``Rollouts.trajectories``). The starts and streams are the loop's for (seed, epoch) (`phase`)."""
     batch = EnvBatch(env_factory(task, task_kwargs), min(episodes, 64))
-    if novice is None:
-        controller: Controller = ExpertController(expert)
-    elif rule is None:
-        controller = NoviceController(novice, policy, batch.view.space)
-    else:
-        rng = np.random.default_rng(stream(seed, epoch, "rule"))
-        controller = CombinedController(expert, novice, rule, epoch, rng, batch.view.space)
-    phase = 1 if rule is None and novice is not None else 0
-    return run_episodes(batch, episode_seeds(seed, epoch, phase, episodes), controller, keep_trajectories=True)
+    step = phase(expert, novice, rule, seed, epoch, batch.view.space, policy)
+    return run_episodes(batch, step.seeds(seed, epoch, episodes), step.controller, keep_trajectories=True)

@@ -163,6 +163,22 @@ def test_rollouts_are_lockstep_batches(expert) -> None:
     assert len(rollouts.observations) == rollouts.steps
 
 
+def test_rollout_drives_the_loops_episodes_of_an_epoch(expert) -> None:
+    """`rollout` builds its phase as the loop does (`rollout.phase`): with the loop's novice of
+    epoch 0 (untrained, of the run's seed) it drives the same combined episodes and novice share."""
+    from dropdagger.novice import make_novice
+
+    rule = rules.DropoutDAgger(tau=0.6, p=0.3)
+    config = DaggerConfig(epochs=1, episodes=4, eval_episodes=2, novice=NoviceConfig(train_epochs=2))
+    (record,) = dagger.run(TASK, expert, rule, config, seed=5)
+    view = rollout.View.of(rollout.env_factory(TASK).probe())
+    novice = make_novice(view.obs_size, view.act_size, config.novice, seed=5)
+    again = rollout.rollout(TASK, expert, novice, rules.DropoutDAgger(tau=0.6, p=0.3), 4, seed=5, epoch=0)
+    assert 0 < record["novice_fraction"] < 1
+    assert again.returns.mean() == record["safety_return"] and again.steps == record["combined_steps"]
+    assert again.novice_steps / again.steps == record["novice_fraction"]
+
+
 def test_discrete_task_runs_every_rule() -> None:
     task = "dubins_room/exit_discrete"
     expert = experts.load("dubins_room", env=dagger.env_factory(task)(0))
