@@ -146,6 +146,10 @@ TRADEOFF: list[tuple[str, str, tuple[str, ...], list[str], dict]] = [
      WARM_100, {"dropout_dagger": {"tau": 0.65}}),
     ("T8", "gym's HalfCheetah-v1, 5 passes from scratch (H16), 5 combined episodes per epoch", ("fig3",),
      ["novice.train_epochs=5", "task_kwargs.convention=\"gym\""] + SMALL, {}),
+    ("T10", "HalfCheetah, H3's budget, dropout on the hidden layers only (d = 0.05), tau = 0.3 (L2)", ("fig3",),
+     WARM_100 + ["novice.dropout_inputs=false"], {}),
+    ("T11", "HalfCheetah, H3's budget, dropout on the hidden layers only (d = 0.05), tau = 0.6 (L2)", ("fig3",),
+     WARM_100 + ["novice.dropout_inputs=false"], {"dropout_dagger": {"tau": 0.6}}),
 ]
 
 
