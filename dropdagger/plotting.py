@@ -8,6 +8,8 @@ the share of steps on which the novice acted.
 
 from __future__ import annotations
 
+import textwrap
+
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -144,9 +146,13 @@ def plot_figure(rows: Sequence[Mapping], figure: str, panels: Sequence[str] | No
     handles, labels = _legend_entries(axes[0], paper_marks)
     right = 1 - legend_width / fig.get_figwidth()
     fig.legend(handles, labels, loc="center left", bbox_to_anchor=(right, 0.5), fontsize=8, frameon=False)
-    held = ", ".join(f"{s:g}" for s in sorted({float(r["seed"]) for r in rows}))  # which seeds, not only how many
-    suffix = f" - mean of {seeds} seed{'s' if seeds != 1 else ''} ({held})" + (", band +-1 sd" if seeds > 1 else "")
-    fig.suptitle(figure_title(figure, title, quick) + suffix, fontsize=11)
+    held = sorted({float(r["seed"]) for r in rows})  # which seeds, not only how many
+    seeds = seeds or len(held)  # a figure of the trade-off panel alone: every seed its points average
+    suffix = (f" - mean of {seeds} seed{'s' if seeds != 1 else ''} ({', '.join(f'{s:g}' for s in held)})"
+              + (", band +-1 sd" if seeds > 1 else ""))
+    # Wrapped to the figure's width (about 0.6 em per character), so a long title is not cut at the edges.
+    width = max(40, int(fig.get_figwidth() * 72 / (11 * 0.6)))
+    fig.suptitle(textwrap.fill(figure_title(figure, title, quick) + suffix, width), fontsize=11)
     fig.text(0.01, 0.01, READING, fontsize=7.5, color="0.25", ha="left", va="bottom", wrap=True)
     fig.tight_layout(rect=(0, 0.06, right, 1))
     return fig

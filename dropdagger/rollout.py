@@ -25,6 +25,7 @@ from dropdagger.rules import CONTINUOUS, ActionSpace, DecisionRule, Query
 from dropdagger import tasks
 # Re-exported: how the loop resolves and sees a task (dropdagger.environments) was first here.
 from dropdagger.environments import EnvFactory, TaskFactory, View, crashed, env_factory  # noqa: F401
+from dropdagger.threads import torch_threads
 
 EVAL_POLICIES = ("deterministic", "sample", "mean")
 MEAN_SAMPLES = 50  # MC-dropout samples averaged by the "mean" evaluation policy (DropoutDAgger's N)
@@ -289,6 +290,16 @@ def run_episodes(
     Returns:
       The episodes' returns, crashes, counts, and the labelled states.
     """
+    # A step's novice calls are a few dozen rows: torch's threads cost more than they give there,
+    # and on a busy machine a 2-thread forward pass of this size took 65x a 1-thread one
+    # (24 ms against 0.37). Worker processes run on one thread anyway; the numbers are the same.
+    with torch_threads(1):
+        return _run_episodes(batch, seeds, controller, keep_trajectories, on_episode, on_step)
+
+
+def _run_episodes(batch: EnvBatch, seeds: Sequence[int | None], controller: Controller, keep_trajectories: bool,
+                  on_episode: Callable[[int, int], None] | None,
+                  on_step: Callable[[int, dm_env.Environment, dm_env.TimeStep], None] | None) -> Rollouts:
     n = len(seeds)
     tally = _Tally(n, keep_trajectories)
     live: dict[int, tuple[int, dm_env.TimeStep]] = {}  # slot -> (episode, its last time step)

@@ -63,3 +63,5 @@ many tradeoff_cheetah results/tradeoff_cheetah 0 19 tradeoff_cheetah
 many tradeoff_cheetah_grid results/tradeoff_cheetah_grid 0 2 tradeoff_cheetah_grid
 many tradeoff_dubins_grid results/tradeoff_dubins_grid 0 2 tradeoff_dubins_grid
 many tradeoff_fig5_grid results/tradeoff_fig5_grid 0 2 tradeoff_fig5_grid
+many tradeoff_cheetah_hidden_grid results/tradeoff_cheetah_hidden_grid 0 2 tradeoff_cheetah_hidden_grid
+many tradeoff_cheetah_hidden results/tradeoff_cheetah_hidden 0 9 tradeoff_cheetah_hidden

@@ -150,6 +150,14 @@ TRADEOFF: list[tuple[str, str, tuple[str, ...], list[str], dict]] = [
      WARM_100 + ["novice.dropout_inputs=false"], {}),
     ("T11", "HalfCheetah, H3's budget, dropout on the hidden layers only (d = 0.05), tau = 0.6 (L2)", ("fig3",),
      WARM_100 + ["novice.dropout_inputs=false"], {"dropout_dagger": {"tau": 0.6}}),
+    ("T12", "HalfCheetah, H3's budget, dropout on the hidden layers only (d = 0.05), tau = 0.7 (L2)", ("fig3",),
+     WARM_100 + ["novice.dropout_inputs=false"], {"dropout_dagger": {"tau": 0.7}}),
+    ("T13", "HalfCheetah, H3's budget, dropout on the hidden layers only (d = 0.05), tau = 0.8 (L2)", ("fig3",),
+     WARM_100 + ["novice.dropout_inputs=false"], {"dropout_dagger": {"tau": 0.8}}),
+    ("T14", "HalfCheetah, H3's budget, dropout on the hidden layers only (d = 0.1), tau = 0.6 (L2)", ("fig3",),
+     WARM_100 + ["novice.dropout_inputs=false", "novice.dropout=0.1"], {"dropout_dagger": {"tau": 0.6}}),
+    ("T15", "HalfCheetah, H3's budget, dropout on the hidden layers only (d = 0.1), tau = 0.8 (L2)", ("fig3",),
+     WARM_100 + ["novice.dropout_inputs=false", "novice.dropout=0.1"], {"dropout_dagger": {"tau": 0.8}}),
 ]
 
 

@@ -27,3 +27,16 @@ def test_lines_on_top_of_each_other_are_named_in_the_panel() -> None:
     assert not any(t.get_text().startswith("on top") for t in fig.axes[1].texts)  # the learning lines differ
     assert any(plotting.READING in t.get_text() for t in fig.texts)
     plt.close(fig)
+
+
+def test_a_trade_off_panel_alone_counts_its_seeds_and_wraps_a_long_title() -> None:
+    rows = [{**r, "seed": seed, "safety_return": r["safety_return"] - 0.1 * seed}
+            for seed in (0, 1, 2)
+            for r in _rows("dropout_dagger", [1.0, 1.0, 1.0], 0.2) + _rows("behavior_cloning", [1.0, 1.0, 1.0], 0.0)
+            + _rows("vanilla_dagger", [1.0, 0.8, 0.6], 0.3)]
+    fig = plotting.plot_figure(rows, "fig5", panels=("tradeoff",), title="A long title " * 8)
+    title = fig._suptitle.get_text()
+    assert "mean of 3 seeds (0, 1, 2)" in title.replace("\n", " ")
+    width = fig.get_figwidth() * 72 / (11 * 0.6)
+    assert "\n" in title and all(len(line) <= width for line in title.split("\n"))
+    plt.close(fig)
