@@ -27,6 +27,7 @@ from dropdagger import checks
 from dropdagger.experts.base import CheckedExpert, Expert
 from dropdagger.files import read_json
 from dropdagger.novice import NoviceConfig, fit_many, make_novice, novice_from_state, optimiser_key, trainer_for
+from dropdagger.novice.config import LATER_DEFAULTS
 from dropdagger.rollout import (EVAL_POLICIES, EnvBatch, EnvFactory, ExpertController, Rollouts, env_factory,
                                 episode_seeds, phase, rollout, run_episodes, stream)
 from dropdagger.rules import DecisionRule, DiscreteActions
@@ -65,7 +66,13 @@ class DaggerConfig:
             raise ValueError(f"eval_policy must be one of {list(EVAL_POLICIES)}, got {self.eval_policy!r}")
 
     def to_dict(self) -> dict:
-        return json.loads(json.dumps(dataclasses.asdict(self)))
+        """Plain data (a run's identity and folder hash): novice settings added later are left out
+        at their defaults (`LATER_DEFAULTS`), so runs recorded before them keep their names."""
+        data = json.loads(json.dumps(dataclasses.asdict(self)))
+        for name, default in LATER_DEFAULTS.items():
+            if data["novice"][name] == default:
+                del data["novice"][name]
+        return data
 
     @classmethod
     def from_dict(cls, data: Mapping) -> DaggerConfig:

@@ -161,3 +161,27 @@ def test_a_run_leaves_the_callers_torch_threads_as_they_were(tmp_path) -> None:
         assert torch.get_num_threads() == 2
     finally:
         torch.set_num_threads(before)
+
+
+@pytest.mark.parametrize("preset, table", [("fig3", "paper"), ("fig5", "paper"), ("fig6", "paper"),
+                                           ("tradeoff_dubins", "tradeoff_dubins"),
+                                           ("tradeoff_cheetah_hidden", "tradeoff_cheetah_hidden")])
+def test_committed_tables_keep_the_names_their_presets_give(preset: str, table: str) -> None:
+    """A setting added to the configs at its default leaves every run's key (folder and table
+    line) as it was: the committed tables' lines are the ones their presets resolve to now."""
+    path = Path(__file__).resolve().parent.parent / "docs" / "results" / table / "results.csv"
+    with open(path, newline="") as handle:
+        committed = {row["setting"] for row in csv.DictReader(handle) if row["figure"] == preset}
+    assert {e.key() for e in resolve(load_preset(preset), [0])} == committed
+
+
+def test_a_later_novice_setting_at_its_default_leaves_the_identity_out() -> None:
+    from dropdagger.dagger import DaggerConfig
+    from dropdagger.novice import NoviceConfig
+
+    plain = DaggerConfig().to_dict()
+    assert "dropout_inputs" not in plain["novice"] and "output_bound" not in plain["novice"]
+    hidden = DaggerConfig(novice=NoviceConfig(dropout_inputs=False, output_bound=2.0)).to_dict()
+    assert hidden["novice"]["dropout_inputs"] is False and hidden["novice"]["output_bound"] == 2.0
+    assert DaggerConfig.from_dict(plain) == DaggerConfig()
+    assert DaggerConfig.from_dict(hidden).novice.output_bound == 2.0

@@ -11,6 +11,9 @@ LOSSES = ("mse", "cross_entropy")
 DEVICES = ("cpu", "cuda")
 MAX_MEMBERS = 1000
 """The largest ensemble (a bound on memory: members x parameters)."""
+LATER_DEFAULTS = {"dropout_inputs": True, "output_bound": None}
+"""Settings added after runs were first recorded, with the defaults that leave a run as it was:
+at these values `DaggerConfig.to_dict` leaves them out, so a run keeps its folder and identity."""
 
 
 @dataclasses.dataclass(frozen=True)
