@@ -31,9 +31,17 @@ PANEL_TITLES = {
 }
 DEFAULT_PANELS = {"fig6": ("learning", "novice_fraction")}
 READING = ("Safety: the return of the combined system, in which the rule picks at each step whether the expert or "
-           "the novice acts (labels always come from the expert). Learning: the return of the novice driving alone. "
-           "Dotted: the paper's published run; dashed grey: the expert.")
+           "the novice acts (labels always come from the expert). Learning: the return of the novice driving alone.")
 """The one-line key to the panels written under every figure, for readers who have not read the paper."""
+EXPERT_LABEL = "expert, same starts"
+
+
+def reading(paper: bool, expert: bool) -> str:
+    """`READING`, with the keys to the dotted published runs and the expert's dashed line where
+    the figure draws them (and only there)."""
+    keys = "; ".join((["dotted: the paper's published run"] if paper else [])
+                     + (["dashed grey: the expert"] if expert else []))
+    return READING + (f" {keys[0].upper()}{keys[1:]}." if keys else "")
 
 
 def _styles(order: Sequence[str], info: Mapping[str, tuple[str, str, str]], per_setting: bool) -> dict[str, dict]:
@@ -140,7 +148,7 @@ def plot_figure(rows: Sequence[Mapping], figure: str, panels: Sequence[str] | No
                 paper_marks[style["marker"] if per_setting else ""] = label.rsplit("d=", 1)[-1] if per_setting else ""
         if panel == "learning" and all(r.get("expert_return") not in ("", None) for r in rows):
             ceiling = aggregate([{**r, "setting": "expert"} for r in rows], "expert_return")["expert"]
-            ax.plot(ceiling[0], ceiling[1], color="0.4", lw=1.0, ls="--", zorder=1, label="expert, same starts")
+            ax.plot(ceiling[0], ceiling[1], color="0.4", lw=1.0, ls="--", zorder=1, label=EXPERT_LABEL)
         _note_coinciding(ax, stats, order, info)
         _style_panel(ax, panel, last_epoch)
     handles, labels = _legend_entries(axes[0], paper_marks)
@@ -153,7 +161,9 @@ def plot_figure(rows: Sequence[Mapping], figure: str, panels: Sequence[str] | No
     # Wrapped to the figure's width (about 0.6 em per character), so a long title is not cut at the edges.
     width = max(40, int(fig.get_figwidth() * 72 / (11 * 0.6)))
     fig.suptitle(textwrap.fill(figure_title(figure, title, quick) + suffix, width), fontsize=11)
-    fig.text(0.01, 0.01, READING, fontsize=7.5, color="0.25", ha="left", va="bottom", wrap=True)
+    expert = any(line.get_label() == EXPERT_LABEL for ax in axes[0] for line in ax.get_lines())
+    fig.text(0.01, 0.01, reading(bool(paper_marks), expert), fontsize=7.5, color="0.25", ha="left", va="bottom",
+             wrap=True)
     fig.tight_layout(rect=(0, 0.06, right, 1))
     return fig
 

@@ -40,3 +40,20 @@ def test_a_trade_off_panel_alone_counts_its_seeds_and_wraps_a_long_title() -> No
     width = fig.get_figwidth() * 72 / (11 * 0.6)
     assert "\n" in title and all(len(line) <= width for line in title.split("\n"))
     plt.close(fig)
+
+
+def test_the_key_under_a_figure_names_only_the_lines_it_draws() -> None:
+    """The dotted published runs are keyed under a figure of the paper's, not under one of a
+    preset the paper has no curves for; the expert's dashed line only where it is drawn."""
+    rows = _rows("dropout_dagger", [1.0, 1.0, 1.0], 0.0) + _rows("behavior_cloning", [1.0, 1.0, 1.0], 0.1)
+    footers = {}
+    for figure in ("fig5", "tradeoff_dubins"):
+        fig = plotting.plot_figure(rows, figure, panels=("safety", "learning"))
+        footers[figure] = next(t.get_text() for t in fig.texts if plotting.READING in t.get_text())
+        plt.close(fig)
+    assert "Dotted: the paper's published run." in footers["fig5"]
+    assert "otted" not in footers["tradeoff_dubins"] and "expert." not in footers["tradeoff_dubins"]
+    with_expert = [{**r, "expert_return": 1.0} for r in rows]
+    fig = plotting.plot_figure(with_expert, "tradeoff_dubins", panels=("safety", "learning"))
+    assert any(t.get_text().endswith("Dashed grey: the expert.") for t in fig.texts)
+    plt.close(fig)
