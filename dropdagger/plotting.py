@@ -162,8 +162,7 @@ def plot_figure(rows: Sequence[Mapping], figure: str, panels: Sequence[str] | No
     width = max(40, int(fig.get_figwidth() * 72 / (11 * 0.6)))
     fig.suptitle(textwrap.fill(figure_title(figure, title, quick) + suffix, width), fontsize=11)
     expert = any(line.get_label() == EXPERT_LABEL for ax in axes[0] for line in ax.get_lines())
-    fig.text(0.01, 0.01, reading(bool(paper_marks), expert), fontsize=7.5, color="0.25", ha="left", va="bottom",
-             wrap=True)
+    fig.text(0.01, 0.01, reading(bool(paper_marks), expert), fontsize=7.5, color="0.25", ha="left", va="bottom", wrap=True)
     fig.tight_layout(rect=(0, 0.06, right, 1))
     return fig
 
