@@ -99,7 +99,7 @@ def _reproduce(args: argparse.Namespace) -> None:
 def _plot(args: argparse.Namespace) -> None:
     out = Path(args.out) if args.out else Path(args.dir) / "figures"
     _say(args, f"reading {args.dir} and drawing its figures into {out}")
-    from dropdagger.experiments import results_rows
+    from dropdagger.experiments import quick_figures, results_rows
     from dropdagger.plotting import plot_results
 
     if args.fans:
@@ -114,7 +114,7 @@ def _plot(args: argparse.Namespace) -> None:
         for path in plot_frontiers(results_rows(args.dir), out):
             print(path)
         return
-    for path in plot_results(results_rows(args.dir), out):
+    for path in plot_results(results_rows(args.dir), out, quick=quick_figures(args.dir)):
         print(f"{path} (and .pdf)")
 
 

@@ -287,16 +287,32 @@ def _run_of(row: Mapping) -> tuple:
     return row["figure"], line_of(row), float(row["seed"])
 
 
+def _invocations(out: Path) -> list:
+    """The invocations DIR/reproduce.json records; none where it is missing or damaged (it is a
+    record, so nothing computed depends on it)."""
+    log = out / "reproduce.json"
+    try:
+        history = read_json(log, "").get("invocations", []) if log.exists() else []
+    except (ValueError, AttributeError):
+        return []
+    return [i for i in history if isinstance(i, Mapping)] if isinstance(history, list) else []
+
+
+def quick_figures(out: str | Path) -> set[str]:
+    """The figures of DIR that only `--quick` invocations wrote (their figures say so)."""
+    sizes: dict[str, set] = {}
+    for invocation in _invocations(Path(out)):
+        for figure in invocation.get("figures") or ():
+            sizes.setdefault(str(figure), set()).add(bool(invocation.get("quick")))
+    return {figure for figure, quick in sizes.items() if quick == {True}}
+
+
 def log_invocation(out: Path, invocation: Mapping) -> None:
     """Appends `invocation` to DIR/reproduce.json (under the folder's lock: none is lost)."""
-    log = out / "reproduce.json"
     with folder_lock(out, wait=True):
-        try:  # a damaged log is started afresh: it records, nothing reads it back
-            history = read_json(log, "").get("invocations", []) if log.exists() else []
-        except ValueError:
-            history = []
-        history = history if isinstance(history, list) else []
-        atomic_write(log, (json.dumps({"invocations": [*history, dict(invocation)]}, indent=2) + "\n").encode())
+        history = _invocations(out)  # a damaged log is started afresh
+        atomic_write(out / "reproduce.json",
+                     (json.dumps({"invocations": [*history, dict(invocation)]}, indent=2) + "\n").encode())
 
 
 def distinct_figures(presets: Sequence[Mapping]) -> list[Mapping]:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import textwrap
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -192,9 +192,9 @@ def _note_coinciding(ax: plt.Axes, stats: Mapping[str, tuple], order: Sequence[s
 
 
 def plot_results(results: str | Path | Sequence[Mapping], out: str | Path,
-                 presets: Mapping[str, Mapping] | None = None) -> list[Path]:
-    """Draws every figure of a results table (a path, or its rows) as PNG and PDF under `out`;
-    returns the PNG paths."""
+                 presets: Mapping[str, Mapping] | None = None, quick: Collection[str] = ()) -> list[Path]:
+    """Draws every figure of a results table (a path, or its rows) as PNG and PDF under `out`
+    (`quick`: figures run at the quick size, titled so); returns the PNG paths."""
     from dropdagger.presets import load_preset, preset_names
 
     rows = read_results(Path(results)) if isinstance(results, (str, Path)) else check_results(results)
@@ -213,7 +213,7 @@ def plot_results(results: str | Path | Sequence[Mapping], out: str | Path,
         if preset is None:
             preset = load_preset(figure) if figure in preset_names() else {}
         fig = plot_figure([r for r in rows if r["figure"] == figure], figure, preset.get("panels"), preset.get("title", ""),
-                          quick=bool(preset.get("quick_size")))
+                          quick=bool(preset.get("quick_size")) or figure in quick)
         for ext in ("png", "pdf"):
             fig.savefig(out / f"{figure}.{ext}", dpi=130)
         plt.close(fig)

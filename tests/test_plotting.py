@@ -57,3 +57,33 @@ def test_the_key_under_a_figure_names_only_the_lines_it_draws() -> None:
     fig = plotting.plot_figure(with_expert, "tradeoff_dubins", panels=("safety", "learning"))
     assert any(t.get_text().endswith("Dashed grey: the expert.") for t in fig.texts)
     plt.close(fig)
+
+
+def test_a_redrawn_quick_figure_keeps_its_quick_size_title(tmp_path, monkeypatch) -> None:
+    """`dropdagger plot DIR` titles a figure "(quick size)" where only --quick invocations wrote
+    it (DIR/reproduce.json), as `reproduce` itself does; a damaged record is no record."""
+    import json
+
+    from dropdagger.experiments import quick_figures
+
+    log = tmp_path / "reproduce.json"
+    log.write_text(json.dumps({"invocations": [{"figures": ["fig5", "fig3"], "quick": True},
+                                               {"figures": ["fig3"], "quick": False}]}))
+    assert quick_figures(tmp_path) == {"fig5"}
+    rows = _rows("dropout_dagger", [1.0, 1.0, 1.0], 0.0) + _rows("behavior_cloning", [1.0, 1.0, 1.0], 0.1)
+    titles, draw = [], plotting.plot_figure
+
+    def drawn(*args, **kwargs):
+        fig = draw(*args, **kwargs)
+        titles.append(fig._suptitle.get_text())
+        return fig
+
+    monkeypatch.setattr(plotting, "plot_figure", drawn)
+    (png,) = plotting.plot_results(rows, tmp_path / "figures", quick=quick_figures(tmp_path))
+    assert png.exists() and "(quick size)" in titles[0]
+    plotting.plot_results([{**r, "figure": "fig3"} for r in rows], tmp_path / "figures", quick=quick_figures(tmp_path))
+    assert "(quick size)" not in titles[1]
+    log.write_text("{not json")
+    assert quick_figures(tmp_path) == set()
+    log.write_text(json.dumps({"invocations": "nonsense"}))
+    assert quick_figures(tmp_path) == set()
