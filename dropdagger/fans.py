@@ -21,8 +21,10 @@ BAND = (10, 90)
 """The band's percentiles over seeds at each epoch."""
 
 
-def _draw_line(ax: plt.Axes, fan: Fan, metric: str, style: Mapping, published: Sequence[float] | None) -> None:
-    """One line on one panel: its seeds thin and faint, the band, the published run bold."""
+def _draw_line(ax: plt.Axes, fan: Fan, metric: str, style: Mapping, published: Sequence[float] | None,
+               figure_published: bool = True) -> None:
+    """One line on one panel: its seeds thin and faint, the band, the published run bold (a line
+    without one says so where the figure has others)."""
     epochs = np.asarray(fan.epochs)
     values = fan.values[metric]
     for seed_curve in values:
@@ -35,16 +37,19 @@ def _draw_line(ax: plt.Axes, fan: Fan, metric: str, style: Mapping, published: S
         ax.plot(range(len(shown)), shown, color=style["color"], linestyle=style["linestyle"], lw=2.0,
                 marker=style["marker"], ms=4, mec="black", mew=0.5, zorder=4, label=fan.label)
     else:
-        ax.plot([], [], color=style["color"], lw=2.0, marker=style["marker"], label=f"{fan.label} (no published run)")
+        label = f"{fan.label} (no published run)" if figure_published else fan.label
+        ax.plot([], [], color=style["color"], lw=2.0, marker=style["marker"], label=label)
 
 
-def _legend(fig: plt.Figure, ax: plt.Axes, right: float) -> None:
-    """The lines, then what faint, band and bold mean."""
+def _legend(fig: plt.Figure, ax: plt.Axes, right: float, published: bool) -> None:
+    """The lines, then what faint, band and (where the figure has published runs) bold mean."""
     handles, labels = ax.get_legend_handles_labels()
     handles += [plt.Line2D([], [], color="grey", lw=0.7, alpha=0.6),
-                plt.Rectangle((0, 0), 1, 1, color="grey", alpha=0.25, lw=0),
-                plt.Line2D([], [], color="grey", lw=2.0, marker="o", mec="black", mew=0.5)]
-    labels += ["one of our seeds (faint)", f"{BAND[0]}-{BAND[1]}% of our seeds (band)", "published run (bold)"]
+                plt.Rectangle((0, 0), 1, 1, color="grey", alpha=0.25, lw=0)]
+    labels += ["one of our seeds (faint)", f"{BAND[0]}-{BAND[1]}% of our seeds (band)"]
+    if published:
+        handles.append(plt.Line2D([], [], color="grey", lw=2.0, marker="o", mec="black", mew=0.5))
+        labels.append("published run (bold)")
     fig.legend(handles, labels, loc="center left", bbox_to_anchor=(right, 0.5), fontsize=8, frameon=False)
 
 
@@ -60,16 +65,16 @@ def fan_figure(rows: Sequence[Mapping], figure: str, title: str = "") -> plt.Fig
     fig, axes = plt.subplots(1, len(panels), figsize=(4.4 * len(panels) + legend_width, 3.8), squeeze=False)
     for ax, panel in zip(axes[0], panels):
         for key in order:
-            _draw_line(ax, lines[key], panel, styles[key], published.get(key, {}).get(panel))
+            _draw_line(ax, lines[key], panel, styles[key], published.get(key, {}).get(panel), bool(published))
         heading, ylabel = PANEL_TITLES[panel]
         ax.set(title=heading, xlabel="DAgger epoch", ylabel=ylabel)
         ax.grid(alpha=0.3)
         ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
     right = 1 - legend_width / fig.get_figwidth()
-    _legend(fig, axes[0][0], right)
+    _legend(fig, axes[0][0], right, bool(published))
     seeds = max(len(fan.seeds) for fan in lines.values())
-    fig.suptitle(f"{figure_title(figure, title)}\n{seeds} single seed{'s' if seeds != 1 else ''} "
-                 "and the published run", fontsize=10)
+    fig.suptitle(f"{figure_title(figure, title)}\n{seeds} single seed{'s' if seeds != 1 else ''}"
+                 + (" and the published run" if published else ""), fontsize=10)
     fig.tight_layout(rect=(0, 0, right, 1))
     return fig
 

@@ -140,6 +140,20 @@ def test_fans_draw_every_seed_and_the_published_run_on_top(tmp_path):
     assert (tmp_path / "figures" / "fig5_fans.png").stat().st_size > 10_000
 
 
+def test_fans_of_a_figure_without_published_runs_do_not_promise_them():
+    from dropdagger.fans import fan_figure
+
+    rows = [{**r, "figure": "tradeoff_dubins"} for r in _around_published(OFFSETS)]
+    fig = fan_figure(rows, "tradeoff_dubins")
+    assert "published run" not in fig._suptitle.get_text()
+    labels = [t.get_text() for legend in fig.legends for t in legend.get_texts()]
+    assert "published run (bold)" not in labels and "DropoutDAgger" in labels
+    assert not any("no published run" in label for label in labels)
+    with_published = fan_figure(_around_published(OFFSETS), "fig5")
+    assert "and the published run" in with_published._suptitle.get_text()
+    assert "published run (bold)" in [t.get_text() for legend in with_published.legends for t in legend.get_texts()]
+
+
 def test_the_text_module_needs_no_torch():
     code = "import sys, dropdagger.seeds; print('torch' in sys.modules)"
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
