@@ -58,6 +58,7 @@ many() {  # many NAME OUT FIRST LAST PRESETS...: seeds FIRST..LAST of presets, c
 many fig5_seeds20 results/fig5_seeds20 0 19 fig5
 many fig3_seeds20 results/fig3_seeds20 0 19 fig3
 many fig4_seeds20 results/fig4_seeds20 0 19 fig4
+many fig6_seeds20 results/fig6_seeds20 0 19 fig6
 many tradeoff_dubins results/tradeoff_dubins 0 19 tradeoff_dubins
 many tradeoff_cheetah results/tradeoff_cheetah 0 19 tradeoff_cheetah
 many tradeoff_cheetah_grid results/tradeoff_cheetah_grid 0 2 tradeoff_cheetah_grid
