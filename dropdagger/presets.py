@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import hashlib
-import json
 import re
 import sys
 from collections.abc import Iterable, Mapping, Sequence
@@ -27,6 +25,7 @@ from dropdagger import checks
 from dropdagger.dagger import DaggerConfig
 from dropdagger.novice import NoviceConfig
 from dropdagger.rules import make_rule
+from dropdagger.runs import identity_hash
 
 PRESET_DIR = Path(__file__).resolve().parent / "presets"
 FIGURES = ("fig3", "fig4", "fig5", "fig6")
@@ -158,11 +157,13 @@ class RunEntry:
     """The expert's settings (`experts.load` options), e.g. the Dubins expert's replan_distance."""
 
     def config_hash(self) -> str:
+        """The setting's hash (the folder's name): `runs.identity_hash`, the checkpoint's, of what
+        the setting's seeds share, before any expert is built (docs: Architecture)."""
         ident = {"task": self.task, "task_kwargs": self.task_kwargs, "rule": self.rule,
                  "rule_params": self.rule_params, "config": self.config}
         if self.expert:
             ident["expert"] = self.expert
-        return hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()[:10]
+        return identity_hash(ident)[:10]
 
     def dropout_label(self) -> float | str:
         """The novice's dropout rate, or "concrete" where it is learned."""
