@@ -125,6 +125,8 @@ class RunSpec:
     label: str = ""
     task_name: str = ""
     """Names a task factory in the run's identity (needed for lambdas and local functions)."""
+    run_hash: str = ""
+    """The hash naming the run's folder (`presets.RunEntry.run_hash`), recorded in its config.json."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.expert, Expert):
@@ -307,7 +309,7 @@ def run_group(specs: Sequence[RunSpec], progress: bool = False) -> list[list[dic
                 dict(spec.config.task_kwargs) != dict(first.config.task_kwargs):
             raise ValueError("run_group needs runs on the same task with the same task parameters")
     make_env = env_factory(first.task, first.config.task_kwargs)
-    folders = [RunFolder(s.out, s.identity()) if s.out is not None else None for s in specs]
+    folders = [RunFolder(s.out, s.identity(), s.run_hash) if s.out is not None else None for s in specs]
     with open_runs([f for f in folders if f is not None]):  # locks every folder before any work
         size = max(max(s.config.episodes, s.config.eval_episodes) for s in specs)
         batch = EnvBatch(make_env, min(size, 64))
@@ -425,7 +427,7 @@ def load_run(out: str | Path) -> dict:
     if not (out / "checkpoint.pt").exists() or not config.exists():
         raise FileNotFoundError(f"no checkpoint at {out / 'checkpoint.pt'}; pass the folder a run wrote (`out=`)")
     saved = read_json(config, f"delete the folder {out} to rerun")
-    identity = {k: v for k, v in saved.items() if k not in ("version", "identity_hash")}
+    identity = {k: v for k, v in saved.items() if k not in ("version", "identity_hash", "run_hash")}
     state = RunFolder(out, identity).load()
     novice = novice_from_state(state["novice"])
     return {"records": list(state["records"]), "novice": novice, "epoch": int(state["epoch"]),

@@ -21,11 +21,10 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 from dropdagger import checks
-from dropdagger.dagger import DaggerConfig, RunSpec, identity_columns, run_group
+from dropdagger.dagger import identity_columns, run_group
 from dropdagger.novice import NoviceConfig
 from dropdagger.presets import (FIGURES, RunEntry, apply_overrides, check_preset, load_preset,  # noqa: F401
                                 preset_names, resolve, shrink, sized)
-from dropdagger.rules import make_rule
 from dropdagger.files import atomic_write, read_json
 from dropdagger.runs import folder_lock, in_progress, prepare_folder
 from dropdagger.tables import REQUIRED, RESULT_COLUMNS, check_results, line_of, placed_rows, read_results, write_csv
@@ -58,11 +57,7 @@ def run_unit(entries: Sequence[RunEntry], out: str, threads: int = 1,
 
     with torch_threads(threads):
         expert = expert_for(entries[0].task, entries[0].task_kwargs, entries[0].expert)
-        specs = [
-            RunSpec(e.task, expert, make_rule(e.rule, **e.rule_params), DaggerConfig.from_dict(e.config), e.seed,
-                    e.directory(Path(out)), label=e.setting())
-            for e in entries
-        ]
+        specs = [e.spec(expert, Path(out)) for e in entries]
         tic = time.perf_counter()
         records = run_group(specs, progress=progress)
         seconds = time.perf_counter() - tic

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import re
 import sys
 from collections.abc import Iterable, Mapping, Sequence
@@ -22,7 +23,8 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 from dropdagger import checks
-from dropdagger.dagger import DaggerConfig
+from dropdagger.dagger import DaggerConfig, RunSpec
+from dropdagger.experts.base import Expert
 from dropdagger.novice import NoviceConfig
 from dropdagger.rules import make_rule
 from dropdagger.runs import identity_hash
@@ -156,14 +158,29 @@ class RunEntry:
     expert: dict = dataclasses.field(default_factory=dict)
     """The expert's settings (`experts.load` options), e.g. the Dubins expert's replan_distance."""
 
-    def config_hash(self) -> str:
-        """The setting's hash (the folder's name): `runs.identity_hash`, the checkpoint's, of what
-        the setting's seeds share, before any expert is built (docs: Architecture)."""
+    def setting_identity(self) -> dict:
+        """What the setting's seeds share, known before any expert is built."""
         ident = {"task": self.task, "task_kwargs": self.task_kwargs, "rule": self.rule,
                  "rule_params": self.rule_params, "config": self.config}
         if self.expert:
             ident["expert"] = self.expert
-        return identity_hash(ident)[:10]
+        return ident
+
+    @functools.cached_property
+    def run_hash(self) -> str:
+        """The run's one hash, of its setting: it names the folder and the setting's table lines,
+        and config.json records it (docs: Architecture)."""
+        return identity_hash(self.setting_identity())
+
+    def config_hash(self) -> str:
+        """The hash's first 10 characters, as folder and table names carry it."""
+        return self.run_hash[:10]
+
+    def spec(self, expert: Expert, out: Path | None = None) -> RunSpec:
+        """The run built (its rule, configs and `expert`), checkpointing under `out` if given."""
+        return RunSpec(self.task, expert, make_rule(self.rule, **self.rule_params), DaggerConfig.from_dict(self.config),
+                       self.seed, self.directory(out) if out is not None else None, label=self.setting(),
+                       run_hash=self.run_hash)
 
     def dropout_label(self) -> float | str:
         """The novice's dropout rate, or "concrete" where it is learned."""

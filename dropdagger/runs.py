@@ -4,7 +4,7 @@
                       settings, seed, expert with its weights' checksum) and the version
     checkpoint.pt     the state after the last finished DAgger epoch (torch, weights only)
     checkpoint.sha256 the checkpoint's checksum (and the one of the checkpoint it replaces)
-                      and the identity's hash
+                      and the identity it belongs to
     results.csv       one row per finished epoch, regenerated from the checkpoint
     .lock             held while a process writes the folder
 
@@ -12,8 +12,12 @@ Every file is written to a temporary name in the folder and renamed into place, 
 leaves the previous version. The checksum file is written before the checkpoint and names
 both the new checkpoint and the verified one it replaces, so a process killed between the two
 renames leaves a pair that verifies (and resumes from the older state). A checkpoint is used
-only if its checksum matches and it belongs to the same identity; results.csv is rewritten
-from the checkpoint whenever the folder is opened, so a deleted or truncated table is repaired.
+only if its checksum matches and it carries the folder's identity (the record itself, compared
+field by field: the run's one hash is its folder's name, `identity_hash`); results.csv is
+rewritten from the checkpoint whenever the folder is opened, so a deleted or truncated table is
+repaired. Folders written before checkpoints carried their identity tie a checkpoint to its
+config.json by the hash both record ("identity_hash"): they resume, and carry the identity from
+their next save on.
 """
 
 from __future__ import annotations
@@ -44,7 +48,7 @@ class RunFolderError(ValueError):
 
 
 def identity_hash(identity: Mapping) -> str:
-    """A short stable hash of a run's identity (JSON with sorted keys)."""
+    """A short stable hash of a run's setting (JSON with sorted keys): the folder's name."""
     return hashlib.sha256(json.dumps(identity, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
@@ -101,10 +105,13 @@ def in_progress(folder: Path) -> bool:
 class RunFolder:
     """One run's folder, locked while open (use as a context manager)."""
 
-    def __init__(self, out: str | Path, identity: Mapping) -> None:
+    def __init__(self, out: str | Path, identity: Mapping, run_hash: str = "") -> None:
+        """`identity`: what the run's results depend on (`dagger.RunSpec.identity`); `run_hash`:
+        the hash naming its folder, recorded in config.json for people and tools."""
         self.out = Path(out)
         self.identity = json.loads(json.dumps(identity, default=str))
-        self.hash = identity_hash(self.identity)
+        self.run_hash = run_hash
+        self._legacy: str | None = None  # an older folder's tie: the hash its config.json records
         self._lock = contextlib.ExitStack()
         self._verified: str | None = None  # checksum of the checkpoint on disk, once verified or written
 
@@ -131,11 +138,19 @@ class RunFolder:
                 raise RunFolderError(
                     f"{self.out} holds results of another configuration ({config}); refusing to mix them with "
                     f"this one: choose another output folder")
+            self._legacy = saved.get("identity_hash") if isinstance(saved.get("identity_hash"), str) else None
         else:
             from dropdagger import __version__
 
-            body = {**self.identity, "identity_hash": self.hash, "version": __version__}
+            body = {**self.identity, **({"run_hash": self.run_hash} if self.run_hash else {}), "version": __version__}
             atomic_write(config, (json.dumps(body, indent=2) + "\n").encode())
+
+    def _owns(self, stamped: Mapping) -> bool:
+        """Whether a checkpoint (or its checksum file) carrying `stamped` belongs to this folder:
+        it carries this identity, or (an older folder's) the hash this folder's config.json records."""
+        if "identity" in stamped:
+            return stamped["identity"] == self.identity
+        return self._legacy is not None and stamped.get("identity_hash") == self._legacy
 
     def load(self) -> dict | None:
         """The saved state, verified, or None where nothing was saved yet.
@@ -154,14 +169,14 @@ class RunFolder:
         if digest not in (record.get("sha256"), record.get("replaces")):
             raise RunFolderError(f"{self.checkpoint} is damaged (its checksum does not match {sidecar}); "
                                  f"delete it to recompute the run")
-        if record.get("identity_hash") != self.hash:
+        if not self._owns(record):
             raise RunFolderError(f"{self.checkpoint} belongs to another configuration; delete it to recompute the run")
         try:
             state = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
         except Exception as err:  # noqa: BLE001 - torch raises many kinds for a bad file
             raise RunFolderError(f"cannot read {self.checkpoint} as plain tensors and data ({type(err).__name__}; "
                                  "pickled code is never loaded): delete it to recompute the run") from err
-        if not isinstance(state, dict) or state.get("identity_hash") != self.hash:
+        if not isinstance(state, dict) or not self._owns(state):
             raise RunFolderError(f"{self.checkpoint} belongs to another configuration; delete it to recompute the run")
         self._verified = digest
         return state
@@ -169,10 +184,10 @@ class RunFolder:
     def save(self, state: dict, rows: Sequence[Mapping], columns: Sequence[str] = ()) -> None:
         """Saves the state (its checksum, then the checkpoint), then the results table."""
         buffer = io.BytesIO()
-        torch.save({**state, "identity_hash": self.hash}, buffer)
+        torch.save({**state, "identity": self.identity}, buffer)
         data = buffer.getvalue()
         digest = hashlib.sha256(data).hexdigest()
-        sidecar = {"sha256": digest, "replaces": self._verified, "identity_hash": self.hash}
+        sidecar = {"sha256": digest, "replaces": self._verified, "identity": self.identity}
         atomic_write(self.out / "checkpoint.sha256", (json.dumps(sidecar) + "\n").encode())
         atomic_write(self.checkpoint, data)
         self._verified = digest

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 from pathlib import Path
 
 import pytest
@@ -108,8 +109,10 @@ def test_reproduce_writes_the_tidy_table_and_figures(tmp_path: Path) -> None:
     assert {r["figure"] for r in rows} == {"fig5"}
     assert (tmp_path / "figures" / "fig5.png").stat().st_size > 10_000
     assert (tmp_path / "figures" / "fig5.pdf").exists()
-    config = next((tmp_path / "runs").rglob("config.json")).read_text()
-    assert '"version"' in config and '"seed"' in config
+    for path in (tmp_path / "runs").rglob("config.json"):  # each folder named by the hash its config records
+        config = json.loads(path.read_text())
+        assert "version" in config and config["seed"] == int(path.parent.name.removeprefix("seed"))
+        assert path.parent.parent.name.endswith("-" + config["run_hash"][:10])
     # A finished run is not recomputed: the second call only reads checkpoints.
     before = {p: p.stat().st_mtime_ns for p in (tmp_path / "runs").rglob("checkpoint.pt")}
     reproduce(["fig5"], [0, 1], tmp_path, overrides=SMALL, progress=False)

@@ -115,6 +115,69 @@ def test_a_checkpoint_of_another_configuration_is_refused(tmp_path: Path, expert
         dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=1, out=b)
 
 
+def test_a_checkpoint_carries_its_identity_and_the_folder_records_the_runs_one_hash(tmp_path: Path) -> None:
+    """The folder's hash is the run's only hash: config.json records it, the checkpoint and its
+    checksum file carry the identity itself."""
+    import hashlib
+
+    from dropdagger.runs import identity_hash
+
+    out = tmp_path / "out"
+    entry = resolve(load_preset("fig5"), [3], quick=True)[0]
+    spec = entry.spec(experts.load("dubins_room"), out)
+    assert spec.out.parent.name.endswith("-" + entry.run_hash[:10]) and spec.run_hash == entry.run_hash
+    assert entry.run_hash == identity_hash(entry.setting_identity())
+    with RunFolder(spec.out, spec.identity(), spec.run_hash) as folder:
+        folder.save({"epoch": 1}, [])
+    config = json.loads((spec.out / "config.json").read_text())
+    assert config["run_hash"] == entry.run_hash and "identity_hash" not in config
+    sidecar = json.loads((spec.out / "checkpoint.sha256").read_text())
+    assert sidecar["sha256"] == hashlib.sha256((spec.out / "checkpoint.pt").read_bytes()).hexdigest()
+    expected = json.loads(json.dumps(spec.identity()))
+    assert sidecar["identity"] == expected and torch.load(spec.out / "checkpoint.pt")["identity"] == expected
+
+
+def test_an_older_folder_tied_by_its_identity_hash_resumes_and_then_carries_its_identity(tmp_path: Path) -> None:
+    """Folders written before checkpoints carried their identity: config.json, the checksum file
+    and the checkpoint each record the identity's hash; such a folder resumes, a checkpoint of
+    another such folder is still refused."""
+    import hashlib
+    import io
+
+    def older_folder(folder: Path, identity: dict, epoch: int) -> None:
+        old_hash = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:16]
+        folder.mkdir()
+        (folder / "config.json").write_text(json.dumps({**identity, "identity_hash": old_hash, "version": "0.1.0"}))
+        buffer = io.BytesIO()
+        torch.save({"epoch": epoch, "identity_hash": old_hash}, buffer)
+        (folder / "checkpoint.pt").write_bytes(buffer.getvalue())
+        sidecar = {"sha256": hashlib.sha256(buffer.getvalue()).hexdigest(), "replaces": None, "identity_hash": old_hash}
+        (folder / "checkpoint.sha256").write_text(json.dumps(sidecar))
+
+    older_folder(tmp_path / "a", {"run": 1}, 4)
+    older_folder(tmp_path / "b", {"run": 2}, 7)
+    with RunFolder(tmp_path / "a", {"run": 1}) as folder:
+        assert folder.load()["epoch"] == 4
+        folder.save({"epoch": 5}, [])
+    assert json.loads((tmp_path / "a" / "checkpoint.sha256").read_text())["identity"] == {"run": 1}
+    with RunFolder(tmp_path / "a", {"run": 1}) as folder:
+        assert folder.load()["epoch"] == 5
+    for name in ("checkpoint.pt", "checkpoint.sha256"):  # b's older checkpoint moved into a folder of {"run": 1}
+        (tmp_path / "a" / name).write_bytes((tmp_path / "b" / name).read_bytes())
+    with RunFolder(tmp_path / "a", {"run": 1}) as folder, pytest.raises(RunFolderError, match="another configuration"):
+        folder.load()
+
+
+def test_a_checkpoint_left_beside_a_new_config_of_another_expert_is_refused(tmp_path: Path, expert) -> None:
+    """config.json deleted and written anew by a run whose expert differs: the checkpoint it left
+    names the old identity, so it is refused instead of resumed."""
+    dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
+    (tmp_path / "config.json").unlink()
+    following = experts.load("dubins_room", replan_distance=2.0)
+    with pytest.raises(RunFolderError, match="another configuration"):
+        dagger.run(TASK, following, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
+
+
 def test_a_corrupt_config_names_its_file(tmp_path: Path, expert) -> None:
     dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
     (tmp_path / "config.json").write_text("{not json")
