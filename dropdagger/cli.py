@@ -99,42 +99,42 @@ def _reproduce(args: argparse.Namespace) -> None:
 def _plot(args: argparse.Namespace) -> None:
     out = Path(args.out) if args.out else Path(args.dir) / "figures"
     _say(args, f"reading {args.dir} and drawing its figures into {out}")
-    from dropdagger.experiments import quick_figures, results_rows
+    from dropdagger.experiments import quick_figures, output_rows
     from dropdagger.plotting import plot_results
 
     if args.fans:
         from dropdagger.fans import plot_fans
 
-        for path in plot_fans(results_rows(args.dir), out):
+        for path in plot_fans(output_rows(args.dir), out):
             print(path)
         return
     if args.tradeoff:
         from dropdagger.tradeoff import plot_frontiers
 
-        for path in plot_frontiers(results_rows(args.dir), out):
+        for path in plot_frontiers(output_rows(args.dir), out):
             print(path)
         return
-    for path in plot_results(results_rows(args.dir), out, quick=quick_figures(args.dir)):
+    for path in plot_results(output_rows(args.dir), out, quick=quick_figures(args.dir)):
         print(f"{path} (and .pdf)")
 
 
 def _report(args: argparse.Namespace) -> None:
     _say(args, f"reading {args.dir}")
-    from dropdagger.experiments import results_rows
+    from dropdagger.experiments import output_rows
 
     if args.per_seed:
         from dropdagger.seeds import markdown as per_seed
 
-        print(per_seed(results_rows(args.dir), claims_only=args.claims))
+        print(per_seed(output_rows(args.dir), claims_only=args.claims))
         return
     if args.tradeoff:
         from dropdagger import tradeoff
 
-        print(tradeoff.markdown(results_rows(args.dir)))
+        print(tradeoff.markdown(output_rows(args.dir)))
         return
     from dropdagger.report import checks_markdown, markdown
 
-    rows = results_rows(args.dir)
+    rows = output_rows(args.dir)
     if args.claims:
         print(checks_markdown(rows) or "none of the paper's figures in the table")
     else:

@@ -196,8 +196,9 @@ def execute(
     return {entry.directory(Path(".")): records for output in outputs for entry, records in output}
 
 
-def result_rows(entries: Sequence[RunEntry], results: Mapping[Path, list[dict]]) -> list[dict]:
-    """The tidy table: one row per (figure, rule setting, seed, epoch)."""
+def tidy_rows(entries: Sequence[RunEntry], results: Mapping[Path, list[dict]]) -> list[dict]:
+    """The tidy table's rows of finished runs (`execute`'s results): one per (figure, rule
+    setting, seed, epoch). `output_rows` reads them back from a folder."""
     rows = []
     for e in entries:
         ident = identity_columns(e.rule, e.rule_params, NoviceConfig.from_dict(e.config["novice"]), e.seed)
@@ -207,8 +208,8 @@ def result_rows(entries: Sequence[RunEntry], results: Mapping[Path, list[dict]])
     return rows
 
 
-def results_rows(out: str | Path) -> list[dict]:
-    """The results in `out`, written to nothing: DIR/results.csv as `reproduce` wrote it, or in
+def output_rows(out: str | Path) -> list[dict]:
+    """The results in `out`, read back (`tidy_rows` makes them), written to nothing: DIR/results.csv as `reproduce` wrote it, or in
     a folder of `dropdagger run` outputs, the rows gathered from their per-run tables (one
     line per run setting and configuration, `figure` the task).
 
@@ -367,7 +368,7 @@ def reproduce(
     entries = [e for preset in presets for e in resolve(preset, list(seeds))]
     tic = time.perf_counter()
     results = execute(entries, out, workers, scheduler, executor=executor, progress=progress, threads=threads)
-    table = write_table(result_rows(entries, results), out)
+    table = write_table(tidy_rows(entries, results), out)
     log_invocation(out, {"figures": [p.get("figure", "custom") for p in presets], "seeds": list(seeds), "quick": quick,
                          "overrides": list(overrides), "workers": workers,
                          "wall_seconds": round(time.perf_counter() - tic, 1)})

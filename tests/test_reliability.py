@@ -322,14 +322,14 @@ def _module_factory(seed: int):
 def test_report_writes_nothing_into_a_run_folder(tmp_path: Path, expert) -> None:
     dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
     before = sorted(p.name for p in tmp_path.iterdir())
-    assert "BehaviorCloning" in report.markdown(experiments.results_rows(tmp_path))
+    assert "BehaviorCloning" in report.markdown(experiments.output_rows(tmp_path))
     assert sorted(p.name for p in tmp_path.iterdir()) == before
     (tmp_path / "empty").mkdir()
     (tmp_path / "empty" / "results.csv").write_text("figure,rule,seed,epoch,safety_return,learning_return,"
                                                     "novice_fraction\n")
     (tmp_path / "empty" / "reproduce.json").write_text("{}")
     with pytest.raises(ValueError, match="holds no results"):
-        experiments.results_rows(tmp_path / "empty")
+        experiments.output_rows(tmp_path / "empty")
 
 
 @pytest.mark.slow
@@ -455,7 +455,7 @@ def test_a_damaged_table_is_refused_alike_by_report_and_plot(tmp_path: Path, kin
     path = write_csv(tmp_path / "results.csv", _damaged(kind))
     (tmp_path / "reproduce.json").write_text("{}")
     for read in (read_results, report.markdown, lambda p: plotting.plot_results(p, tmp_path / "figures"),
-                 lambda p: report.markdown(experiments.results_rows(p.parent))):
+                 lambda p: report.markdown(experiments.output_rows(p.parent))):
         with pytest.raises(ValueError, match="results.csv, " + message):
             read(path)
     assert not (tmp_path / "figures").exists()
@@ -538,8 +538,8 @@ def test_a_run_in_progress_is_not_reported_as_final(tmp_path: Path, expert) -> N
     with folder_lock(run):  # as a process writing the run holds it
         for folder in (run, tmp_path):
             with pytest.raises(ValueError, match=f"{run} is a run in progress"):
-                experiments.results_rows(folder)
-    assert experiments.results_rows(run) and experiments.results_rows(tmp_path)
+                experiments.output_rows(folder)
+    assert experiments.output_rows(run) and experiments.output_rows(tmp_path)
 
 
 def test_seeds_run_one_at_a_time_end_up_in_one_table(tmp_path: Path) -> None:
@@ -604,7 +604,7 @@ def test_deep_or_wrongly_shaped_json_in_a_run_folder_names_the_file(tmp_path: Pa
     with pytest.raises(RunFolderError, match=match):
         dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
     with pytest.raises(ValueError, match=match):
-        experiments.results_rows(tmp_path) if name == "config.json" else dagger.load_run(tmp_path)
+        experiments.output_rows(tmp_path) if name == "config.json" else dagger.load_run(tmp_path)
 
 
 def test_a_damaged_reproduce_log_is_started_afresh(tmp_path: Path) -> None:
