@@ -209,9 +209,10 @@ def tidy_rows(entries: Sequence[RunEntry], results: Mapping[Path, list[dict]]) -
 
 
 def output_rows(out: str | Path) -> list[dict]:
-    """The results in `out`, read back (`tidy_rows` makes them), written to nothing: DIR/results.csv as `reproduce` wrote it, or in
-    a folder of `dropdagger run` outputs, the rows gathered from their per-run tables (one
-    line per run setting and configuration, `figure` the task).
+    """The results in `out` read back (`tidy_rows` makes them), written to nothing:
+    DIR/results.csv as `reproduce` wrote it, or in a folder of `dropdagger run` outputs, the rows
+    gathered from their per-run tables (one line per run setting and configuration, `figure`
+    the task).
 
     Raises:
       ValueError: where `out` holds neither, or a table is damaged.

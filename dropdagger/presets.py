@@ -12,6 +12,8 @@ from __future__ import annotations
 import copy
 import dataclasses
 import functools
+import hashlib
+import json
 import re
 import sys
 from collections.abc import Iterable, Mapping, Sequence
@@ -27,7 +29,6 @@ from dropdagger.dagger import DaggerConfig, RunSpec
 from dropdagger.experts.base import Expert
 from dropdagger.novice import NoviceConfig
 from dropdagger.rules import make_rule
-from dropdagger.runs import identity_hash
 
 PRESET_DIR = Path(__file__).resolve().parent / "presets"
 FIGURES = ("fig3", "fig4", "fig5", "fig6")
@@ -144,6 +145,11 @@ def single_run(task: str, rule: str, rule_params: Mapping, dagger: Mapping = (),
             "novice": dict(novice), "expert": dict(expert), "runs": [{"rule": rule, **dict(rule_params)}]}
 
 
+def setting_hash(setting: Mapping) -> str:
+    """A short stable hash of a setting (SHA-256 of its JSON with sorted keys, 16 hex digits)."""
+    return hashlib.sha256(json.dumps(setting, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
 @dataclasses.dataclass(frozen=True)
 class RunEntry:
     """One rule setting of a figure, fully resolved (plain data, sent to workers)."""
@@ -170,7 +176,7 @@ class RunEntry:
     def run_hash(self) -> str:
         """The run's one hash, of its setting: it names the folder and the setting's table lines,
         and config.json records it (docs: Architecture)."""
-        return identity_hash(self.setting_identity())
+        return setting_hash(self.setting_identity())
 
     def config_hash(self) -> str:
         """The hash's first 10 characters, as folder and table names carry it."""
@@ -279,5 +285,5 @@ def resolve(preset: Mapping, seeds: Iterable[int], quick: bool = False) -> list[
 
 
 __all__ = ["FIGURES", "PRESET_DIR", "QUICK", "RunEntry", "apply_overrides", "check_preset", "load_preset",
-           "parse_assignments", "parse_value", "preset_names", "resolve", "shrink", "single_run", "sized",
-           "valid_seed"]
+           "parse_assignments", "parse_value", "preset_names", "resolve", "setting_hash", "shrink", "single_run",
+           "sized", "valid_seed"]

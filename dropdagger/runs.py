@@ -13,7 +13,7 @@ leaves the previous version. The checksum file is written before the checkpoint 
 both the new checkpoint and the verified one it replaces, so a process killed between the two
 renames leaves a pair that verifies (and resumes from the older state). A checkpoint is used
 only if its checksum matches and it carries the folder's identity (the record itself, compared
-field by field: the run's one hash is its folder's name, `identity_hash`); results.csv is
+field by field: the run's one hash names its folder, `presets.RunEntry.run_hash`); results.csv is
 rewritten from the checkpoint whenever the folder is opened, so a deleted or truncated table is
 repaired. Folders written before checkpoints carried their identity tie a checkpoint to its
 config.json by the hash both record ("identity_hash"): they resume, and carry the identity from
@@ -45,11 +45,6 @@ except ImportError:  # pragma: no cover - not POSIX: no locking
 class RunFolderError(ValueError):
     """A run folder that cannot be used: locked by another process, unwritable, or holding
     files of another configuration or a damaged checkpoint."""
-
-
-def identity_hash(identity: Mapping) -> str:
-    """A short stable hash of a run's setting (JSON with sorted keys): the folder's name."""
-    return hashlib.sha256(json.dumps(identity, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
 def prepare_folder(out: Path) -> Path:

@@ -120,13 +120,13 @@ def test_a_checkpoint_carries_its_identity_and_the_folder_records_the_runs_one_h
     checksum file carry the identity itself."""
     import hashlib
 
-    from dropdagger.runs import identity_hash
+    from dropdagger.presets import setting_hash
 
     out = tmp_path / "out"
     entry = resolve(load_preset("fig5"), [3], quick=True)[0]
     spec = entry.spec(experts.load("dubins_room"), out)
     assert spec.out.parent.name.endswith("-" + entry.run_hash[:10]) and spec.run_hash == entry.run_hash
-    assert entry.run_hash == identity_hash(entry.setting_identity())
+    assert entry.run_hash == setting_hash(entry.setting_identity())
     with RunFolder(spec.out, spec.identity(), spec.run_hash) as folder:
         folder.save({"epoch": 1}, [])
     config = json.loads((spec.out / "config.json").read_text())
