@@ -56,19 +56,35 @@ def by_setting(rows: Sequence[Mapping]) -> bool:
     return any(row.get("figure") == "fig6" for row in rows) or any(len(v) > 1 for v in settings.values())
 
 
+PANELS = ("safety", "learning", "novice_fraction", "dropout_rate", "tradeoff", "crashes", "learning_crashes",
+          "dataset_size", "combined_steps", "expert_queries", "expert_return", "time_rollout", "time_label",
+          "time_train", "time_eval")
+"""The panels a figure can draw: safety and learning returns, the trade-off's safety against
+learning, or any per-epoch column a run records."""
+
+
 def lines(rows: Sequence[Mapping]) -> dict[str, tuple[str, str, str]]:
     """line -> (rule, label, key of the paper's curve), labels made unique: lines that would
     share a label (settings that differ only in a hyperparameter the label does not show, or
-    runs of two configurations) get their setting appended."""
+    runs of two configurations) get what tells them apart appended (`_apart`)."""
     per_setting = by_setting(rows)
     out: dict[str, tuple[str, str, str]] = {}
     for row in rows:
         out.setdefault(line_of(row), curve_key(row, per_setting))
-    counts = defaultdict(int)
-    for _, label, _ in out.values():
-        counts[label] += 1
-    return {line: (rule, label if counts[label] == 1 else f"{label} [{line}]", key)
+    sharing: dict[str, list[str]] = defaultdict(list)
+    for line, (_, label, _) in out.items():
+        sharing[label].append(line)
+    return {line: (rule, label if len(sharing[label]) == 1 else f"{label} [{_apart(line, sharing[label])}]", key)
             for line, (rule, label, key) in out.items()}
+
+
+def _apart(line: str, sharing: Sequence[str]) -> str:
+    """What tells `line` from the others of its label: the configuration's hash where they share
+    the setting (``<setting>-<hash>``: two configurations of one rule setting), else the whole line."""
+    setting, dash, code = line.rpartition("-")
+    if dash and setting and all(other.rpartition("-")[0] == setting for other in sharing):
+        return f"config {code}"
+    return line
 
 
 def _metric(row: Mapping, metric: str) -> float | None:
@@ -76,6 +92,24 @@ def _metric(row: Mapping, metric: str) -> float | None:
         rates = [float(v) for k, v in row.items() if k.startswith("dropout_rate_") and v not in ("", None)]
         return float(np.mean(rates)) if rates else None
     return float(row[metric])
+
+
+def expert_ceiling(rows: Sequence[Mapping]) -> tuple[np.ndarray, np.ndarray] | None:
+    """The expert's return per epoch, mean over seeds, where every line reaching an epoch of a
+    seed measured it on the same starts (one value per seed and epoch: lines of several
+    configurations in one folder share it); None where they differ or a row lacks it."""
+    values: dict[tuple, set[float]] = defaultdict(set)
+    for row in rows:
+        if row.get("expert_return") in ("", None):
+            return None
+        values[(row["seed"], row["epoch"])].add(float(row["expert_return"]))
+    if any(len(v) > 1 for v in values.values()):
+        return None
+    by_epoch: dict[float, list[float]] = defaultdict(list)
+    for (_, epoch), value in values.items():
+        by_epoch[float(epoch)].append(value.pop())
+    epochs = np.array(sorted(by_epoch))
+    return epochs, np.array([np.mean(by_epoch[e]) for e in epochs])
 
 
 def aggregate(rows: Sequence[Mapping], metric: str) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, int]]:

@@ -228,14 +228,12 @@ def output_rows(out: str | Path) -> list[dict]:
             raise ValueError(f"{table} holds no results (only a header)")
         return rows
     if (out / "checkpoint.pt").exists() and table.exists():  # one run's folder
-        config = out / "config.json"
-        identity = read_json(config, "rerun the run that wrote it") if config.exists() else {}
-        return check_results(*placed_rows(_final(table), REQUIRED[1:],
-                                          figure=str(identity.get("task", "run")).replace("/", "-")))
+        identity = _identity(out)
+        return check_results(*_final_rows(table, identity, figure=str(identity.get("task", "run")).replace("/", "-")))
     rows, places = [], []
     for path in sorted(out.glob("runs/*/*/seed*/results.csv")):
-        setting_dir = _final(path).parent.parent
-        more, where = placed_rows(path, REQUIRED[1:], figure=setting_dir.parent.name, setting=setting_dir.name)
+        setting_dir = path.parent.parent
+        more, where = _final_rows(path, _identity(path.parent), figure=setting_dir.parent.name, setting=setting_dir.name)
         rows, places = rows + more, places + where
     rows = check_results(rows, places)
     if not rows and table.exists():  # a results table on its own
@@ -246,16 +244,30 @@ def output_rows(out: str | Path) -> list[dict]:
     return rows
 
 
-def _final(table: Path) -> Path:
-    """`table`, a run's own, if no process is writing its run (else its rows are not final).
+def _identity(run: Path) -> dict:
+    """A run folder's identity as its config.json records it ({} where it has none)."""
+    config = run / "config.json"
+    identity = read_json(config, "rerun the run that wrote it") if config.exists() else {}
+    return identity if isinstance(identity, dict) else {}
+
+
+def _final_rows(table: Path, identity: Mapping, **columns: object) -> tuple[list[dict], list[str]]:
+    """A run's own table's rows (with `columns`) and places, where the run is finished: no
+    process is writing it and it holds every epoch its identity names.
 
     Raises:
-      ValueError: for the table of a run in progress.
+      ValueError: for the table of a run in progress, or of one whose process stopped early.
     """
     if in_progress(table.parent):
         raise ValueError(f"{table.parent} is a run in progress (another process holds its lock): its table holds "
                          "only the epochs finished so far, not final results; wait for the run to finish")
-    return table
+    rows, places = placed_rows(table, REQUIRED[1:], **columns)
+    epochs = identity.get("config", {}).get("epochs") if isinstance(identity.get("config"), dict) else None
+    if checks.is_integer(epochs) and len(rows) < epochs:
+        raise ValueError(f"{table.parent} is unfinished: {len(rows)} of its {epochs} DAgger epochs are done (the "
+                         "process running it stopped); rerun the command that started it to resume from its last "
+                         "checkpoint")
+    return rows, places
 
 
 def write_table(rows: Sequence[dict], out: Path, merge: bool = True) -> Path:
@@ -281,7 +293,7 @@ def write_table(rows: Sequence[dict], out: Path, merge: bool = True) -> Path:
 
 def _run_of(row: Mapping) -> tuple:
     """The run a table row belongs to: its figure, line and seed."""
-    return row["figure"], line_of(row), float(row["seed"])
+    return row["figure"], line_of(row), int(row["seed"])
 
 
 def _invocations(out: Path) -> list:

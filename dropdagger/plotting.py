@@ -9,7 +9,7 @@ the share of steps on which the novice acted.
 from __future__ import annotations
 
 import textwrap
-
+from collections import defaultdict
 from collections.abc import Collection, Mapping, Sequence
 from pathlib import Path
 
@@ -18,8 +18,8 @@ import matplotlib.ticker
 import numpy as np
 
 # Re-exported: the curves' arithmetic lives in dropdagger.curves (no matplotlib), drawn here.
-from dropdagger.curves import (NAMES, PAPER_CURVES, aggregate, by_setting, curve_key, line_of, lines,  # noqa: F401
-                               paper_curves, rate_label)
+from dropdagger.curves import (NAMES, PAPER_CURVES, aggregate, by_setting, curve_key, expert_ceiling,  # noqa: F401
+                               line_of, lines, paper_curves, rate_label)
 from dropdagger.tables import check_results, read_results
 
 COLORS = dict(zip(NAMES, plt.get_cmap("tab10").colors))
@@ -51,10 +51,13 @@ def _styles(order: Sequence[str], info: Mapping[str, tuple[str, str, str]], per_
     markers = ["o", "s", "^", "D", "v", "P", "X", "*", "<", ">"]
     styles = {}
     named = [line for line in order if not per_setting or "tau=" not in info[line][1]]
+    dashes = ["-", "--", "-.", (0, (1, 1))]
+    seen: dict[str, int] = defaultdict(int)  # a rule's later lines (two configurations): other dashes
     for i, line in enumerate(named):  # by rule: the rule's colour and marker
         rule = info[line][0]
-        styles[line] = {"color": COLORS.get(rule, colors[i % 10]), "linestyle": "-",
-                        "marker": markers[(list(NAMES).index(rule) if rule in NAMES else i) % len(markers)]}
+        styles[line] = {"color": COLORS.get(rule, colors[i % 10]), "linestyle": dashes[seen[rule] % len(dashes)],
+                        "marker": markers[((list(NAMES).index(rule) if rule in NAMES else i) + seen[rule]) % len(markers)]}
+        seen[rule] += 1
     if len(named) == len(order):
         return styles
     taken = {styles[line]["color"] for line in named}
@@ -62,7 +65,6 @@ def _styles(order: Sequence[str], info: Mapping[str, tuple[str, str, str]], per_
     labels = {line: info[line][1] for line in order if line not in styles}
     heads = sorted({lab.rsplit(",", 1)[0] for lab in labels.values()})
     rates = sorted({lab.rsplit("d=", 1)[-1].split(" ")[0] for lab in labels.values()}, key=lambda d: (d == "concrete", d))
-    dashes = ["-", "--", "-.", (0, (1, 1))]
     for line, lab in labels.items():
         head, rate = lab.rsplit(",", 1)[0], lab.rsplit("d=", 1)[-1].split(" ")[0]
         styles[line] = {"color": colors[heads.index(head) % len(colors)], "linestyle": dashes[rates.index(rate) % len(dashes)],
@@ -85,6 +87,7 @@ def _legend_entries(axes: Sequence, paper_marks: Mapping[str, str]) -> tuple[lis
             if label not in labels:
                 handles.append(handle)
                 labels.append(label)
+    labels = [label.replace(" [", "\n[", 1) for label in labels]  # what tells a line apart, on a line of its own
     for marker, rate in paper_marks.items():
         handles.append(plt.Line2D([], [], color="grey", lw=1.0, alpha=0.6, linestyle=":", marker=marker or None,
                                   mfc="none", ms=3))
@@ -146,9 +149,9 @@ def plot_figure(rows: Sequence[Mapping], figure: str, panels: Sequence[str] | No
                 ax.plot(range(len(shown)), shown, color=style["color"], lw=1.0, alpha=0.5, linestyle=":",
                         marker=style["marker"] if per_setting else None, ms=3, mfc="none")
                 paper_marks[style["marker"] if per_setting else ""] = label.rsplit("d=", 1)[-1] if per_setting else ""
-        if panel == "learning" and all(r.get("expert_return") not in ("", None) for r in rows):
-            ceiling = aggregate([{**r, "setting": "expert"} for r in rows], "expert_return")["expert"]
-            ax.plot(ceiling[0], ceiling[1], color="0.4", lw=1.0, ls="--", zorder=1, label=EXPERT_LABEL)
+        ceiling = expert_ceiling(rows) if panel == "learning" else None
+        if ceiling is not None:
+            ax.plot(*ceiling, color="0.4", lw=1.0, ls="--", zorder=1, label=EXPERT_LABEL)
         _note_coinciding(ax, stats, order, info)
         _style_panel(ax, panel, last_epoch)
     handles, labels = _legend_entries(axes[0], paper_marks)

@@ -25,6 +25,7 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 from dropdagger import checks
+from dropdagger.curves import PANELS
 from dropdagger.dagger import DaggerConfig, RunSpec
 from dropdagger.experts.base import Expert
 from dropdagger.novice import NoviceConfig
@@ -242,6 +243,9 @@ def check_preset(preset: Mapping) -> None:
     panels = preset.get("panels", [])
     if not isinstance(panels, list) or not all(isinstance(p, str) for p in panels):
         raise ValueError(f"panels must be a list of panel names, got {panels!r}")
+    unknown = [p for p in panels if p not in PANELS]
+    if unknown:
+        raise ValueError(f"panels: unknown panel names {unknown}; valid: {list(PANELS)}")
     runs = preset.get("runs", [])
     if not isinstance(runs, list) or not all(isinstance(r, Mapping) for r in runs):
         raise ValueError(f"runs must be a list of [[runs]] tables, got {runs!r}")
@@ -281,7 +285,19 @@ def resolve(preset: Mapping, seeds: Iterable[int], quick: bool = False) -> list[
         config = DaggerConfig.from_dict({**dagger, "novice": nov, "task_kwargs": task_kwargs})
         for seed in seeds:
             entries.append(RunEntry(figure, task, task_kwargs, rule, params, config.to_dict(), seed, expert))
+    _refuse_repeats(figure, entries[::len(seeds)])
     return entries
+
+
+def _refuse_repeats(figure: str, settings: Sequence[RunEntry]) -> None:
+    """Refuses a preset whose [[runs]] entries resolve to one setting twice (its rows would
+    be two copies of one line), naming the entries, before any work."""
+    first: dict[str, int] = {}
+    for number, entry in enumerate(settings, start=1):
+        if entry.key() in first:
+            raise ValueError(f"preset {figure!r}: [[runs]] entries {first[entry.key()]} and {number} are the same run "
+                             f"({entry.key()}, the unset hyperparameters at their defaults); remove one")
+        first[entry.key()] = number
 
 
 __all__ = ["FIGURES", "PRESET_DIR", "QUICK", "RunEntry", "apply_overrides", "check_preset", "load_preset",

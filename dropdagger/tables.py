@@ -5,10 +5,13 @@ from __future__ import annotations
 import csv
 import io
 import math
+import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from dropdagger.files import atomic_write
+
+INTEGER = re.compile(r"^[+-]?[0-9]+$")
 
 
 def csv_text(rows: Sequence[Mapping], first: Sequence[str] = ()) -> str:
@@ -30,8 +33,19 @@ def write_csv(path: str | Path, rows: Sequence[Mapping], first: Sequence[str] = 
     return path
 
 
+def _cell(text: str) -> int | float | str:
+    """A cell read back as written: whole numbers as ints (exact at any size, so a seed above
+    2**53 stays itself and a count stays a count), other numbers as floats, the rest as text."""
+    if INTEGER.match(text):
+        return int(text)
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
 def read_csv(path: str | Path, required: Sequence[str] = ()) -> list[dict]:
-    """Reads a table back, numbers as floats and empty cells as "".
+    """Reads a table back, whole numbers as ints, other numbers as floats, empty cells as "".
 
     Raises:
       ValueError: for a file that is not a CSV table, lacks a `required` column, or has a
@@ -57,10 +71,7 @@ def read_csv(path: str | Path, required: Sequence[str] = ()) -> list[dict]:
             raise ValueError(f"{path}, line {number}: the row has {'more' if None in row else 'fewer'} cells "
                              f"than the header (a truncated or damaged table)")
         for key, value in row.items():
-            try:
-                row[key] = float(value) if value != "" else ""
-            except ValueError:
-                pass
+            row[key] = _cell(value)
         for key in required:
             value = row[key]
             if value == "" or (isinstance(value, float) and math.isnan(value)):

@@ -74,6 +74,7 @@ def test_quick_shrinks_and_overrides_apply() -> None:
     ("dagger.foo=1", r"unknown DAgger settings \['foo'\]"),
     ("novice.foo=1", r"unknown novice settings \['foo'\]"),
     ("foo=1", "unknown setting"),
+    ('panels=["safety", "foo"]', r"unknown panel names \['foo'\]; valid: \['safety', 'learning'"),
 ])
 def test_bad_settings_are_refused_before_any_work(override: str, match: str) -> None:
     with pytest.raises(ValueError, match=match):
@@ -93,6 +94,15 @@ def test_bad_rule_in_a_preset(tmp_path: Path) -> None:
     preset["runs"] = [{"rule": "magic"}]
     with pytest.raises(ValueError, match="valid rules"):
         resolve(preset, [0])
+
+
+def test_a_preset_listing_one_run_twice_is_refused_before_any_work() -> None:
+    preset = load_preset("fig5")
+    preset["runs"] = [{"rule": "behavior_cloning"}, {"rule": "dropout_dagger"}, {"rule": "dropout_dagger", "tau": 0.3}]
+    with pytest.raises(ValueError, match=r"\[\[runs\]\] entries 2 and 3 are the same run \(dropout_dagger_"):
+        resolve(preset, [0, 1])  # tau 0.3 is the default: the third entry is the second
+    preset["runs"][2]["tau"] = 0.4
+    assert len(resolve(preset, [0, 1])) == 6
 
 
 def _table(path: Path) -> list[dict]:

@@ -448,7 +448,7 @@ def _damaged(kind: str) -> list[dict]:
     ("duplicated seed", r"line 5: a second row .* seed 0, epoch 0"),
     ("share above 1", r"line 3: column 'novice_fraction' is 1.5 \(a share in \[0, 1\] expected\)"),
     ("fractional epoch", r"line 3: column 'epoch' is 1.5 \(an integer >= 0 expected\)"),
-    ("negative epoch", r"line 3: column 'epoch' is -1.0"),
+    ("negative epoch", r"line 3: column 'epoch' is -1 \(an integer >= 0 expected\)"),
     ("missing epoch", r"line 3: figure fig5, .* seed 0 holds the epochs \[0, 2\]"),
 ])
 def test_a_damaged_table_is_refused_alike_by_report_and_plot(tmp_path: Path, kind: str, message: str) -> None:
@@ -540,6 +540,12 @@ def test_a_run_in_progress_is_not_reported_as_final(tmp_path: Path, expert) -> N
             with pytest.raises(ValueError, match=f"{run} is a run in progress"):
                 experiments.output_rows(folder)
     assert experiments.output_rows(run) and experiments.output_rows(tmp_path)
+    config = json.loads((run / "config.json").read_text())
+    config["config"]["epochs"] = 5  # as a run of 5 epochs whose process was killed after its second
+    (run / "config.json").write_text(json.dumps(config))
+    for folder in (run, tmp_path):
+        with pytest.raises(ValueError, match=f"{run} is unfinished: 2 of its 5 DAgger epochs are done"):
+            experiments.output_rows(folder)
 
 
 def test_seeds_run_one_at_a_time_end_up_in_one_table(tmp_path: Path) -> None:
@@ -554,6 +560,20 @@ def test_seeds_run_one_at_a_time_end_up_in_one_table(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="results.csv as merged, row 7: a row of task 'half_cheetah/run'"):
         experiments.write_table(elsewhere, tmp_path)  # another experiment under the name fig5
     assert read_results(tmp_path / "results.csv") == rows
+
+
+def test_a_merge_writes_whole_numbers_back_as_written_and_every_seed_exact(tmp_path: Path) -> None:
+    """Rows read back for a merge keep their counts whole and a seed above 2**53 itself."""
+    big = 2**53 + 1
+    one = [{**r, "setting": "behavior_cloning_d0.05-aaaa", "crashes": 2, "dataset_size": 40} for r in _rows(seeds=(big,))]
+    experiments.write_table(one, tmp_path)
+    experiments.write_table([{**r, "seed": 0} for r in one], tmp_path)
+    experiments.write_table([{**r, "seed": big - 1} for r in one], tmp_path)  # a seed float() cannot tell from big
+    cells = read_csv(tmp_path / "results.csv")
+    assert {type(r[c]) for r in cells for c in ("seed", "epoch", "crashes", "dataset_size")} == {int}
+    assert sorted({r["seed"] for r in cells}) == [0, big - 1, big] and len(cells) == 3 * 3
+    text = (tmp_path / "results.csv").read_text()
+    assert f",{big}," in text and ".0,0," not in text
 
 
 def test_the_tables_merge_waits_for_the_folders_lock(tmp_path: Path) -> None:
