@@ -184,8 +184,9 @@ def _add_run(sub: argparse._SubParsersAction, formatter: type) -> None:
     p.add_argument("--episodes", type=int, help="combined-system episodes per epoch (default 50)")
     p.add_argument("--eval-episodes", type=int, help="novice-alone episodes per epoch (default: --episodes)")
     p.add_argument("--eval-policy", choices=["deterministic", "sample", "mean"], help="how the novice acts alone")
-    p.add_argument("--train-epochs", type=int, help="passes over the data per training (default 100)")
-    p.add_argument("--train-steps", type=int, help="minibatch updates per training instead of passes (the presets: 100, with --warm-start)")
+    training = p.add_mutually_exclusive_group()  # one measure of training: steps replace passes
+    training.add_argument("--train-epochs", type=int, help="passes over the data per training (default 100)")
+    training.add_argument("--train-steps", type=int, help="minibatch updates per training instead of passes (the presets: 100, with --warm-start)")
     p.add_argument("--device", choices=["cpu", "cuda"], help="where the novice trains (default cpu)")
     p.add_argument("--task-kwarg", action="append", metavar="KEY=VALUE", help="task parameter, e.g. sigma_2=10")
     p.add_argument("--expert-option", action="append", metavar="KEY=VALUE",

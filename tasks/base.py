@@ -71,3 +71,38 @@ class Environment(control.Environment):
         dtype = dtypes.pop() if len(dtypes) == 1 else np.float64
         return collections.OrderedDict({control.FLAT_OBSERVATION_KEY: specs.Array((size,), dtype,
                                                                                   name=control.FLAT_OBSERVATION_KEY)})
+
+
+ENVIRONMENT_SETTINGS = ("flat_observation", "legacy_step")
+"""The `control.Environment` settings a task's `environment_kwargs` may set (the task sets the
+time limit and the control step from its own parameters)."""
+
+
+def control_steps(time_limit: object, control_timestep: float) -> int:
+    """The number of control steps of an episode of `time_limit` seconds.
+
+    Raises:
+      ValueError: for a time limit that is not positive or not a whole number of steps.
+    """
+    steps = checks.real("time_limit", time_limit, lambda v: v > 0, "a positive number of seconds") / control_timestep
+    if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+        raise ValueError(f"time_limit must be a whole number of control steps of {control_timestep:g} s, "
+                         f"got {time_limit!r}")
+    return round(steps)
+
+
+def environment_settings(environment_kwargs: dict | None, control_step: str) -> dict:
+    """`environment_kwargs` checked: the settings of `ENVIRONMENT_SETTINGS` pass; the time limit
+    and the control step, which the task's own parameters set (`control_step` says which), and
+    unknown names are refused, naming them."""
+    settings = dict(environment_kwargs or {})
+    if "time_limit" in settings:
+        raise ValueError(f"environment_kwargs['time_limit'] = {settings['time_limit']!r}: set the episode's length "
+                         "with task_kwargs={'time_limit': seconds} instead")
+    for key in ("n_sub_steps", "control_timestep"):
+        if key in settings:
+            raise ValueError(f"environment_kwargs[{key!r}] = {settings[key]!r}: {control_step}")
+    unknown = sorted(set(settings) - set(ENVIRONMENT_SETTINGS))
+    if unknown:
+        raise ValueError(f"unknown environment_kwargs {unknown}; valid: {list(ENVIRONMENT_SETTINGS)}")
+    return settings

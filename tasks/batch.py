@@ -39,7 +39,7 @@ from .base import Environment
 from .dubins_room import DubinsExit, DubinsExitDiscrete
 
 FIRST, MID, LAST = (int(t) for t in (dm_env.StepType.FIRST, dm_env.StepType.MID, dm_env.StepType.LAST))
-_SEEDS = 2**32
+_SEEDS = checks.SEEDS
 
 
 class BatchEnvironment(dm_env.Environment):
@@ -432,18 +432,3 @@ def batch_class(env: control.Environment) -> type[BatchEnvironment]:
     if type(env.task) is half_cheetah.HalfCheetah and type(env.physics) is half_cheetah.Physics:
         return CheetahBatch
     return BatchEnvironment
-
-
-def checked_seeds(seeds: Sequence[int] | None, num_envs: int) -> np.ndarray:
-    """`seeds` as num_envs integers in [0, 2**32); None: a random s and s + arange(num_envs)."""
-    checks.integer("num_envs", num_envs, 1)
-    if seeds is None:
-        start = int(np.random.SeedSequence().generate_state(1)[0])
-        return (start + np.arange(num_envs, dtype=np.int64)) % _SEEDS
-    values = list(seeds)
-    if len(values) != num_envs:
-        raise ValueError(f"seeds must hold num_envs={num_envs} seeds, got {len(values)}")
-    for seed in values:
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < _SEEDS:
-            raise ValueError(f"seeds must be integers in [0, 2**32), got {seed!r}")
-    return np.array(values, dtype=np.int64)

@@ -4,7 +4,7 @@ naming the value and what was expected."""
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -82,3 +82,28 @@ def boolean_array(name: str, value: object, shape: tuple[int, ...]) -> np.ndarra
     """Returns `value` as an array if it holds booleans of `shape`, else raises ValueError
     (0.5 or NaN is not a decision: cast to bool, both would read as True)."""
     return _array(name, value, shape, "b", "booleans")
+
+
+SEEDS = 2**32
+"""Seeds of an environment are integers in [0, SEEDS) (dm_control's RandomState takes 32 bits)."""
+MAX_ENVS = 65_536
+"""The most environments one batch holds (each is a whole simulation with its own memory)."""
+
+
+def batch_seeds(seeds: Sequence[int] | None, num_envs: int) -> np.ndarray:
+    """`seeds` as num_envs integers in [0, 2**32); None: a random s and s + arange(num_envs)."""
+    integer("num_envs", num_envs, 1, MAX_ENVS)
+    if seeds is None:
+        start = int(np.random.SeedSequence().generate_state(1)[0])
+        return (start + np.arange(num_envs, dtype=np.int64)) % SEEDS
+    try:
+        values = list(seeds)
+    except TypeError as err:  # a single number, not one per environment
+        raise ValueError(f"seeds must be a sequence of num_envs={num_envs} integers (one per environment), "
+                         f"got {seeds!r}") from err
+    if len(values) != num_envs:
+        raise ValueError(f"seeds must hold num_envs={num_envs} seeds, got {len(values)}")
+    for seed in values:
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < SEEDS:
+            raise ValueError(f"seeds must be integers in [0, 2**32), got {seed!r}")
+    return np.array(values, dtype=np.int64)

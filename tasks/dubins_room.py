@@ -33,9 +33,9 @@ from dm_env import specs
 
 from . import checks
 from .actions import validate_action
-from .base import Environment, ImitationTask
+from .base import Environment, ImitationTask, control_steps, environment_settings
 from .lidar_noise import NOISE_DRAWS
-from .room import Physics, RoomConfig, arc_step, noisy_lidar, positive, wrap_angle
+from .room import Physics, RoomConfig, arc_step, noisy_lidar, wrap_angle
 
 # Lidar noise: Table II gives sigma_1 = 10 m and sigma_2 = 10 m/m; sigma_2 = 10 sends about
 # nine in ten readings to 0 or L, and the package's default is the value closest to the
@@ -167,18 +167,12 @@ ROOM_PARAMETERS = tuple(f.name for f in dataclasses.fields(RoomConfig))
 def _environment(task: DubinsExit, room: dict, time_limit: float, environment_kwargs: dict | None) -> control.Environment:
     """The environment of `task` in a room of parameters `room`, ending after `time_limit` seconds."""
     config = RoomConfig(**room)
-    steps = positive("time_limit", time_limit) / config.control_timestep
-    if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
-        raise ValueError(f"time_limit must be a whole number of control steps of {config.control_timestep} s, "
-                         f"got {time_limit!r}")
-    environment_kwargs = dict(environment_kwargs or {})
-    for key in ("n_sub_steps", "control_timestep"):
-        if key in environment_kwargs:
-            raise ValueError(f"environment_kwargs[{key!r}]: the room's control step is the task parameter "
-                             "control_timestep (one physics step per control step)")
+    steps = control_steps(time_limit, config.control_timestep)
+    environment_kwargs = environment_settings(environment_kwargs, "the room's control step is the task parameter "
+                                              "control_timestep (one physics step per control step)")
     # Half a step short of the limit, so dm_control's step_count >= time_limit / dt test
-    # ends after exactly round(steps) steps whatever the float rounding of the division.
-    limit = (round(steps) - 0.5) * config.control_timestep
+    # ends after exactly `steps` steps whatever the float rounding of the division.
+    limit = (steps - 0.5) * config.control_timestep
     return Environment(Physics(config), task, time_limit=limit, **environment_kwargs)
 
 

@@ -45,7 +45,7 @@ from dm_control.utils import containers
 
 from . import checks
 from .actions import validate_action
-from .base import Environment, ImitationTask
+from .base import Environment, ImitationTask, control_steps, environment_settings
 
 _MODEL_PATH = os.path.join(os.path.dirname(__file__), "half_cheetah.xml")
 EPISODE_STEPS = 100
@@ -86,12 +86,9 @@ def _make(
     task = HalfCheetah(novice_noise=novice_noise, frame_skip=frame_skip, convention=convention, random=random)
     if time_limit is None:
         time_limit = EPISODE_STEPS * PHYSICS_TIMESTEP * task.frame_skip
-    checks.real("time_limit", time_limit, lambda v: v > 0, "a positive number of seconds")
-    environment_kwargs = dict(environment_kwargs or {})
-    for key in ("n_sub_steps", "control_timestep"):
-        if key in environment_kwargs:
-            raise ValueError(f"environment_kwargs[{key!r}] = {environment_kwargs[key]!r}: set the control step with "
-                             f"task_kwargs={{'frame_skip': k}} instead (k physics steps of {PHYSICS_TIMESTEP} s)")
+    control_steps(time_limit, PHYSICS_TIMESTEP * task.frame_skip)  # refuses a part of a step
+    environment_kwargs = environment_settings(environment_kwargs, "set the control step with task_kwargs="
+                                              f"{{'frame_skip': k}} instead (k physics steps of {PHYSICS_TIMESTEP} s)")
     physics = Physics.from_xml_string(*get_model_and_assets())
     return Environment(physics, task, time_limit=time_limit, n_sub_steps=task.frame_skip, **environment_kwargs)
 

@@ -12,7 +12,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 from dm_control.rl import control  # noqa: E402
 
-from . import batch, dubins_room, half_cheetah, plugins  # noqa: E402
+from . import batch, checks, dubins_room, half_cheetah, plugins  # noqa: E402
 from .base import ImitationTask  # noqa: E402
 
 ENTRY_POINTS = "dropdagger.tasks"  # installed packages' domains: name -> a module with a SUITE
@@ -138,7 +138,7 @@ def load_batch(
       ValueError: for a bad num_envs, seeds of another length or range, a ``random`` task
         parameter, or anything `load` refuses.
     """
-    seeds = batch.checked_seeds(seeds, num_envs)
+    seeds = checks.batch_seeds(seeds, num_envs)
     task_kwargs = dict(task_kwargs or {})
     if "random" in task_kwargs:
         raise ValueError(f"task_kwargs['random'] = {task_kwargs['random']!r}: a batch seeds every episode from "

@@ -142,11 +142,13 @@ def test_reset_takes_each_slots_next_seed_and_step_before_reset_starts_episodes(
 
 
 @pytest.mark.parametrize("call, match", [
-    (lambda: tasks.load_batch("dubins_room", "exit", 0), "num_envs must be an integer >= 1, got 0"),
+    (lambda: tasks.load_batch("dubins_room", "exit", 0), r"num_envs must be an integer in \[1, 65536\], got 0"),
     (lambda: tasks.load_batch("dubins_room", "exit", 2, seeds=[1]), "seeds must hold num_envs=2 seeds, got 1"),
     (lambda: tasks.load_batch("dubins_room", "exit", 1, seeds=[-1]), r"seeds must be integers in \[0, 2\*\*32\)"),
     (lambda: tasks.load_batch("dubins_room", "exit", 1, task_kwargs={"random": 3}), "task_kwargs\\['random'\\] = 3"),
     (lambda: tasks.load_batch("dubins_room", "nope", 1), "unknown task 'nope'"),
+    (lambda: tasks.load_batch("dubins_room", "exit", 3, seeds=5), "seeds must be a sequence of num_envs=3 integers"),
+    (lambda: tasks.load_batch("dubins_room", "exit", 10**9), r"num_envs must be an integer in \[1, 65536\]"),
 ])
 def test_bad_arguments_name_the_value(call, match: str) -> None:
     with pytest.raises(ValueError, match=match):

@@ -50,6 +50,8 @@ def test_run_quick_writes_results(tmp_path: Path) -> None:
     (["train-expert", "dubins_room"], "valid"),
     (["reproduce", "fig5", "--threads", "-3"], "threads must be an integer in [1, 1024], got -3"),
     (["run", "--task", "dubins_room/exit", "--rule", "behavior_cloning", "--threads", "0"], "threads must be"),
+    (["run", "--task", "dubins_room/exit", "--rule", "behavior_cloning", "--train-steps", "5", "--train-epochs", "5"],
+     "argument --train-epochs: not allowed with argument --train-steps"),
 ])
 def test_bad_input_is_refused(tmp_path: Path, args: list[str], message: str) -> None:
     result = _cli(*args, "--out", str(tmp_path / "out"))

@@ -170,6 +170,21 @@ def test_unknown_names_list_the_valid_ones() -> None:
         tasks.parse_task("half_cheetah")
 
 
+@pytest.mark.parametrize("domain, task", [("dubins_room", "exit"), ("half_cheetah", "run")])
+@pytest.mark.parametrize("task_kwargs, environment_kwargs, match", [
+    ({}, {"time_limit": 1.0}, r"environment_kwargs\['time_limit'\] = 1.0: set the episode's length with task_kwargs"),
+    ({}, {"foo": 1}, r"unknown environment_kwargs \['foo'\]; valid: \['flat_observation', 'legacy_step'\]"),
+    ({"time_limit": 0.07}, None, r"time_limit must be a whole number of control steps of 0.\d+ s, got 0.07"),
+    ({"time_limit": -1.0}, None, "time_limit must be a positive number of seconds, got -1.0"),
+])
+def test_episode_settings_are_the_tasks_and_checked(domain: str, task: str, task_kwargs: dict,
+                                                   environment_kwargs: dict | None, match: str) -> None:
+    """Both tasks take the episode's length and control step from their own parameters and
+    refuse the same wrong settings the same way."""
+    with pytest.raises(ValueError, match=match):
+        tasks.load(domain, task, task_kwargs=task_kwargs, environment_kwargs=environment_kwargs)
+
+
 @pytest.mark.parametrize("seed", [1.5, "abc", -1, 2**40, True])
 def test_bad_seeds_are_refused_with_the_name(seed: object) -> None:
     with pytest.raises(ValueError, match=r"task_kwargs\['random'\]"):
