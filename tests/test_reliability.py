@@ -292,6 +292,24 @@ def test_lines_of_two_configurations_stay_apart() -> None:
     assert "1 seeds" not in report.markdown(_rows(seeds=(0,)))
 
 
+def test_two_configurations_in_one_folder_share_the_experts_line_where_they_measured_it_alike() -> None:
+    """Runs of 3 and 4 epochs on the same starts (one folder, `--epochs 3` then `--epochs 4`):
+    one expert line over 4 epochs; where the configurations' expert returns differ, none."""
+    a = _rows(epochs=3, setting="behavior_cloning_d0.05-aaaa")
+    b = [{**r, "setting": "behavior_cloning_d0.05-bbbb"} for r in _rows(epochs=4)]
+    rows = [{**r, "expert_return": 1.0 + r["seed"] + 0.1 * r["epoch"]} for r in a + b]
+    fig = plotting.plot_figure(rows, "custom")
+    (expert,) = [line for line in fig.axes[1].get_lines() if line.get_label() == plotting.EXPERT_LABEL]
+    np.testing.assert_allclose(expert.get_ydata(), [1.5 + 0.1 * e for e in range(4)])  # the mean of seeds 0 and 1
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert "BehaviorCloning\n[config aaaa]" in labels and "BehaviorCloning\n[config bbbb]" in labels
+    styles = {line.get_label(): line.get_linestyle() for line in fig.axes[0].get_lines()}
+    assert styles["BehaviorCloning [config aaaa]"] != styles["BehaviorCloning [config bbbb]"]
+    other = [{**r, "expert_return": r["expert_return"] + (r["setting"].endswith("bbbb"))} for r in rows]
+    assert not [line for line in plotting.plot_figure(other, "custom").axes[1].get_lines()
+                if line.get_label() == plotting.EXPERT_LABEL]
+
+
 def test_two_runs_into_one_folder_keep_both_figures(tmp_path: Path) -> None:
     small = ["dagger.epochs=1", "dagger.episodes=1", "dagger.eval_episodes=1", "novice.train_steps=10"]
     experiments.reproduce(["fig5"], [0], tmp_path, overrides=small, progress=False, plot=False)
