@@ -371,7 +371,6 @@ def reproduce(
       threads: training threads per process (default: run here, the process's torch setting; in
         worker processes, the cores shared among them).
     """
-    out = prepare_folder(Path(out))
     groups = {"all": list(FIGURES), "beyond": [n for n in preset_names() if n not in FIGURES]}
     names = [name for figure in figures for name in (groups.get(figure, [figure]) if isinstance(figure, str) else [figure])]
     presets = [dict(name) if isinstance(name, Mapping) else load_preset(name) for name in names]
@@ -379,6 +378,7 @@ def reproduce(
         check_preset(preset)  # before shrinking and overrides read its sections
     presets = distinct_figures([sized(p, quick, overrides) for p in presets])  # an explicit setting wins over quick
     entries = [e for preset in presets for e in resolve(preset, list(seeds))]
+    out = Path(out)  # `execute` makes it, once the settings resolve and its own are checked
     tic = time.perf_counter()
     results = execute(entries, out, workers, scheduler, executor=executor, progress=progress, threads=threads)
     table = write_table(tidy_rows(entries, results), out)

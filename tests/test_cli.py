@@ -58,6 +58,8 @@ def test_bad_input_is_refused(tmp_path: Path, args: list[str], message: str) -> 
     assert result.returncode == 2
     assert message in result.stderr.splitlines()[-1] and "Traceback" not in result.stderr, result.stderr
     assert not (tmp_path / "out" / "runs").exists()
+    if args[0] == "reproduce":  # refused settings leave no folder behind
+        assert not (tmp_path / "out").exists()
 
 
 def test_plot_without_results_is_refused(tmp_path: Path) -> None:
