@@ -207,6 +207,11 @@ class SamplingRule(DecisionRule):
         """The value `confidence` must reach for the novice to act; None without one."""
         return None
 
+    def threshold_at(self, epoch: int) -> float | None:
+        """The threshold at DAgger epoch `epoch` (displays show it): `threshold`, unless a rule
+        with a schedule says otherwise."""
+        return self.threshold
+
 
 @dataclasses.dataclass
 class DropoutDAgger(SamplingRule):

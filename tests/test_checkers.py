@@ -72,11 +72,61 @@ class OrCoinFlip(NB["AnnealedDropoutDAgger"]):
         return rules.DropoutDAgger.novice_acts(self, q) | coin
 
 
-def test_exercise_1_passes_the_solution() -> None:
-    assert "passes" in tutorial.check_exercise_1(NB["AnnealedDropoutDAgger"](tau=0.3, p=0.6, p_min=0.2, decay=0.7))
+@dataclasses.dataclass
+class AgainstItsOwnAction(NB["AnnealedDropoutDAgger"]):
+    """Samples compared with the novice's own action, not the expert's."""
+
+    id: ClassVar[str] = "against_its_own_action"
+
+    def novice_acts(self, q):
+        return self.p_hat(q.samples, q.novice_action, self.tau) >= self.threshold_at(q.epoch)
 
 
-@pytest.mark.parametrize("wrong, message", [(LooseLater, "epoch 1"), (NoFloor, "epoch"), (OrCoinFlip, "epoch 1")])
+@dataclasses.dataclass
+class FixedRadius(NB["AnnealedDropoutDAgger"]):
+    """A radius of its own instead of tau."""
+
+    id: ClassVar[str] = "fixed_radius"
+
+    def novice_acts(self, q):
+        return self.p_hat(q.samples, q.expert_action, 0.3) >= self.threshold_at(q.epoch)
+
+
+@dataclasses.dataclass
+class Strict(NB["AnnealedDropoutDAgger"]):
+    """p_hat > the threshold: a tie goes to the expert."""
+
+    id: ClassVar[str] = "strict"
+
+    def novice_acts(self, q):
+        return self.p_hat(q.samples, q.expert_action, self.tau) > self.threshold_at(q.epoch)
+
+
+@dataclasses.dataclass
+class ThresholdMethod(rules.DropoutDAgger):
+    """The solution, its schedule named `threshold`: the property displays read, overridden."""
+
+    id: ClassVar[str] = "threshold_method"
+    p_min: float = 0.2
+    decay: float = 0.7
+
+    def threshold(self, epoch):  # type: ignore[override]
+        return max(self.p_min, self.p * self.decay**epoch)
+
+    def novice_acts(self, q):
+        return self.p_hat(q.samples, q.expert_action, self.tau) >= self.threshold(q.epoch)
+
+
+@pytest.mark.parametrize("p_min, decay", [(0.2, 0.7), (0.0, 0.7), (0.2, 1.0), (0.7, 0.5)])
+def test_exercise_1_passes_the_solution(p_min: float, decay: float) -> None:
+    """The floor, annealing to 0, no annealing at all, a floor above p."""
+    assert "passes" in tutorial.check_exercise_1(NB["AnnealedDropoutDAgger"](tau=0.3, p=0.6, p_min=p_min, decay=decay))
+
+
+@pytest.mark.parametrize("wrong, message", [(LooseLater, "epoch 1"), (NoFloor, "epoch"), (OrCoinFlip, "epoch 1"),
+                                            (AgainstItsOwnAction, "epoch 0"), (FixedRadius, "tau=0.6"),
+                                            (Strict, "epoch 0.*does not act where p_hat = 0.6000"),
+                                            (ThresholdMethod, "threshold_at")])
 def test_exercise_1_refuses(wrong: type, message: str) -> None:
     with pytest.raises(AssertionError, match=message):
         tutorial.check_exercise_1(wrong(tau=0.3, p=0.6, p_min=0.2, decay=0.7))
@@ -127,8 +177,52 @@ def test_exercise_2_passes_the_solution() -> None:
     assert "passes" in tutorial.check_exercise_2(NB["noisy_point_reach"])
 
 
+class SeesPositionAndTarget(NB["NoisyPointReach"]):
+    def __init__(self, random=None):
+        NB["PointReach"].__init__(self, novice_keys=("noisy_to_target", "velocity", "position", "target"), random=random)
+
+
+class _Noise(NB["NoisyPointReach"]):
+    """`noisy_to_target` = to_target + `draw(self)`."""
+
+    def get_observation(self, physics):
+        observation = NB["PointReach"].get_observation(self, physics)
+        observation["noisy_to_target"] = observation["to_target"] + self.draw()
+        return observation
+
+
+class OneDrawBothAxes(_Noise):
+    def draw(self):
+        return self.random.normal(0.0, 0.1)
+
+
+class Uniform(_Noise):
+    def draw(self):
+        return self.random.uniform(-0.1 * 3**0.5, 0.1 * 3**0.5, 2)  # sd 0.1, not normal
+
+
+class Biased(_Noise):
+    def draw(self):
+        return self.random.normal(0.04, 0.1, 2)
+
+
+class TooWide(_Noise):
+    def draw(self):
+        return self.random.normal(0.0, 0.125, 2)
+
+
+class EveryOtherStep(_Noise):
+    def draw(self):
+        self.count = getattr(self, "count", 0) + 1
+        return self.random.normal(0.0, 0.14, 2) * (self.count % 2)
+
+
 @pytest.mark.parametrize("wrong, message", [(KeepsClean, "clean to_target"), (NoisyPosition, "position"),
-                                            (GlobalNoise, "own stream"), (OncePerEpisode, "every step")])
+                                            (GlobalNoise, "own stream"), (OncePerEpisode, "every step"),
+                                            (SeesPositionAndTarget, "position and target"),
+                                            (OneDrawBothAxes, "each axis's noise on its own"),
+                                            (Uniform, "should be normal"), (Biased, "means"), (TooWide, "sds"),
+                                            (EveryOtherStep, "every step")])
 def test_exercise_2_refuses(wrong: type, message: str) -> None:
     with pytest.raises(AssertionError, match=message):
         tutorial.check_exercise_2(_factory(wrong))
@@ -166,6 +260,14 @@ def _with(limit: str, pair: tuple) -> dict:
     (_with("tau=0", (_records("dropout_dagger", 0.3, 0.6, share=0.0), _records("behavior_cloning", share=0.0))),
      "tau = 0"),
     ({"d=0": ([], [])}, "three limits"),
+    (_with("d=0", (_records("dropout_dagger", 0.3, 0.6, 0.0), _records("safe_dagger_star", 0.5, "", 0.0))),
+     "SafeDAgger\\* with DropoutDAgger's tau"),
+    (_with("d=0", (_records("dropout_dagger", 0.3, 0.6, 0.0), [{**r, "safety_return": float("nan")}
+                                                               for r in _records("safe_dagger_star", 0.3, "", 0.0)])),
+     "safety_return is not finite"),
+    (_with("d=0", ([{k: v for k, v in r.items() if k != "dropout"} for r in _records("dropout_dagger", 0.3, 0.6, 0.0)],
+                   _records("safe_dagger_star", 0.3, "", 0.0))), r"lack the columns \['dropout'\]"),
+    (_with("d=0", _records("dropout_dagger", 0.3, 0.6, 0.0)), "give a pair"),
 ])
 def test_exercise_3_refuses(pairs: dict, message: str) -> None:
     with pytest.raises(AssertionError, match=message):
