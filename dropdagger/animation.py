@@ -16,6 +16,7 @@ import dm_env
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
+from dropdagger import checks
 from dropdagger.drawing import write_video
 from dropdagger.experts.base import Expert
 from dropdagger.rollout import CombinedController, Controller, EnvBatch, EnvFactory, Step, env_factory, phase, run_episodes
@@ -124,9 +125,15 @@ def record(
     """One episode's annotated frames: the combined system (expert, novice and rule), the
     novice alone (`rule=None`) or the expert alone (`novice=None`), from the loop's start for
     (seed, epoch); a frame every `every` steps (and the last)."""
+    if expert is None and novice is None:
+        raise ValueError("record needs an expert, a novice or both: who drives the episode")
+    checks.integer("every", every, 1)
     batch = EnvBatch(env_factory(task, task_kwargs), 1)
+    if not hasattr(getattr(batch.envs[0], "physics", None), "render"):
+        raise ValueError(f"record draws the frames with the environment's physics.render (dm_control tasks); "
+                         f"{type(batch.envs[0]).__name__} has none")
     step = phase(expert, novice, rule, seed, epoch, batch.view.space)
-    p = rule.threshold if isinstance(rule, SamplingRule) else None
+    p = rule.threshold_at(epoch) if isinstance(rule, SamplingRule) else None
     recorder = Recorder(step.controller)
     frames: list[np.ndarray] = []
     progress = {"step": 0, "total": 0.0}
@@ -147,13 +154,14 @@ def record(
 def animate(path: str | Path, frames: Sequence[np.ndarray], fps: int = 10) -> Path:
     """Writes `frames` as an mp4 (``.mp4``, via imageio-ffmpeg) or an animated GIF (``.gif``)."""
     path = Path(path)
-    if path.suffix == ".gif":
+    checks.real("fps", fps, lambda v: v > 0, "a positive number of frames per second")
+    if path.suffix.lower() == ".gif":
         images = [Image.fromarray(np.asarray(f, dtype=np.uint8)) for f in frames]
         if not images:
             raise ValueError("animate needs at least one frame")
         path.parent.mkdir(parents=True, exist_ok=True)
         images[0].save(path, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
         return path
-    if path.suffix != ".mp4":
+    if path.suffix.lower() != ".mp4":
         raise ValueError(f"animations are .mp4 or .gif files, got {path.name!r}")
     return write_video(frames, path, fps=fps)

@@ -114,8 +114,11 @@ class PolicyExpert(Expert):
 
     def _act(self, observations: Mapping[str, np.ndarray]) -> np.ndarray:
         batch = observations[KEY]
-        actions, _ = self.policy.predict(batch.astype(np.float32), deterministic=True)
-        return np.asarray(actions, dtype=np.float64).reshape(len(batch), *self.action_shape)
+        answer = self.policy.predict(batch.astype(np.float32), deterministic=True)
+        if not (isinstance(answer, tuple) and len(answer) == 2):
+            raise ValueError(f"{type(self.policy).__name__}.predict must return (actions, state) as Stable-Baselines3's "
+                             f"does, got {type(answer).__name__}")
+        return np.asarray(answer[0], dtype=np.float64).reshape(len(batch), *self.action_shape)
 
     def identity(self) -> dict:
         """The policy's class and a digest of its parameters (where it has torch ones)."""

@@ -71,6 +71,7 @@ class EnvBatch:
         elif isinstance(task, base.Task):
             task.random.seed(seed)
         elif self.make_env is not None:
+            env.close()  # the one it replaces (a gymnasium environment may hold a window, a process or files)
             env = self.envs[slot] = self.make_env(seed)
         else:
             raise ValueError("a seed was given for an environment that can neither be reseeded nor rebuilt")

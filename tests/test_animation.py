@@ -72,3 +72,35 @@ def test_stamp_writes_its_text_in_the_lower_left_corner() -> None:
     rows, cols = np.nonzero(changed)
     assert rows.min() > 120 // 2 and cols.max() < 160 // 2  # only the lower-left corner
     assert (frame[changed] > 200).all(axis=-1).any() and (frame[changed] < 40).all(axis=-1).any()  # white on dark
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda e: animation.record("dubins_room/exit", None), "needs an expert, a novice or both"),
+    (lambda e: animation.record("dubins_room/exit", e, every=0), "every must be an integer >= 1, got 0"),
+    (lambda e: animation.animate("room.gif", [np.zeros((4, 4, 3))], fps=0), "fps must be a positive number"),
+])
+def test_bad_recording_settings_name_the_value(call, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        call(experts.load("dubins_room"))
+
+
+def test_a_scheduled_rules_frames_show_its_threshold_at_the_epoch(tmp_path: Path, monkeypatch) -> None:
+    import dataclasses
+    from typing import ClassVar
+
+    @dataclasses.dataclass
+    class Halving(rules.DropoutDAgger):
+        id: ClassVar[str] = "halving"
+
+        def threshold_at(self, epoch: int) -> float:
+            return self.p * 0.5**epoch
+
+    shown = []
+    real = animation.annotate
+    monkeypatch.setattr(animation, "annotate", lambda *args: shown.append(args[-1]) or real(*args))
+    novice = Novice(100, 1, NoviceConfig(hidden=(8,), dropout=0.1), seed=0)
+    animation.record("dubins_room/exit", experts.load("dubins_room"), novice, Halving(p=0.6), seed=1, epoch=2,
+                     size=(60, 80), every=50)
+    assert shown and set(shown) == {0.15}
+    frames = [np.zeros((8, 8, 3), np.uint8)] * 2
+    assert animation.animate(tmp_path / "upper.GIF", frames).exists()  # the suffix in any case

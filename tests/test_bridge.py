@@ -50,6 +50,36 @@ def test_bad_spaces_and_policies_are_named() -> None:
     with pytest.raises(ValueError, match="predict"):
         bridge.PolicyExpert(object(), (3,), (1,))
 
+    class ActionsOnly:  # predict without SB3's (actions, state) pair
+        def predict(self, observation, deterministic=True):
+            return Proportional().predict(observation)[0]
+
+    expert = bridge.PolicyExpert(ActionsOnly(), (3,), (1,))
+    with pytest.raises(ValueError, match=r"ActionsOnly.predict must return \(actions, state\)"):
+        expert.batch({bridge.KEY: np.zeros((1, 3))})
+
+
+def test_the_loop_closes_every_gymnasium_environment_it_replaces() -> None:
+    made, closed = [], []
+
+    class Counted(gymnasium.Wrapper):
+        def __init__(self):
+            super().__init__(gymnasium.make("Pendulum-v1", max_episode_steps=5))
+            made.append(self)
+
+        def close(self):
+            closed.append(self)
+            super().close()
+
+    task = bridge.gym_task(Counted)
+    config = dagger.DaggerConfig(epochs=2, episodes=3, eval_episodes=3)
+    probe = task(0)
+    expert = bridge.PolicyExpert.for_env(Proportional(), probe)
+    probe.close()
+    dagger.run(task, expert, rules.BehaviorCloning(), config, seed=0)
+    alive = [env for env in made if env not in closed]
+    assert len(made) > 10 and len(alive) <= 3  # at most the batch's own, still in use when the run ends
+
 
 def test_dropout_dagger_runs_on_a_gymnasium_task_with_a_policy_expert() -> None:
     task = bridge.gym_task("Pendulum-v1")
