@@ -94,11 +94,16 @@ def _noise(env: Any, seed: int, steps: int = 40) -> tuple[np.ndarray, list[str]]
     return np.array(noise), sorted(spoilt)
 
 
+EPISODES = 20
+"""The episodes whose noise exercise 2's checker reads."""
+
+
 def check_exercise_2(factory: Callable[[int], Any]) -> str:
     """Checks a noisy point reach: the novice sees `noisy_to_target` = to_target + N(0, 0.1^2)
     on each axis, drawn afresh at every step from the task's own random stream, and nothing
     that gives the clean to_target; the expert's keys and view are those of point reach,
-    untouched. The noise's statistics are read off 200 steps of five episodes."""
+    untouched. The noise's statistics are read off `EPISODES` episodes of 40 steps (800 draws
+    per axis: each bound lies 4 standard errors from N(0, 0.1^2)'s value)."""
     env = factory(0)
     novice, expert = tuple(env.task.novice_keys), tuple(env.task.expert_keys)
     assert "noisy_to_target" in novice, "make noisy_to_target one of the novice's keys"
@@ -112,13 +117,13 @@ def check_exercise_2(factory: Callable[[int], Any]) -> str:
     other, _ = _noise(factory(0), 6)
     assert np.array_equal(first, again), "draw the noise from the task's own stream (self.random), reseeded by the loop"
     assert not np.allclose(first, other), "the noise must follow the task's stream: another seed, other noise"
-    noise = np.concatenate([first] + [_noise(env, seed)[0] for seed in range(6, 10)])  # (steps, 2)
+    noise = np.concatenate([first] + [_noise(env, seed)[0] for seed in range(6, 6 + EPISODES - 1)])  # (steps, 2)
     assert noise.ndim == 2 and noise.shape[1] == 2, f"noisy_to_target must have to_target's shape (2,), got {noise.shape[1:]}"
     repeated = np.any(np.isclose(noise[1:], noise[:-1]), axis=-1)
     assert not np.any(repeated) and np.all(np.abs(noise) > 1e-12), (
         "draw fresh noise at every step, on both axes (some steps repeat the last one's or carry none)")
     sd, mean = noise.std(0), noise.mean(0)
-    assert np.all((0.086 < sd) & (sd < 0.114)) and np.all(np.abs(mean) < 0.028), (
+    assert np.all((0.09 < sd) & (sd < 0.11)) and np.all(np.abs(mean) < 0.014), (
         f"the noise should be N(0, 0.1^2) on each axis, it has means {np.round(mean, 3)}, sds {np.round(sd, 3)}")
     lag = float(np.corrcoef(noise[1:].ravel(), noise[:-1].ravel())[0, 1])
     assert abs(lag) < 0.3, f"the noise of one step should not carry over to the next (correlation {lag:.2f})"
@@ -126,7 +131,7 @@ def check_exercise_2(factory: Callable[[int], Any]) -> str:
     assert abs(across) < 0.3, f"draw each axis's noise on its own (the axes' correlation is {across:.2f})"
     z = (noise - mean) / sd
     kurtosis = float((z**4).mean() - 3.0)
-    assert kurtosis > -0.9, f"the noise should be normal; its tails are too light for it (excess kurtosis {kurtosis:.2f})"
+    assert kurtosis > -0.5, f"the noise should be normal; its tails are too light for it (excess kurtosis {kurtosis:.2f})"
     return (f"exercise 2 passes: the novice's noise has standard deviations {np.round(sd, 3).tolist()} on the two axes, "
             "fresh every step")
 
