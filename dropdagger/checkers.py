@@ -10,8 +10,8 @@ from typing import Any
 import numpy as np
 
 
-def _gate_query(epoch: int, tau: float, rng: np.random.Generator, n: int = 400) -> Any:
-    """A query of n + 1 states, in state j exactly j of the `n` samples at distance 0.9 tau
+def _gate_query(tau: float, rng: np.random.Generator, n: int = 400) -> Any:
+    """An epoch-0 query of n + 1 states, in state j exactly j of the `n` samples at distance 0.9 tau
     from the expert's action (in random directions), the rest at 1.1 tau; the expert's actions
     are random and the novice's deterministic action 2 away from them, so a rule comparing
     with anything else, or with another radius or norm, counts other shares."""
@@ -23,7 +23,7 @@ def _gate_query(epoch: int, tau: float, rng: np.random.Generator, n: int = 400) 
     inside = np.arange(n)[:, None] < np.arange(b)[None, :]  # (n, B): state j has j inside
     radius = np.where(inside, 0.9, 1.1) * tau
     samples = expert[None] + radius[..., None] * np.stack([np.cos(angle), np.sin(angle)], -1)
-    return rules.Query(epoch, np.zeros((b, 1)), expert + 2.0, expert, samples, rng)
+    return rules.Query(0, np.zeros((b, 1)), expert + 2.0, expert, samples, rng)
 
 
 def _annealed(rule: Any, epoch: int) -> float:
@@ -48,10 +48,11 @@ def check_exercise_1(rule: Any) -> str:
     settings = [rule, dataclasses.replace(rule, tau=0.6, p=0.9, p_min=0.3, decay=0.5),
                 dataclasses.replace(rule, tau=0.15, p=0.5, p_min=0.05, decay=0.8)]
     for setting in settings:
+        queries = [_gate_query(setting.tau, np.random.default_rng(seed)) for seed in range(3)]  # built once per setting
         for epoch in range(12):  # long enough for every setting to reach its floor
             threshold = _annealed(setting, epoch)
-            for seed in range(3):
-                q = _gate_query(epoch, setting.tau, np.random.default_rng(seed))
+            for seed, query in enumerate(queries):
+                q = dataclasses.replace(query, epoch=epoch, rng=np.random.default_rng(seed))
                 p_hat = rules.DropoutDAgger.confidence(setting, q)  # the library's p_hat, in the rule's norm
                 acts = np.asarray(setting.novice_acts(q))
                 assert acts.shape == p_hat.shape, f"novice_acts must give one answer per state {p_hat.shape}, got {acts.shape}"

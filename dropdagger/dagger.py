@@ -31,7 +31,7 @@ from dropdagger.novice.config import LATER_DEFAULTS
 from dropdagger.rollout import (EVAL_POLICIES, EnvBatch, EnvFactory, ExpertController, Rollouts, env_factory,
                                 episode_seeds, phase, rollout, run_episodes, stream)
 from dropdagger.rules import DecisionRule, DiscreteActions
-from dropdagger.runs import RunFolder, RunFolderError, open_runs
+from dropdagger.runs import RunFolder, RunFolderError, open_runs, recorded_identity
 
 __all__ = ["DaggerConfig", "RunSpec", "env_factory", "identity_columns", "load_run", "rollout", "run", "run_group"]
 
@@ -427,8 +427,7 @@ def load_run(out: str | Path) -> dict:
     if not (out / "checkpoint.pt").exists() or not config.exists():
         raise FileNotFoundError(f"no checkpoint at {out / 'checkpoint.pt'}; pass the folder a run wrote (`out=`)")
     saved = read_json(config, f"delete the folder {out} to rerun")
-    identity = {k: v for k, v in saved.items() if k not in ("version", "identity_hash", "run_hash")}
-    state = RunFolder(out, identity).load()
+    state = RunFolder(out, recorded_identity(saved)).load()
     novice = novice_from_state(state["novice"])
     return {"records": list(state["records"]), "novice": novice, "epoch": int(state["epoch"]),
             "observations": state["obs"].numpy(), "labels": state["labels"].numpy()}

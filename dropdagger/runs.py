@@ -97,6 +97,16 @@ def in_progress(folder: Path) -> bool:
     return False
 
 
+RECORD_KEYS = ("version", "run_hash", "identity_hash")
+"""What config.json holds beside the identity: the version, the folder's hash and (older
+folders) the hash that tied a checkpoint to it."""
+
+
+def recorded_identity(saved: Mapping) -> dict:
+    """The identity a config.json records (its `RECORD_KEYS` left out)."""
+    return {k: v for k, v in saved.items() if k not in RECORD_KEYS}
+
+
 class RunFolder:
     """One run's folder, locked while open (use as a context manager)."""
 

@@ -39,7 +39,6 @@ from .base import Environment
 from .dubins_room import DubinsExit, DubinsExitDiscrete
 
 FIRST, MID, LAST = (int(t) for t in (dm_env.StepType.FIRST, dm_env.StepType.MID, dm_env.StepType.LAST))
-_SEEDS = checks.SEEDS
 
 
 class BatchEnvironment(dm_env.Environment):
@@ -151,7 +150,7 @@ class BatchEnvironment(dm_env.Environment):
 
     def _next_seed(self, slot: int) -> int:
         """Slot `slot`'s next episode seed, (seeds[slot] + k * num_envs) % 2**32 for its k-th."""
-        seed = (int(self._seeds[slot]) + int(self._episodes[slot]) * self.num_envs) % _SEEDS
+        seed = (int(self._seeds[slot]) + int(self._episodes[slot]) * self.num_envs) % checks.SEEDS
         self._episodes[slot] += 1
         return seed
 

@@ -86,6 +86,11 @@ def boolean_array(name: str, value: object, shape: tuple[int, ...]) -> np.ndarra
 
 SEEDS = 2**32
 """Seeds of an environment are integers in [0, SEEDS) (dm_control's RandomState takes 32 bits)."""
+
+
+def is_seed(value: object) -> bool:
+    """Whether `value` can seed an environment: an integer (not a bool) in [0, SEEDS)."""
+    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_)) and 0 <= value < SEEDS
 MAX_ENVS = 65_536
 """The most environments one batch holds (each is a whole simulation with its own memory)."""
 
@@ -104,6 +109,6 @@ def batch_seeds(seeds: Sequence[int] | None, num_envs: int) -> np.ndarray:
     if len(values) != num_envs:
         raise ValueError(f"seeds must hold num_envs={num_envs} seeds, got {len(values)}")
     for seed in values:
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < SEEDS:
+        if not is_seed(seed):
             raise ValueError(f"seeds must be integers in [0, 2**32), got {seed!r}")
     return np.array(values, dtype=np.int64)

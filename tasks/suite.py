@@ -95,8 +95,7 @@ def load(
         raise ValueError(f"visualize_reward must be true or false, got {visualize_reward!r}")
     task_kwargs = dict(task_kwargs or {})
     seed = task_kwargs.get("random")
-    if not (seed is None or isinstance(seed, np.random.RandomState)
-            or (isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) and 0 <= seed < 2**32)):
+    if not (seed is None or isinstance(seed, np.random.RandomState) or checks.is_seed(seed)):
         raise ValueError(f"task_kwargs['random'] must be None, an integer in [0, 2**32) or a "
                          f"numpy.random.RandomState (as in dm_control), got {seed!r}")
     if environment_kwargs is not None:
