@@ -3,7 +3,7 @@
     python benchmarks/bench_novice.py [--quick] [--threads N] [--variants avx512,avx2]
 
 Prints the CPU, the kernel build picked for it (`native.variant`) and the trainer `fit_many`
-picks here (`native.preferred`), then, side by side in one run on the same threads:
+picks here (`training.preferred`), then, side by side in one run on the same threads:
   * training GFLOP/s of the paper's (64, 64, 32) MLP at the full reproduction's group shapes
     (the Dubins room: 42 novices, 100 -> 1; HalfCheetah: 15 novices, 20 -> 6; minibatches of
     32, dropout 0.05, Adam), counted as 6 x weights x samples (forward 2, backward 4), for the
@@ -131,7 +131,7 @@ def main() -> None:
     variants = [v for v in args.variants.split(",") if v] or ([picked] if picked else [])
     trainers = [f"native[{v}]" for v in variants] + ["torch"]
     print(f"CPU: {cpu_model()}; kernel build picked: {picked or 'none (no compiler)'}; "
-          f"fit_many trains on: {'native' if native.preferred() else 'torch'}")
+          f"fit_many trains on: {'native' if training.preferred() else 'torch'}")
     print(f"threads: {args.threads}; {samples} samples per novice, {passes} passes; "
           "GFLOP/s = 6 x weights x samples per second")
     for name, novices, obs, act in (("Dubins room", 42, 100, 1), ("HalfCheetah", 15, 20, 6)):

@@ -112,7 +112,7 @@ class PolicyExpert(Expert):
         """The expert for an environment of `gym_task` (its observation and action shapes)."""
         return cls(policy, env.observation_spec()[KEY].shape, env.action_spec().shape)
 
-    def _act(self, observations: Mapping[str, np.ndarray]) -> np.ndarray:
+    def act(self, observations: Mapping[str, np.ndarray]) -> np.ndarray:
         batch = observations[KEY]
         answer = self.policy.predict(batch.astype(np.float32), deterministic=True)
         if not (isinstance(answer, tuple) and len(answer) == 2):

@@ -19,7 +19,7 @@ import numpy as np
 from dm_env import specs
 
 from dropdagger import tasks
-from dropdagger.decisions import CONTINUOUS, ActionSpace, DiscreteActions
+from dropdagger.rules.decisions import CONTINUOUS, ActionSpace, DiscreteActions
 from dropdagger.tasks import ImitationTask, plugins
 
 EnvFactory = Callable[..., dm_env.Environment]

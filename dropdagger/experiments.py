@@ -42,7 +42,13 @@ def expert_for(task: str, task_kwargs: Mapping, options: Mapping = ()):
 
     factory = env_factory(task, task_kwargs)
     env = factory.probe() if isinstance(factory, TaskFactory) else factory(random=0)  # the one that validated them
-    domain = task.split("/")[0] if "/" in task else task
+    if "/" in task:
+        domain = task.split("/")[0]
+    else:  # a "module:factory" task: the expert its task declares, unless [expert] load names one
+        domain = None
+        if "load" not in options and experts.declared(env) is None:
+            raise ValueError(f"task {task!r} declares no expert (ImitationTask.expert): name a loader "
+                             "with --expert MODULE:FUNCTION ([expert] load in a preset)")
     try:
         return experts.load(domain, env=env, **dict(options))
     except TypeError as err:  # an unknown [expert] setting

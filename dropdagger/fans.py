@@ -15,7 +15,8 @@ import matplotlib.ticker
 import numpy as np
 
 from dropdagger.files import atomic_savefig
-from dropdagger.plotting import DEFAULT_PANELS, PANEL_TITLES, figure_title, finish_page, line_styles, page_axes, paper_curves
+from dropdagger.plotting import DEFAULT_PANELS, PANEL_TITLES, figure_title, finish_page, page_axes, paper_curves
+from dropdagger.styles import line_styles
 from dropdagger.seeds import METRICS, Fan, fans
 
 BAND = (10, 90)
@@ -56,7 +57,7 @@ def _legend(ax: plt.Axes, published: bool) -> tuple[list, list[str]]:
 
 def fan_figure(rows: Sequence[Mapping], figure: str, title: str = "") -> plt.Figure:
     """One figure's safety and learning panels (those its published curves have) as fans, in
-    the colours and markers of the figure's curves (`plotting.line_styles`)."""
+    the colours and markers of the figure's curves (`styles.line_styles`)."""
     lines = fans(rows)[figure]
     panels = [p for p in DEFAULT_PANELS.get(figure, METRICS) if p in METRICS]
     published = paper_curves().get(figure, {})

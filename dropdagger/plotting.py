@@ -9,7 +9,6 @@ the share of steps on which the novice acted.
 from __future__ import annotations
 
 import textwrap
-from collections import defaultdict
 from collections.abc import Collection, Mapping, Sequence
 from pathlib import Path
 
@@ -22,9 +21,9 @@ import numpy as np
 from dropdagger.curves import (NAMES, PAPER_CURVES, aggregate, by_setting, curve_key, expert_ceiling,  # noqa: F401
                                line_of, lines, paper_curves, rate_label)
 from dropdagger.files import atomic_savefig
+from dropdagger.styles import COLORS, line_styles  # noqa: F401 - re-exported: the one style of each line
 from dropdagger.tables import check_results, read_results
 
-COLORS = dict(zip(NAMES, plt.get_cmap("tab10").colors))
 PANEL_TITLES = {
     "safety": ("Safety: the combined system", "avg. total return (combined system)"),
     "learning": ("Learning: the novice alone", "avg. total return (novice alone)"),
@@ -46,44 +45,6 @@ def reading(paper: bool, expert: bool) -> str:
     keys = "; ".join((["dotted: the paper's published run"] if paper else [])
                      + (["dashed grey: the expert"] if expert else []))
     return READING + (f" {keys[0].upper()}{keys[1:]}." if keys else "")
-
-
-def _styles(order: Sequence[str], info: Mapping[str, tuple[str, str, str]], per_setting: bool) -> dict[str, dict]:
-    """Colour by rule (or by (tau, p), the line style telling d), and a marker per line, so
-    lines that lie on top of each other stay visible."""
-    colors = plt.get_cmap("tab10").colors
-    markers = ["o", "s", "^", "D", "v", "P", "X", "*", "<", ">"]
-    styles = {}
-    named = [line for line in order if not per_setting or "tau=" not in info[line][1]]
-    dashes = ["-", "--", "-.", (0, (1, 1))]
-    seen: dict[str, int] = defaultdict(int)  # a rule's later lines (two configurations): other dashes
-    for i, line in enumerate(named):  # by rule: the rule's colour and marker
-        rule = info[line][0]
-        styles[line] = {"color": COLORS.get(rule, colors[i % 10]), "linestyle": dashes[seen[rule] % len(dashes)],
-                        "marker": markers[((list(NAMES).index(rule) if rule in NAMES else i) + seen[rule]) % len(markers)]}
-        seen[rule] += 1
-    if len(named) == len(order):
-        return styles
-    taken = {styles[line]["color"] for line in named}
-    colors = [c for c in colors if c not in taken]  # settings' colours apart from the named rules'
-    labels = {line: info[line][1] for line in order if line not in styles}
-    heads = sorted({lab.rsplit(",", 1)[0] for lab in labels.values()})
-    rates = sorted({lab.rsplit("d=", 1)[-1].split(" ")[0] for lab in labels.values()}, key=lambda d: (d == "concrete", d))
-    for line, lab in labels.items():
-        head, rate = lab.rsplit(",", 1)[0], lab.rsplit("d=", 1)[-1].split(" ")[0]
-        styles[line] = {"color": colors[heads.index(head) % len(colors)], "linestyle": dashes[rates.index(rate) % len(dashes)],
-                        "marker": markers[rates.index(rate) % len(markers)]}
-    return styles
-
-
-def line_styles(rows: Sequence[Mapping]) -> tuple[list[str], dict[str, tuple[str, str, str]], dict[str, dict]]:
-    """A figure's lines in legend order, their (rule, label, key) and their styles: the one
-    colour and marker each line has in every panel and picture of the figure (curves, fans and
-    the trade-off's points alike)."""
-    info = lines(rows)
-    order = sorted(info, key=lambda line: (list(NAMES).index(info[line][0]) if info[line][0] in NAMES else 99,
-                                           info[line][1]))
-    return order, info, _styles(order, info, by_setting(rows))
 
 
 def figure_title(figure: str, title: str = "", quick: bool = False) -> str:

@@ -178,7 +178,7 @@ def plot_frontier(rows: Sequence[Mapping], figure: str, ax: object = None, title
     +-1 standard error bars: BehaviorCloning, VanillaDAgger, each DropoutDAgger setting (the
     ones where the trade-off holds filled), and the region where all three conditions hold.
     Each point has its line's colour, marker and label in the figure's curve panels
-    (`plotting.line_styles`)."""
+    (`styles.line_styles`)."""
     import matplotlib.container
     import matplotlib.pyplot as plt
 
@@ -233,12 +233,13 @@ def plot_frontier(rows: Sequence[Mapping], figure: str, ax: object = None, title
 def _point_styles(rows: Sequence[Mapping], dense: bool) -> tuple[dict[str, dict], dict[str, str]]:
     """Each line's style and label as the figure's curve panels draw it; with `dense`, every
     DropoutDAgger setting in DropoutDAgger's colour and marker under one label."""
-    from dropdagger.plotting import COLORS, NAMES, line_styles
+    from dropdagger.curves import NAMES
+    from dropdagger.styles import COLORS, line_styles  # matplotlib, which reading a verdict does not need
 
     _, info, styles = line_styles(rows)
     labels = {line: info[line][1] for line in info}
     if dense:
-        rule_marker = "o"  # DropoutDAgger's marker among the named rules (plotting._styles)
+        rule_marker = "o"  # DropoutDAgger's marker among the named rules (styles._styles)
         for line, (rule, _, _) in info.items():
             if rule == RULE:
                 styles[line] = {**styles[line], "color": COLORS[RULE], "marker": rule_marker}

@@ -108,6 +108,43 @@ def test_no_module_or_function_is_over_the_size_limits() -> None:
     assert not too_long, too_long
 
 
+def import_circles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The modules of `graph` (module -> the package modules it imports) that lie on a circle,
+    one sorted list per strongly connected group of more than one module."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    circles = []
+
+    def visit(module: str) -> None:
+        index[module] = low[module] = len(index)
+        stack.append(module)
+        for other in graph[module]:
+            if other not in index:
+                visit(other)
+                low[module] = min(low[module], low[other])
+            elif other in stack:
+                low[module] = min(low[module], index[other])
+        if low[module] == index[module]:
+            group = []
+            while not group or group[-1] != module:
+                group.append(stack.pop())
+            if len(group) > 1:
+                circles.append(sorted(group))
+
+    for module in graph:
+        if module not in index:
+            visit(module)
+    return circles
+
+
+def test_no_import_circle() -> None:
+    """Function-local imports count: a circle held together by a late import is still one."""
+    graph = {name: {m for m in _imports(path, MODULES) if m in MODULES and m != name} for name, path in MODULES.items()}
+    assert import_circles(graph) == []
+    assert import_circles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+
+
 def test_the_checker_finds_what_it_looks_for() -> None:
     module = ROOT / "dropdagger" / "experts" / "m.py"  # never written: its text is given
     text = ("from dropdagger import rules\nimport dropdagger.tasks.base\nfrom . import base\nfrom ..tables import x\n"

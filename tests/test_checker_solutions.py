@@ -404,7 +404,7 @@ def _spec(rule: rules.DecisionRule, config: DaggerConfig = _CONFIG, task: Any = 
     class _Labeller(Expert):
         domain, observation_shapes, action_shape = "point_reach", {"position": (2,)}, (2,)
 
-        def _act(self, obs):
+        def act(self, obs):
             return np.zeros((len(obs["position"]), 2))
 
     return dagger.RunSpec(task or NB["point_reach"], _Labeller(), rule, config, seed=0)

@@ -99,7 +99,7 @@ def test_the_help_lists_every_built_in_task_and_rule() -> None:
 
     built_in = [f"{d}/{t}" for d, t in tasks.ALL_TASKS if d in ("dubins_room", "half_cheetah")]
     assert list(cli.BUILTIN_TASKS) == built_in
-    assert set(cli.BUILTIN_RULES) == {k for k, cls in rules.RULES.items() if cls.__module__ in ("dropdagger.rules", "dropdagger.gates")}
+    assert set(cli.BUILTIN_RULES) == {k for k, cls in rules.RULES.items() if cls.__module__.startswith("dropdagger.rules.")}
 
 
 def test_slow_commands_say_what_they_do_on_stderr(tmp_path: Path) -> None:
@@ -218,10 +218,12 @@ def test_the_early_checks_say_what_the_registries_say() -> None:
 
 
 def test_report_and_plot_help_import_no_torch() -> None:
-    table = str(Path(__file__).resolve().parent.parent / "docs" / "results" / "tradeoff_dubins")
+    results = Path(__file__).resolve().parent.parent / "docs" / "results"
+    table, gates = str(results / "tradeoff_dubins"), str(results / "gates")  # gates: lines named by rule classes
     heavy, seconds, lines = _in_one_process(["report", table, "--quiet"], ["report", table, "--tradeoff", "--quiet"],
-                                            ["report", table, "--per-seed", "--quiet"], ["plot", "--help"])
-    assert heavy == [] and lines == [""] * 4, (heavy, lines)
+                                            ["report", table, "--per-seed", "--quiet"], ["report", gates, "--quiet"],
+                                            ["plot", "--help"])
+    assert heavy == [] and lines == [""] * 5, (heavy, lines)
     assert seconds < 2.0, seconds
 
 
@@ -239,6 +241,13 @@ def not_an_env(random):
 
 class NotATask:
     pass
+
+def short_room(random):
+    return tasks.load("dubins_room", "exit", task_kwargs={"random": random, "time_limit": 2.0})
+
+def cartpole(random):
+    from dm_control.suite import cartpole
+    return cartpole.swingup(random=random)
 '''
 
 
@@ -255,6 +264,19 @@ def test_a_module_factory_that_is_no_task_is_one_line_naming_it(tmp_path: Path, 
                   cwd=tmp_path)
     assert result.returncode == 2 and len(result.stderr.splitlines()) == 1, result.stderr
     assert result.stderr.startswith(f"dropdagger run: error: {message}"), result.stderr
+
+
+def test_a_module_factory_task_is_labelled_by_the_expert_its_task_declares(tmp_path: Path) -> None:
+    (tmp_path / "my_tasks.py").write_text(FACTORIES)
+    run = _cli("run", "--task", "my_tasks:short_room", "--rule", "behavior_cloning", "--epochs", "1",
+               "--episodes", "2", "--train-epochs", "1", "--out", str(tmp_path / "out"), "--quiet", cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    assert len(list((tmp_path / "out").rglob("results.csv"))) == 1
+    none = _cli("run", "--task", "my_tasks:cartpole", "--rule", "behavior_cloning", "--quick",
+                "--out", str(tmp_path / "out2"), cwd=tmp_path)
+    assert none.returncode == 2 and "Traceback" not in none.stderr, none.stderr
+    assert none.stderr.splitlines()[-1].startswith("dropdagger run: error: task 'my_tasks:cartpole' declares no expert "
+                                  "(ImitationTask.expert): name a loader with --expert MODULE:FUNCTION"), none.stderr
 
 
 def _screen(text: str) -> list[str]:

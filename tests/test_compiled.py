@@ -135,7 +135,7 @@ def test_without_a_compiler_everything_runs_in_python_and_torch(tmp_path: Path) 
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             assert compiled.optional(Path("tiny.cpp"), compiled.OPTIMISE, "the test") is None
-            assert not native.available() and not native.preferred()
+            assert not native.available() and not training.preferred()
         assert training.trainer_for(NoviceConfig()) == "torch"
         print(len(caught), "; ".join(str(w.message) for w in caught))
     """)

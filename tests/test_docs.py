@@ -60,7 +60,7 @@ def _instances() -> dict[str, list[object]]:
     import pymunk
 
     from dropdagger import tasks
-    from dropdagger.decisions import Query
+    from dropdagger.rules.decisions import Query
     from dropdagger.experts.base import Expert
 
     room = tasks.load("dubins_room", "exit", task_kwargs={"random": 0})

@@ -250,3 +250,38 @@ def test_a_stochastic_expert_can_label_with_its_samples() -> None:
     np.testing.assert_array_equal(actions, labels)
     with pytest.raises(ValueError, match="labels must be one of"):
         HalfCheetahExpert.load(variant="stochastic", stochastic=True, labels="median")
+
+
+def test_an_expert_needs_only_its_public_act() -> None:
+    """A subclass writing `act` alone labels one observation, a batch and a DAgger loop's states;
+    one still naming the hook `_act` is read as `act` with a DeprecationWarning."""
+    from dropdagger import dagger
+    from dropdagger.experts.base import Expert
+    from dropdagger.rules import BehaviorCloning
+
+    class Straight(Expert):
+        domain = "dubins_room"
+        observation_shapes = {"pose": (3,)}
+        action_shape = (1,)
+
+        def act(self, observations):
+            return np.zeros((len(observations["pose"]), 1))
+
+    expert = Straight()
+    assert expert({"pose": np.zeros(3)}).shape == (1,)
+    assert expert.batch({"pose": np.zeros((4, 3))}).shape == (4, 1)
+    config = dagger.DaggerConfig(epochs=1, episodes=2, eval_episodes=2,
+                                 task_kwargs={"time_limit": 2.0})
+    rows = dagger.run("dubins_room/exit", expert, BehaviorCloning(), config, seed=0)
+    assert len(rows) == 1 and rows[0]["expert_share"] == 1.0
+
+    with pytest.warns(DeprecationWarning, match="_act: name the method act"):
+        class Legacy(Expert):
+            domain = "dubins_room"
+            observation_shapes = {"pose": (3,)}
+            action_shape = (1,)
+
+            def _act(self, observations):
+                return np.ones((len(observations["pose"]), 1))
+
+    assert Legacy().batch({"pose": np.zeros((2, 3))}).tolist() == [[1.0], [1.0]]

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 import torch
 
-from dropdagger import dagger, experts, gates, rules
+from dropdagger import dagger, experts, rules
+from dropdagger.rules import gates
 from dropdagger.dagger import DaggerConfig
 from dropdagger.novice import NoviceConfig
 from dropdagger.rollout import Step, _Tally

@@ -530,8 +530,8 @@ class _BadExpert(experts.base.Expert):
         self.inner, self.wrong = inner, wrong
         self.observation_shapes, self.action_shape = inner.observation_shapes, inner.action_shape
 
-    def _act(self, observations):
-        return self.wrong(self.inner._act(observations))
+    def act(self, observations):
+        return self.wrong(self.inner.act(observations))
 
 
 @pytest.mark.parametrize("wrong, match", [

@@ -150,7 +150,7 @@ def test_trainer_choice() -> None:
     assert training.trainer_for(NoviceConfig(output_bound=1.0)) == "torch"  # the kernel's output layer is linear
     assert training.sampler_for(NoviceConfig(output_bound=1.0)) == ("native" if native.available() else "torch")
     assert training.trainer_for(dataclasses.replace(NoviceConfig(), device="cuda")) == "torch"
-    expected = "native" if native.preferred() else "torch"
+    expected = "native" if training.preferred() else "torch"
     assert training.trainer_for(NoviceConfig()) == expected
 
 
@@ -268,24 +268,24 @@ def test_kernel_build_follows_the_resolved_target(monkeypatch) -> None:
 @needs_native
 def test_the_trainer_is_the_kernel_where_it_passes_its_self_check_never_a_timing(tmp_path, monkeypatch) -> None:
     monkeypatch.setenv("DROPDAGGER_CACHE", str(tmp_path))
-    native.self_check.cache_clear()
+    training.self_check.cache_clear()
     try:
-        assert native.preferred() and training.trainer_for(NoviceConfig()) == "native"
+        assert training.preferred() and training.trainer_for(NoviceConfig()) == "native"
         assert not list((tmp_path / "kernels").glob("*.json")), "the choice writes nothing to the cache"
         # A kernel that trains to other weights than the torch trainer's is not used.
         wrong = training._fit_native
         monkeypatch.setattr(training, "_fit_native", lambda *a: wrong(*a) + 1e-3)
-        native.self_check.cache_clear()
+        training.self_check.cache_clear()
         with pytest.warns(RuntimeWarning, match="differs from the torch trainer"):
-            assert not native.preferred()
+            assert not training.preferred()
         assert training.trainer_for(NoviceConfig()) == "torch"
         monkeypatch.setenv("DROPDAGGER_TRAINER", "native")
-        assert native.preferred()
+        assert training.preferred()
         monkeypatch.setenv("DROPDAGGER_TRAINER", "cuda")
         with pytest.raises(ValueError, match="DROPDAGGER_TRAINER must be"):
-            native.preferred()
+            training.preferred()
     finally:
-        native.self_check.cache_clear()
+        training.self_check.cache_clear()
 
 
 def test_hidden_only_dropout_leaves_the_observations_whole() -> None:

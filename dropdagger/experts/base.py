@@ -7,25 +7,36 @@ observation or a whole batch: the DAgger loop labels every visited state at once
 from __future__ import annotations
 
 import abc
+import warnings
 from collections.abc import Mapping
 
 import numpy as np
 
 
 class Expert(abc.ABC):
-    """Base class: subclasses set `observation_shapes` and `action_shape` and implement `_act`.
+    """Base class: subclasses set `observation_shapes` and `action_shape` and implement `act`.
 
     `observation_shapes` maps each observation key the expert reads to the shape of one
-    observation (without the batch dimension).
+    observation (without the batch dimension). `act` is the one method a subclass must
+    write; `batch` and calling the expert check the observations and call it.
     """
 
     domain: str
     observation_shapes: Mapping[str, tuple[int, ...]]
     action_shape: tuple[int, ...]
 
+    def __init_subclass__(cls, **kwargs: object) -> None:
+        super().__init_subclass__(**kwargs)
+        legacy = cls.__dict__.get("_act")
+        if legacy is not None and "act" not in cls.__dict__:  # the hook's earlier, private name
+            warnings.warn(f"{cls.__qualname__}._act: name the method act (Expert's public hook); "
+                          "_act is read as act for now", DeprecationWarning, stacklevel=2)
+            cls.act = legacy
+
     @abc.abstractmethod
-    def _act(self, observations: Mapping[str, np.ndarray]) -> np.ndarray:
-        """Actions for checked, stacked float64 observations, shape (B, *action_shape)."""
+    def act(self, observations: Mapping[str, np.ndarray]) -> np.ndarray:
+        """Actions for a batch: each key of `observations` holds checked float64 observations
+        stacked to (B, *shape); returns (B, *action_shape)."""
 
     def batch(self, observations: Mapping[str, np.ndarray], episodes: np.ndarray | None = None) -> np.ndarray:
         """Labels a batch: each key holds an array of shape (B, *shape); returns (B, *action).
@@ -36,7 +47,7 @@ class Expert(abc.ABC):
             keep per-episode state (`begin_episodes`); stateless experts ignore them.
         """
         checked = self._check(observations, batched=True)
-        return self._act(checked)
+        return self.act(checked)
 
     def propose(self, observations: Mapping[str, np.ndarray],
                 episodes: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -70,7 +81,7 @@ class Expert(abc.ABC):
     def __call__(self, observation: Mapping[str, np.ndarray]) -> np.ndarray:
         """Labels one observation (a task's observation dict)."""
         checked = self._check(observation, batched=False)
-        return self._act({k: v[None] for k, v in checked.items()})[0]
+        return self.act({k: v[None] for k, v in checked.items()})[0]
 
     def _check(self, observation: Mapping[str, np.ndarray], batched: bool) -> dict:
         if not isinstance(observation, Mapping):
@@ -118,7 +129,7 @@ class CheckedExpert(Expert):
         self.action_shape = tuple(expert.action_shape)
         self.name = f"expert {type(expert).__module__}.{type(expert).__qualname__}"
 
-    def _act(self, observations: Mapping[str, np.ndarray]) -> np.ndarray:  # pragma: no cover - propose is used
+    def act(self, observations: Mapping[str, np.ndarray]) -> np.ndarray:  # pragma: no cover - propose is used
         return self.propose(observations)[0]
 
     def propose(self, observations: Mapping[str, np.ndarray],

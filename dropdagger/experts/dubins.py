@@ -280,7 +280,7 @@ class DubinsExpert(Expert):
             "clear": clear,
         }
 
-    def _act(self, observations: dict[str, np.ndarray]) -> np.ndarray:
+    def act(self, observations: dict[str, np.ndarray]) -> np.ndarray:
         chosen = self.plan(observations["pose"])
         return self._turn_rates(_SIGNS[chosen["word"]], chosen["segments"], np.zeros(len(chosen["word"])))
 

@@ -35,8 +35,8 @@ class DiscreteDubinsExpert(Expert):
             raise ValueError(f"{cls.__name__}.for_task needs a dubins_room/exit_discrete environment, got {env!r}")
         return cls(levels, DubinsExpert.for_task(env).config, **kwargs)
 
-    def _act(self, observations: dict[str, np.ndarray]) -> np.ndarray:
-        return self._nearest(self.continuous._act(observations))
+    def act(self, observations: dict[str, np.ndarray]) -> np.ndarray:
+        return self._nearest(self.continuous.act(observations))
 
     def batch(self, observations: dict[str, np.ndarray], episodes: np.ndarray | None = None) -> np.ndarray:
         """Labels a batch; episode ids reach the continuous expert, which may follow plans."""

@@ -349,7 +349,7 @@ class HalfCheetahExpert(Expert):
         noise = self._std * self._rng.standard_normal(tuple(raw.shape))
         return self.policy.bound(raw.double() + torch.from_numpy(noise)).numpy()
 
-    def _act(self, observations: Mapping[str, np.ndarray]) -> np.ndarray:
+    def act(self, observations: Mapping[str, np.ndarray]) -> np.ndarray:
         """The actions taken: the mean, or with stochastic=True a sample around it."""
         raw = self._raw_mean(observations)
         return self._sample(raw) if self.stochastic else self._mean(raw)

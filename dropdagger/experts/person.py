@@ -52,7 +52,7 @@ class PersonExpert(Expert):
     def identity(self) -> dict:
         return {"expert": type(self).__name__}
 
-    def _act(self, observations: Mapping[str, np.ndarray]) -> np.ndarray:
+    def act(self, observations: Mapping[str, np.ndarray]) -> np.ndarray:
         batch = len(next(iter(observations.values())))
         return np.broadcast_to(self.command, (batch, *self.action_shape)).copy()
 
@@ -102,5 +102,5 @@ class ScriptedPerson(Expert):
         noisy = late + self._rng.normal(0.0, self.noise, np.shape(late))
         return np.clip(noisy, self.minimum, self.maximum)
 
-    def _act(self, observations: Mapping[str, np.ndarray]) -> np.ndarray:  # pragma: no cover - batch overrides
+    def act(self, observations: Mapping[str, np.ndarray]) -> np.ndarray:  # pragma: no cover - batch overrides
         return self.batch(observations)

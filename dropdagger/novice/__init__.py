@@ -9,24 +9,43 @@
   gradients, concrete   the torch trainer's gradients; Concrete Dropout
   custom    a torch module of your own as the novice
   protocol  NovicePolicy, the interface both kinds implement
+
+The settings and the interface load without torch (so do the rules and the results tables
+that read them); the classes and functions that train import it where they are first named.
 """
 
+from __future__ import annotations
+
+import importlib
+
 from dropdagger.novice.config import LOSSES, NoviceConfig, optimiser_key
-from dropdagger.novice.custom import ModuleNovice
-from dropdagger.novice.gradients import loss_gradient
-from dropdagger.novice.model import Novice
 from dropdagger.novice.protocol import NovicePolicy
-from dropdagger.novice.training import fit_many, trainer_for
+
+_TORCH_NAMES = {"ModuleNovice": "custom", "loss_gradient": "gradients", "Novice": "model", "fit_many": "training",
+                "trainer_for": "training"}
+"""The names here that live in a module importing torch, and that module."""
+
+
+def __getattr__(name: str) -> object:
+    if name in _TORCH_NAMES:
+        return getattr(importlib.import_module(f"dropdagger.novice.{_TORCH_NAMES[name]}"), name)
+    raise AttributeError(f"module 'dropdagger.novice' has no attribute {name!r}")
 
 
 def make_novice(obs_size: int, act_size: int, config: NoviceConfig = NoviceConfig(), seed: int = 0) -> NovicePolicy:
     """The novice `config` describes: the batched MLP (`Novice`), or a module of your own."""
+    from dropdagger.novice.custom import ModuleNovice
+    from dropdagger.novice.model import Novice
+
     cls = ModuleNovice if config.module is not None else Novice
     return cls(obs_size, act_size, config, seed=seed)
 
 
 def novice_from_state(state: dict) -> NovicePolicy:
     """A novice restored from its `state_dict()` (either kind)."""
+    from dropdagger.novice.custom import ModuleNovice
+    from dropdagger.novice.model import Novice
+
     config = NoviceConfig.from_dict(state["config"])
     if config.module is None:
         return Novice.from_state_dict(state)

@@ -9,6 +9,8 @@ from dropdagger import checks
 
 LOSSES = ("mse", "cross_entropy")
 DEVICES = ("cpu", "cuda")
+MAX_SAMPLES = 10_000
+"""The most MC-dropout samples one call draws (a bound on memory: samples x states x actions)."""
 MAX_MEMBERS = 1000
 """The largest ensemble (a bound on memory: members x parameters)."""
 MAX_WEIGHTS = 100_000_000

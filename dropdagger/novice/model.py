@@ -20,12 +20,9 @@ import torch
 
 from dropdagger import checks
 from dropdagger.novice import native, streams
-from dropdagger.novice.config import NoviceConfig
+from dropdagger.novice.config import MAX_SAMPLES, NoviceConfig
 from dropdagger.novice.mlp import hashed_samples, init_params, layer_sizes, stacked_forward
 from dropdagger.novice.training import fit_many, sampler_for
-
-MAX_SAMPLES = 10_000
-"""The most MC-dropout samples one call draws (a bound on memory: samples x states x actions)."""
 
 
 def _logit(p: float) -> float:

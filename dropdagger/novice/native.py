@@ -83,56 +83,7 @@ def available() -> bool:
 
 
 PROBE = ((20, 64, 64, 32, 6), 32, False, 4, 8)
-"""The shape `self_check` trains (sizes, minibatch, cross-entropy, models, steps)."""
-
-
-def preferred() -> bool:
-    """Whether novices train on the native kernel here: where it is `available` and passes its
-    `self_check`, else torch; $DROPDAGGER_TRAINER set to "native" or "torch" decides instead. The
-    choice depends on this machine's build alone, never on a timing, so every process on a
-    machine makes the same one (a resumed run refuses another trainer than its records')."""
-    forced = os.environ.get("DROPDAGGER_TRAINER", "").lower()
-    if forced not in ("", "native", "torch"):
-        raise ValueError(f"DROPDAGGER_TRAINER must be 'native' or 'torch', got {forced!r}")
-    if not available():
-        return False
-    return forced == "native" or self_check()
-
-
-@functools.cache
-def self_check() -> bool:
-    """Whether the kernel trains `PROBE`'s models to the torch trainer's weights (the same schedule
-    from the same start, up to rounding: rtol 1e-4, atol 2e-5); a kernel that does not is not used,
-    with one warning."""
-    import torch
-
-    from dropdagger.novice import training  # training calls this module's kernel
-
-    first, rows, params = _probe(training)
-    native = training._fit_native(first, rows, params.clone(), 1)
-    reference = training._fit_torch(first, rows, params.clone())
-    if bool(torch.allclose(native, reference, rtol=1e-4, atol=2e-5)):
-        return True
-    worst = float((native - reference).abs().max())
-    warnings.warn(f"the native training kernel ({variant()} build) differs from the torch trainer by {worst:.3g} "
-                  "on its self-check; training runs on torch", RuntimeWarning, stacklevel=2)
-    return False
-
-
-def _probe(training) -> tuple:
-    """`PROBE`'s first novice, its models' schedules and their stacked initial weights."""
-    from dropdagger.novice.config import NoviceConfig
-    from dropdagger.novice.model import Novice
-
-    sizes, batch, _, models, steps = PROBE
-    config = NoviceConfig(hidden=sizes[1:-1], batch_size=batch, train_steps=steps, dropout=0.05)
-    first = Novice(sizes[0], sizes[-1], config, seed=0)
-    rng = np.random.default_rng(0)
-    x = rng.normal(size=(steps * batch, sizes[0])).astype(np.float32)
-    y = rng.normal(size=(steps * batch, sizes[-1])).astype(np.float32)
-    rows = [training.Schedule(x, y, None, 2 * i, 2 * i + 1, (0.95,) * (len(sizes) - 1), steps, steps)
-            for i in range(models)]
-    return first, rows, first.params.repeat(models, 1)
+"""The shape `training.self_check` trains (sizes, minibatch, cross-entropy, models, steps)."""
 
 
 def _pointers(arrays: Sequence[np.ndarray | None]):

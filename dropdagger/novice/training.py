@@ -8,8 +8,7 @@ ends with the same weights whether it trains alone or beside others.
 
 Two trainers compute the same schedule:
   * "native": kernel.cpp through `native.py`, on the CPU (the default where a C++ compiler
-    is found and a short measurement at first use finds it faster than torch on this CPU,
-    `native.preferred`): each model's whole schedule runs on one thread, models spread over
+    is found and the kernel passes its self-check against torch, `training.preferred`): each model's whole schedule runs on one thread, models spread over
     threads;
   * "torch": batched matmuls over the models in lockstep (any device, Concrete Dropout and
     bounded outputs).
@@ -19,6 +18,10 @@ They agree to float rounding (tests compare them); each is deterministic.
 from __future__ import annotations
 
 import dataclasses
+import functools
+import os
+import types
+import warnings
 from collections.abc import Sequence
 
 import numpy as np
@@ -28,6 +31,7 @@ from dropdagger.novice import native, streams
 from dropdagger.novice.concrete import ConcreteStep
 from dropdagger.novice.config import NoviceConfig, optimiser_key
 from dropdagger.novice.gradients import loss_gradient
+from dropdagger.novice.mlp import init_params, layer_sizes
 
 EPS = 1e-8
 
@@ -58,9 +62,53 @@ def trainer_for(config: NoviceConfig) -> str:
     """Which trainer `fit_many` uses for novices with `config`: "native", "torch" or "module"."""
     if config.module is not None:
         return "module"
-    if config.concrete or config.output_bound is not None or config.device != "cpu" or not native.preferred():
+    if config.concrete or config.output_bound is not None or config.device != "cpu" or not preferred():
         return "torch"
     return "native"
+
+
+def preferred() -> bool:
+    """Whether novices train on the native kernel here: where it is `available` and passes its
+    `self_check`, else torch; $DROPDAGGER_TRAINER set to "native" or "torch" decides instead. The
+    choice depends on this machine's build alone, never on a timing, so every process on a
+    machine makes the same one (a resumed run refuses another trainer than its records')."""
+    forced = os.environ.get("DROPDAGGER_TRAINER", "").lower()
+    if forced not in ("", "native", "torch"):
+        raise ValueError(f"DROPDAGGER_TRAINER must be 'native' or 'torch', got {forced!r}")
+    if not native.available():
+        return False
+    return forced == "native" or self_check()
+
+
+@functools.cache
+def self_check() -> bool:
+    """Whether the kernel trains `native.PROBE`'s models to the torch trainer's weights (the same schedule
+    from the same start, up to rounding: rtol 1e-4, atol 2e-5); a kernel that does not is not used,
+    with one warning."""
+    first, rows, params = _probe()
+    kernel = _fit_native(first, rows, params.clone(), 1)
+    reference = _fit_torch(first, rows, params.clone())
+    if bool(torch.allclose(kernel, reference, rtol=1e-4, atol=2e-5)):
+        return True
+    worst = float((kernel - reference).abs().max())
+    warnings.warn(f"the native training kernel ({native.variant()} build) differs from the torch trainer by {worst:.3g} "
+                  "on its self-check; training runs on torch", RuntimeWarning, stacklevel=2)
+    return False
+
+
+def _probe() -> tuple:
+    """`native.PROBE`'s network (what the trainers read of a novice), its models' schedules
+    and their stacked initial weights."""
+    sizes, batch, _, models, steps = native.PROBE
+    config = NoviceConfig(hidden=sizes[1:-1], batch_size=batch, train_steps=steps, dropout=0.05)
+    first = types.SimpleNamespace(config=config, obs_size=sizes[0], act_size=sizes[-1],
+                                  sizes=layer_sizes(sizes[0], sizes[-1], config.hidden))
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(steps * batch, sizes[0])).astype(np.float32)
+    y = rng.normal(size=(steps * batch, sizes[-1])).astype(np.float32)
+    rows = [Schedule(x, y, None, 2 * i, 2 * i + 1, (0.95,) * (len(sizes) - 1), steps, steps)
+            for i in range(models)]
+    return first, rows, init_params(first.sizes, 1, torch.Generator().manual_seed(0)).repeat(models, 1)
 
 
 def sampler_for(config: NoviceConfig) -> str:

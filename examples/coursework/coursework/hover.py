@@ -106,7 +106,7 @@ class HoverExpert(Expert):
     def identity(self) -> dict:
         return {"expert": type(self).__name__, "kp": self.kp, "kd": self.kd}
 
-    def _act(self, observations: dict[str, np.ndarray]) -> np.ndarray:
+    def act(self, observations: dict[str, np.ndarray]) -> np.ndarray:
         return np.clip(self.kp * (1.0 - observations["height"]) - self.kd * observations["speed"], -1.0, 1.0)
 
 

@@ -14,14 +14,19 @@ from __future__ import annotations
 import dataclasses
 from typing import ClassVar
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import torch
 
 from dropdagger import checks
-from dropdagger.novice import Novice
-from dropdagger.rules import (CONTINUOUS, RULES, ActionSpace, Decision, DecisionRule, DiscreteActions, Query,
-                              SafeDAgger, SamplingRule, _check, _check_tau, _classifier)
+from dropdagger.rules.base import DecisionRule, check_number, check_tau
+from dropdagger.rules.decisions import CONTINUOUS, ActionSpace, Decision, DiscreteActions, Query
+from dropdagger.rules.paper import SafeDAgger, SamplingRule
 from dropdagger.threads import torch_threads
+
+if TYPE_CHECKING:
+    from dropdagger.novice.protocol import NovicePolicy
+    from dropdagger.rules.learned import SuccessQ
 
 
 class ModeRule(DecisionRule):
@@ -80,10 +85,10 @@ class HGDAgger(ModeRule):
     """The square room's side, m (the room's default), for `clearance`."""
 
     def __post_init__(self) -> None:
-        _check_tau(self.tau)
-        _check("tau_back", self.tau_back, lambda v: 0.0 <= v <= self.tau, f"in [0, tau = {self.tau}]")
-        _check_tau(self.clearance, "clearance")
-        _check("room_size", self.room_size, lambda v: v > 2 * self.clearance, f"> 2 * clearance = {2 * self.clearance}")
+        check_tau(self.tau)
+        check_number("tau_back", self.tau_back, lambda v: 0.0 <= v <= self.tau, f"in [0, tau = {self.tau}]")
+        check_tau(self.clearance, "clearance")
+        check_number("room_size", self.room_size, lambda v: v > 2 * self.clearance, f"> 2 * clearance = {2 * self.clearance}")
 
     def _clear(self, q: Query) -> np.ndarray:
         """Where the car is at least `clearance` from every wall (everywhere where clearance is 0)."""
@@ -117,8 +122,8 @@ class LazyDAgger(ModeRule, SafeDAgger):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        _check("tau_back", self.tau_back, lambda v: 0.0 <= v <= self.tau, f"in [0, tau = {self.tau}]")
-        _check_tau(self.noise, "noise")
+        check_number("tau_back", self.tau_back, lambda v: 0.0 <= v <= self.tau, f"in [0, tau = {self.tau}]")
+        check_tau(self.noise, "noise")
 
     def takes_over(self, q: Query) -> np.ndarray:
         return ~SafeDAgger.novice_acts(self, q)
@@ -126,7 +131,7 @@ class LazyDAgger(ModeRule, SafeDAgger):
     def hands_back(self, q: Query) -> np.ndarray:
         return q.space.distance(q.novice_action, q.expert_action) <= self.tau_back
 
-    def fit(self, novice: Novice, observations: np.ndarray, expert_actions: np.ndarray, seed: int,
+    def fit(self, novice: NovicePolicy, observations: np.ndarray, expert_actions: np.ndarray, seed: int,
             space: ActionSpace = CONTINUOUS) -> None:
         with torch_threads(1):  # a small network: one thread is faster, and the same on any machine
             super().fit(novice, observations, expert_actions, seed, space)
@@ -163,10 +168,10 @@ class ThriftyDAgger(ModeRule, SamplingRule):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        _check("alpha", self.alpha, lambda v: 0.0 < v < 1.0, "in (0, 1)")
-        _check_tau(self.tau_back, "tau_back")
-        _check("gamma", self.gamma, lambda v: 0.0 < v <= 1.0, "in (0, 1]")
-        _check("success_reward", self.success_reward, lambda v: True, "a finite number")
+        check_number("alpha", self.alpha, lambda v: 0.0 < v < 1.0, "in (0, 1)")
+        check_tau(self.tau_back, "tau_back")
+        check_number("gamma", self.gamma, lambda v: 0.0 < v <= 1.0, "in (0, 1]")
+        check_number("success_reward", self.success_reward, lambda v: True, "a finite number")
         checks.integer("fit_steps", self.fit_steps, 1, 1_000_000)
         checks.integer("keep_steps", self.keep_steps, 1, 10_000_000)
         self._steps: list[tuple] = []
@@ -179,16 +184,17 @@ class ThriftyDAgger(ModeRule, SamplingRule):
         """1 - Q(o, a), (B,); 1 before the first fit."""
         if "net" not in self._state:
             return np.ones(len(observations))
-        with torch.no_grad():
-            return 1.0 - torch.sigmoid(self._net(self._inputs(observations, actions, space))[:, 0]).double().numpy()
+        return self._q(space).risk(observations, actions)
 
-    def _inputs(self, observations: np.ndarray, actions: np.ndarray, space: ActionSpace) -> torch.Tensor:
-        x = (torch.as_tensor(np.asarray(observations, dtype=np.float32)) - self._state["mean"]) / self._state["std"]
-        if isinstance(space, DiscreteActions):
-            a = np.eye(len(space.values), dtype=np.float32)[np.asarray(actions, dtype=int)]
-        else:
-            a = np.asarray(actions, dtype=np.float32).reshape(len(x), -1)
-        return torch.cat([x, torch.as_tensor(a)], 1)
+    def _q(self, space: ActionSpace) -> SuccessQ:
+        """The Q-function over this rule's kept steps (built once; `load_state_dict` drops it)."""
+        q = self.__dict__.get("_success_q")
+        if q is None:
+            from dropdagger.rules.learned import SuccessQ
+
+            levels = len(space.values) if isinstance(space, DiscreteActions) else None
+            self.__dict__["_success_q"] = q = SuccessQ(self._state, levels)
+        return q
 
     def _flags(self, q: Query) -> np.ndarray:
         """Where the expert is called: novelty or risk above its threshold (everywhere before a fit)."""
@@ -210,7 +216,7 @@ class ThriftyDAgger(ModeRule, SamplingRule):
                             np.asarray(rewards, dtype=float), np.asarray(q.expert_action),
                             np.asarray(decision.novice_acted, dtype=bool)))
 
-    def fit(self, novice: Novice, observations: np.ndarray, expert_actions: np.ndarray, seed: int,
+    def fit(self, novice: NovicePolicy, observations: np.ndarray, expert_actions: np.ndarray, seed: int,
             space: ActionSpace = CONTINUOUS) -> None:
         """Adds the epoch's visited steps (a random `keep_steps` of them) with their success
         targets, fits the Q-function on all kept steps, and calibrates the thresholds on the
@@ -219,7 +225,7 @@ class ThriftyDAgger(ModeRule, SamplingRule):
             with torch_threads(1):  # a small network: one thread is faster, and the same on any machine
                 self._fit(novice, seed, space)
 
-    def _fit(self, novice: Novice, seed: int, space: ActionSpace) -> None:
+    def _fit(self, novice: NovicePolicy, seed: int, space: ActionSpace) -> None:
         rng = np.random.default_rng(seed)
         episodes, obs, act, target, expert, novice_acted = _targets(self._steps, self.success_reward, self.gamma)
         self._steps = []
@@ -229,14 +235,9 @@ class ThriftyDAgger(ModeRule, SamplingRule):
                                                min(0.95, 10 * self.alpha)))
         keep = np.sort(rng.permutation(len(obs))[: self.keep_steps])
         state = self._state
-        new = {"obs": obs[keep], "act": act[keep], "target": target[keep].astype(np.float32)}
-        for key, value in new.items():
-            if key in state:
-                new[key] = np.concatenate([state[key].numpy(), value.reshape((len(value),) + state[key].shape[1:])])
-        x = torch.as_tensor(new["obs"])
-        state.update({k: torch.as_tensor(v) for k, v in new.items()}, mean=x.mean(0),
-                     std=x.std(0, unbiased=False).clamp(min=1e-6))
-        self._fit_q(self._inputs(new["obs"], new["act"], space), state["target"], int(rng.integers(2**31)))
+        q = self._q(space)
+        q.add(obs[keep], act[keep], target[keep])
+        q.fit(int(rng.integers(2**31)), self.fit_steps)
         novice.reseed(int(rng.integers(2**31)))
         probe = Query(0, obs, novice.act(obs), expert, novice.sample(obs, self.n), rng, space)
         center = self.novice_action(probe)
@@ -244,37 +245,12 @@ class ThriftyDAgger(ModeRule, SamplingRule):
         state["delta"], state["beta"] = calibrate(self.novelty(probe), self.risk(obs, center, space), close, episodes,
                                                   state.get("aim", self.alpha))
 
-    def _fit_q(self, inputs: torch.Tensor, target: torch.Tensor, seed: int) -> None:
-        generator = torch.Generator().manual_seed(seed)
-        with torch.random.fork_rng(devices=[]):  # the user's global generator is left alone
-            torch.manual_seed(seed)
-            net = _classifier(inputs.shape[1])
-        optimiser = torch.optim.Adam(net.parameters(), lr=1e-3, weight_decay=1e-5)
-        for _ in range(self.fit_steps):
-            idx = torch.randint(len(inputs), (min(256, len(inputs)),), generator=generator)
-            loss = torch.nn.functional.binary_cross_entropy_with_logits(net(inputs[idx])[:, 0], target[idx])
-            optimiser.zero_grad()
-            loss.backward()
-            optimiser.step()
-        self._state["net"] = net.state_dict()
-        self._state["in"] = int(inputs.shape[1])
-        self.__dict__["_q"] = net.eval()
-
-    @property
-    def _net(self) -> torch.nn.Module:
-        net = self.__dict__.get("_q")
-        if net is None:
-            net = _classifier(self._state["in"])
-            net.load_state_dict(self._state["net"])
-            self.__dict__["_q"] = net = net.eval()
-        return net
-
     def state_dict(self) -> dict:
         return dict(self._state)
 
     def load_state_dict(self, state: dict) -> None:
         self._state = dict(state)
-        self.__dict__.pop("_q", None)
+        self.__dict__.pop("_success_q", None)
 
 
 def _targets(steps: list[tuple], success_reward: float, gamma: float) -> tuple[np.ndarray, ...]:
@@ -326,6 +302,3 @@ def calibrate(novelty: np.ndarray, risk: np.ndarray, close: np.ndarray, episodes
             high = level
     return float(np.quantile(novelty, high)), float(np.quantile(risk, high))
 
-
-for _cls in (HGDAgger, LazyDAgger, ThriftyDAgger):
-    RULES.add(_cls.id, _cls, builtin=True)
