@@ -338,7 +338,7 @@ def main(argv: list[str] | None = None) -> None:
         parser.exit(130, f"dropdagger {args.command}: interrupted; {INTERRUPTED.get(args.command, 'files already written are kept')}\n")
     except Exception as err:  # the library's errors are one line; anything else is a bug, shown whole
         experiments = sys.modules.get("dropdagger.experiments")  # where it is not loaded, no worker ran
-        expected = (ValueError, TypeError, KeyError, OSError, ImportError,  # RunFolderError is a ValueError
+        expected = (ValueError, OSError, ImportError,  # RunFolderError is a ValueError; a TypeError is a bug
                     *((experiments.WorkerDied,) if experiments else ()))
         if not isinstance(err, expected) or os.environ.get("DROPDAGGER_DEBUG"):
             raise

@@ -303,3 +303,16 @@ def test_train_expert_says_how_its_steps_round_and_ends_with_the_path(tmp_path: 
     assert "TRPO learns in whole iterations of 250 steps (--batch-steps): --steps 300 trains 500" in result.stderr
     assert result.stdout.splitlines()[-1].startswith(f"{tmp_path / 'expert.pt'}: 500 steps; return ")  # after SB3's bar
     assert json.loads((tmp_path / "record.json").read_text())["steps"] == 500
+
+
+@pytest.mark.parametrize("error", [TypeError("a bug"), KeyError("a bug")])
+def test_a_bug_is_shown_whole_not_as_a_users_error(monkeypatch, error: Exception) -> None:
+    """Only the library's own errors (ValueError and its kind, files, imports) are one line."""
+    from dropdagger import cli
+
+    def broken(args):
+        raise error
+
+    monkeypatch.setattr(cli, "_report", broken)
+    with pytest.raises(type(error)):
+        cli.main(["report", "anywhere"])
