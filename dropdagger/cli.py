@@ -10,7 +10,7 @@ from pathlib import Path
 
 # Names checked before anything heavy loads (torch, MuJoCo), so that `--help` and a mistyped name
 # answer at once; a test checks the lists against `tasks.ALL_TASKS` and `rules.RULES`.
-from dropdagger import names, progress
+from dropdagger import names, progress, settings
 from dropdagger.names import BUILTIN_RULES, BUILTIN_TASKS, installed as _installed  # noqa: F401
 
 SHORTCUTS = {  # command-line option -> rule hyperparameter
@@ -21,8 +21,6 @@ SHORTCUTS = {  # command-line option -> rule hyperparameter
     "decay": "decay",
     "chi": "chi",
 }
-DAGGER_OPTIONS = ("epochs", "episodes", "eval_episodes", "eval_policy")
-NOVICE_OPTIONS = ("dropout", "ensemble_size", "train_epochs", "train_steps", "warm_start", "device")
 
 
 class _Formatter(argparse.ArgumentDefaultsHelpFormatter):
@@ -71,10 +69,10 @@ def _run(args: argparse.Namespace) -> None:
         expert["load"] = args.expert
     preset = single_run(args.task, args.rule, params, task_kwargs=dict(parse_assignments(args.task_kwarg, "--task-kwarg")),
                         expert=expert)
-    dagger = _given(args, DAGGER_OPTIONS)
+    dagger = _given(args, settings.names(settings.DAGGER))
     if "episodes" in dagger and "eval_episodes" not in dagger:
         dagger["eval_episodes"] = dagger["episodes"]  # --eval-episodes defaults to --episodes
-    preset = sized(preset, args.quick, settings={"dagger": dagger, "novice": _given(args, NOVICE_OPTIONS)})
+    preset = sized(preset, args.quick, settings={"dagger": dagger, "novice": _given(args, settings.names(settings.NOVICE))})
     (entry,) = resolve(preset, [args.seed])
     out = Path(args.out)
     records = execute([entry], out, threads=args.threads, progress=not args.quiet)[entry.directory(Path("."))]
@@ -186,17 +184,8 @@ def _add_run(sub: argparse._SubParsersAction, formatter: type) -> None:
     p.add_argument("--beta0", type=float, help="beta_0 (vanilla_dagger)")
     p.add_argument("--decay", type=float, help="lambda (vanilla_dagger)")
     p.add_argument("--chi", type=float, help="spread threshold (ensemble_dagger)")
-    p.add_argument("--dropout", type=float, help="novice dropout probability d (default 0.05)")
-    p.add_argument("--ensemble-size", type=int, help="novice ensemble members K (default 1)")
-    p.add_argument("--warm-start", action="store_const", const=True, help="continue training instead of retraining")
-    p.add_argument("--epochs", type=int, help="DAgger epochs (default 10)")
-    p.add_argument("--episodes", type=int, help="combined-system episodes per epoch (default 50)")
-    p.add_argument("--eval-episodes", type=int, help="novice-alone episodes per epoch (default: --episodes)")
-    p.add_argument("--eval-policy", choices=["deterministic", "sample", "mean"], help="how the novice acts alone")
-    training = p.add_mutually_exclusive_group()  # one measure of training: steps replace passes
-    training.add_argument("--train-epochs", type=int, help="passes over the data per training (default 100)")
-    training.add_argument("--train-steps", type=int, help="minibatch updates per training instead of passes (the presets: 100, with --warm-start)")
-    p.add_argument("--device", choices=["cpu", "cuda"], help="where the novice trains (default cpu)")
+    settings.add_options(p, settings.DAGGER, "DAgger settings (dropdagger.dagger.DaggerConfig)")
+    settings.add_options(p, settings.NOVICE, "novice settings (dropdagger.novice.NoviceConfig)")
     p.add_argument("--task-kwarg", action="append", metavar="KEY=VALUE", help="task parameter, e.g. sigma_2=10")
     p.add_argument("--expert-option", action="append", metavar="KEY=VALUE",
                    help="expert setting, e.g. replan_distance=2 (dubins_room)")

@@ -26,8 +26,8 @@ from dropdagger import tasks
 # Re-exported: how the loop resolves and sees a task (dropdagger.environments) was first here.
 from dropdagger.environments import EnvFactory, TaskFactory, View, crashed, env_factory  # noqa: F401
 from dropdagger.threads import torch_threads
+from dropdagger.dagger_config import EVAL_POLICIES
 
-EVAL_POLICIES = ("deterministic", "sample", "mean")
 MEAN_SAMPLES = 50  # MC-dropout samples averaged by the "mean" evaluation policy (DropoutDAgger's N)
 
 

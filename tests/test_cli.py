@@ -92,6 +92,28 @@ def test_help_imports_nothing_heavy_and_shows_defaults_once() -> None:
     text = " ".join(result.stdout.split())
     assert "(default: None)" not in text and "library default" not in text
     assert "(default: results/run)" in text and "(default 0.05)" in text
+    import dataclasses
+
+    from dropdagger.dagger import DaggerConfig
+    from dropdagger.novice import NoviceConfig
+
+    settings = [f.name for cls in (DaggerConfig, NoviceConfig) for f in dataclasses.fields(cls)
+                if f.name not in ("novice", "task_kwargs")]
+    missing = [name for name in settings if f"--{name.replace('_', '-')} " not in text]
+    assert len(settings) >= 25 and missing == [], missing  # every setting, from the dataclasses
+
+
+def test_every_setting_given_on_the_command_line_reaches_the_run(tmp_path: Path) -> None:
+    result = _cli("run", "--task", "dubins_room/exit", "--rule", "behavior_cloning", "--quick", "--hidden", "16", "8",
+                  "--learning-rate", "0.002", "--betas", "0.8", "0.99", "--batch-size", "16", "--no-bootstrap",
+                  "--no-dropout-inputs", "--eval-policy", "mean", "--epochs", "1", "--out", str(tmp_path), "--quiet")
+    assert result.returncode == 0, result.stderr
+    (config,) = tmp_path.rglob("config.json")
+    recorded = json.loads(config.read_text())
+    novice = json.dumps(recorded)
+    for text in ('"hidden": [16, 8]', '"learning_rate": 0.002', '"betas": [0.8, 0.99]', '"batch_size": 16',
+                 '"bootstrap": false', '"dropout_inputs": false', '"eval_policy": "mean"', '"epochs": 1'):
+        assert text in novice, (text, recorded)
 
 
 def test_the_help_lists_every_built_in_task_and_rule() -> None:

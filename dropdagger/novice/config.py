@@ -32,6 +32,7 @@ class NoviceConfig:
     """The paper's novice and optimiser (docs: Specification, "The novice"), and options beyond it."""
 
     hidden: tuple[int, ...] = (64, 64, 32)
+    """The hidden layers' widths (the paper's 64, 64, 32)."""
     dropout: float = 0.05
     """Dropout probability d at every weight layer, in [0, 1) (ignored when `concrete`)."""
     dropout_inputs: bool | None = None
@@ -48,7 +49,9 @@ class NoviceConfig:
     bootstrap: bool = True
     """With K > 1, each member trains on its own bootstrap resample (else its own shuffle)."""
     learning_rate: float = 1e-3
+    """Adam's step size."""
     betas: tuple[float, float] = (0.9, 0.999)
+    """Adam's decay rates of its first and second moments."""
     weight_decay: float = 1e-5
     """L2 weight added to the gradient, as torch.optim.Adam's weight_decay (not with `concrete`,
     whose weight regulariser replaces it)."""
@@ -58,6 +61,7 @@ class NoviceConfig:
     """If set, a fixed number of minibatch updates per training instead of `train_epochs` passes
     (the other reading of "trained for 100 epochs"): the passes continue until this many steps."""
     batch_size: int = 32
+    """States per minibatch update."""
     warm_start: bool = False
     """Continue from the previous DAgger epoch's weights instead of re-initialising."""
     loss: str = "mse"

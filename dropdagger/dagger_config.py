@@ -1,0 +1,67 @@
+"""One DAgger run's settings, as the command line, presets and the loop read them: plain data
+that loads without torch, so `dropdagger run --help` lists every setting from the dataclasses."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Mapping
+
+from dropdagger import checks
+from dropdagger.novice.config import LATER_DEFAULTS, NoviceConfig
+
+EVAL_POLICIES = ("deterministic", "sample", "mean")
+"""How the novice acts alone (`DaggerConfig.eval_policy`)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class DaggerConfig:
+    """One DAgger run's settings (docs: Specification); the rule's hyperparameters live in the rule."""
+
+    epochs: int = 10
+    """DAgger epochs: collect, aggregate, train, evaluate."""
+    episodes: int = 50
+    """Combined-system episodes per DAgger epoch (safety performance)."""
+    eval_episodes: int = 50
+    """Novice-alone episodes per DAgger epoch (learning performance)."""
+    novice: NoviceConfig = NoviceConfig()
+    task_kwargs: Mapping = dataclasses.field(default_factory=dict)
+    """Passed to the task's factory when the task is given by name (e.g. lidar noise)."""
+    eval_policy: str = "deterministic"
+    """How the novice acts alone: "deterministic" (dropout off), "sample" (one MC-dropout
+    sample per step) or "mean" (the mean of 50 samples)."""
+
+    def __post_init__(self) -> None:
+        for name in ("epochs", "episodes", "eval_episodes"):
+            checks.integer(name, getattr(self, name), 1, 100_000)
+        if not isinstance(self.novice, NoviceConfig):
+            raise ValueError(f"novice must be a NoviceConfig, got {self.novice!r}")
+        if not isinstance(self.task_kwargs, Mapping):
+            raise ValueError(f"task_kwargs must be a mapping of task parameters, got {self.task_kwargs!r}")
+        if self.eval_policy not in EVAL_POLICIES:
+            raise ValueError(f"eval_policy must be one of {list(EVAL_POLICIES)}, got {self.eval_policy!r}")
+
+    def to_dict(self) -> dict:
+        """Plain data (a run's identity and folder hash): novice settings added later are left out
+        at their defaults (`LATER_DEFAULTS`), so runs recorded before them keep their names."""
+        data = json.loads(json.dumps(dataclasses.asdict(self)))
+        for name, defaults in LATER_DEFAULTS.items():
+            if any(data["novice"][name] is value for value in defaults):
+                del data["novice"][name]
+        return data
+
+    @classmethod
+    def from_dict(cls, data: Mapping) -> DaggerConfig:
+        """Returns the config of `to_dict` output.
+
+        Raises:
+          ValueError: for a setting that is not a field, or a bad value.
+        """
+        if not isinstance(data, Mapping):
+            raise ValueError(f"a DAgger config must be a table of settings, got {data!r}")
+        data = dict(data)
+        valid = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - valid)
+        if unknown:
+            raise ValueError(f"unknown DAgger settings {unknown}; valid: {sorted(valid)}")
+        return cls(novice=NoviceConfig.from_dict(data.pop("novice", {})), **data)
