@@ -86,7 +86,7 @@ def main() -> None:
     physics.set_pose(30.0, 40.0, 0.3)
     physics.set_control(np.array([0.0]))
     x, y, heading = physics.pose()
-    angles = physics._ray_angles + heading
+    angles = physics.ray_angles + heading
     ends_x, ends_y = x + 100.0 * np.cos(angles), y + 100.0 * np.sin(angles)
     python = Physics(physics.config)  # the same room running its Python step and scan
     python._kernel = None

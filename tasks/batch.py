@@ -259,9 +259,9 @@ class RoomBatch(BatchEnvironment):
         self._tasks = [env.task for env in self.envs]
         first, task = self.envs[0].physics, self._tasks[0]
         self._config = first.config
-        self._kernel = room._room_kernel()
-        self._rooms = np.array([env.physics._addresses for env in self.envs], dtype=np.uintp)
-        self._ray_angles = first._ray_angles
+        self._kernel = room.room_kernel()
+        self._rooms = np.array([env.physics.kernel_addresses for env in self.envs], dtype=np.uintp)
+        self.ray_angles = first.ray_angles
         self._flags = np.zeros(self.num_envs, dtype=np.int32)  # room.cpp's bits: 1 crashed, 2 exited
         self._sigmas = (task.sigma_1, task.sigma_2)
         rays = self._config.n_rays
@@ -277,7 +277,7 @@ class RoomBatch(BatchEnvironment):
 
     def _started(self, slot: int) -> None:
         self._flags[slot] = 0
-        self._noise.start(slot, self._tasks[slot]._noise)
+        self._noise.start(slot, self._tasks[slot].noise_random)
 
     def _checked(self, actions: object, rows: int, slots: Sequence[int] | None = None) -> np.ndarray:
         array = super()._checked(actions, rows, slots)
@@ -294,7 +294,7 @@ class RoomBatch(BatchEnvironment):
             self._z[live] = self._pairs[live]
         lidar, pose = observation["lidar"], observation["pose"]
         self._kernel.dd_rooms_step(self.num_envs, self._rooms.ctypes.data, mask.ctypes.data, omegas.ctypes.data,
-                                   self._flags.ctypes.data, self._ray_angles.ctypes.data, self._z.ctypes.data,
+                                   self._flags.ctypes.data, self.ray_angles.ctypes.data, self._z.ctypes.data,
                                    *self._sigmas, lidar.ctypes.data, pose.ctypes.data)
         flags = self._flags[live]
         crashed, exited = (flags & 1).astype(bool), (flags & 2).astype(bool)
@@ -302,8 +302,7 @@ class RoomBatch(BatchEnvironment):
         ended = crashed | exited
         discount[live[ended]] = 0.0
         for slot, crash, exit_ in zip(live[ended], crashed[ended], exited[ended]):  # the slot's physics, as alone
-            physics = self.envs[slot].physics
-            physics._crashed, physics._exited = bool(crash), bool(exit_)
+            self.envs[slot].physics.set_outcome(crash, exit_)
         return ended
 
 
@@ -323,23 +322,22 @@ class CheetahBatch(BatchEnvironment):
         self._normals = np.zeros((self.num_envs, size))
         self._noise = NoiseStreams(self.num_envs, size if task.novice_noise > 0 else 0, self._normals,
                                    self._normals, lambda stream: stream.standard_normal(size))
-        kernel = half_cheetah._batch_kernel()
-        legacy = all(p.legacy_step and p._mj()[2].integrator != half_cheetah._RK4 for p in self._physics)
+        kernel = half_cheetah.batch_kernel()
+        legacy = all(p.steps_legacy() for p in self._physics)
         self._kernel = kernel if legacy else None
         if self._kernel is not None:
-            self._addresses = np.array([_model_addresses(p) for p in self._physics], dtype=np.uintp)
-            first._sensor("torso_subtreelinvel"), first._sensor("torso_subtreecom")
-            model = first._mj()[0]
-            warnings = first._warnings
+            self._addresses = np.array([p.kernel_addresses() for p in self._physics], dtype=np.uintp)
+            model = first.raw()[0]
+            warnings = first.warning_counters
             self._sizes = np.array([model.nq, model.nv, model.nu, self._frame_skip, len(warnings),
                                     warnings.strides[0] // warnings.itemsize,
-                                    first._sensor_slices["torso_subtreelinvel"].start,
-                                    first._sensor_slices["torso_subtreecom"].start, self._gym, size],
+                                    first.sensor_slice("torso_subtreelinvel").start,
+                                    first.sensor_slice("torso_subtreecom").start, self._gym, size],
                                    dtype=np.dtype(f"i{ctypes.sizeof(ctypes.c_long)}"))
             self._before = np.zeros((self.num_envs, len(warnings)), dtype=np.int32)
 
     def _started(self, slot: int) -> None:
-        self._noise.start(slot, self._tasks[slot]._noise_random)
+        self._noise.start(slot, self._tasks[slot].noise_random)
 
     def _step_live(self, live: np.ndarray, actions: np.ndarray, observation: dict, reward: np.ndarray,
                    discount: np.ndarray) -> np.ndarray:
@@ -360,7 +358,7 @@ class CheetahBatch(BatchEnvironment):
         else:
             for slot in live:
                 physics = self._physics[slot]
-                data = physics._mj()[1]
+                data = physics.raw()[1]
                 x_before[slot] = data.qpos[0]
                 np.copyto(data.ctrl, actions[slot])  # dm_control's set_control
                 physics.step(self._frame_skip)
@@ -375,14 +373,6 @@ class CheetahBatch(BatchEnvironment):
             progress = (progress - x_before) / (self._physics[0].timestep() * self._frame_skip)
         reward[live] = self._tasks[0].reward(progress[live], actions[live])
         return np.zeros(len(live), dtype=bool)
-
-
-def _model_addresses(physics: half_cheetah.Physics) -> tuple[int, ...]:
-    """tasks/half_cheetah.cpp's addresses of one model: MjModel, MjData, ctrl, qpos, qvel,
-    sensordata and the warning counters (buffers MuJoCo keeps for the data's lifetime)."""
-    model, data, _ = physics._mj()
-    return (model._address, data._address, data.ctrl.ctypes.data, data.qpos.ctypes.data, data.qvel.ctypes.data,
-            data.sensordata.ctypes.data, physics._warnings.ctypes.data)
 
 
 @functools.cache
@@ -427,7 +417,7 @@ def batch_class(env: control.Environment) -> type[BatchEnvironment]:
     if type(env) is not Environment:
         return BatchEnvironment
     if type(env.task) in (DubinsExit, DubinsExitDiscrete) and type(env.physics) is room.Physics and \
-            room._room_kernel() is not None:
+            room.room_kernel() is not None:
         return RoomBatch
     if type(env.task) is half_cheetah.HalfCheetah and type(env.physics) is half_cheetah.Physics:
         return CheetahBatch

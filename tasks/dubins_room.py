@@ -72,7 +72,7 @@ class DubinsExit(ImitationTask):
         self._spec = None
         # The lidar noise has its own stream, reseeded at every episode start: observations
         # drawn before a reset (dm_control's observation_spec draws one) leave episodes alone.
-        self._noise = np.random.RandomState(0)
+        self.noise_random = np.random.RandomState(0)
 
     def initialize_episode(self, physics: Physics) -> None:
         low, high = physics.config.start_box
@@ -80,7 +80,7 @@ class DubinsExit(ImitationTask):
         physics.set_pose(x, y, self.random.uniform(-np.pi, np.pi))
         # Reseeded in place: the state of a fresh RandomState of that seed, without the fresh
         # one's OS entropy and seed hashing, which cost more than half of a reset.
-        self._noise.seed(self.random.randint(2**31 - 1))
+        self.noise_random.seed(self.random.randint(2**31 - 1))
         super().initialize_episode(physics)
 
     def action_spec(self, physics: Physics) -> specs.BoundedArray:
@@ -110,7 +110,7 @@ class DubinsExit(ImitationTask):
         physics.set_control(validate_action(action, self._spec))
 
     def get_observation(self, physics: Physics) -> collections.OrderedDict:
-        lidar = physics.noisy_lidar(self.sigma_1, self.sigma_2, self._noise, self.noise_draw)
+        lidar = physics.noisy_lidar(self.sigma_1, self.sigma_2, self.noise_random, self.noise_draw)
         return collections.OrderedDict(lidar=lidar, pose=physics.pose())
 
     def get_reward(self, physics: Physics) -> float:

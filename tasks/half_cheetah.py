@@ -132,7 +132,7 @@ class Physics(mujoco.Physics):
         ensure_backend()
         super()._make_rendering_contexts()
 
-    def _mj(self) -> tuple:
+    def raw(self) -> tuple:
         """MuJoCo's own (MjModel, MjData, MjOption) under dm_control's wrappers, whose per-access
         cost is a fifth of a HalfCheetah step; read again after a reload or a copy."""
         if self._raw_for is not self.data:
@@ -145,7 +145,7 @@ class Physics(mujoco.Physics):
         """dm_control's step: the same MuJoCo calls in the same order (its legacy step,
         mj_step2, mj_step(nstep - 1), mj_step1) and its invalid-state check, on the raw
         structs; an RK4 model takes dm_control's own step."""
-        model, data, option = self._mj()
+        model, data, option = self.raw()
         if not self.legacy_step or option.integrator == _RK4:
             super().step(nstep)
             return
@@ -167,13 +167,34 @@ class Physics(mujoco.Physics):
             np.copyto(self._warnings, after)
 
     def _sensor(self, name: str) -> np.ndarray:
-        # Plain slices of sensordata: dm_control's `named` indexing costs more than a step.
-        model, data, _ = self._mj()
+        return self.raw()[1].sensordata[self.sensor_slice(name)]
+
+    def sensor_slice(self, name: str) -> slice:
+        """Where sensor `name` lies in sensordata (plain slices: dm_control's `named` indexing
+        costs more than a step)."""
+        model, _, _ = self.raw()
         if name not in self._sensor_slices:
             index = self.model.name2id(name, "sensor")
             start = model.sensor_adr[index]
             self._sensor_slices[name] = slice(start, start + model.sensor_dim[index])
-        return data.sensordata[self._sensor_slices[name]]
+        return self._sensor_slices[name]
+
+    @property
+    def warning_counters(self) -> np.ndarray:
+        """MuJoCo's warning counters of this data (a step only raises them)."""
+        return self._warnings
+
+    def steps_legacy(self) -> bool:
+        """Whether `step` is dm_control's legacy step on the raw structs (not RK4), the one a
+        batch's compiled step repeats."""
+        return bool(self.legacy_step) and self.raw()[2].integrator != _RK4
+
+    def kernel_addresses(self) -> tuple[int, ...]:
+        """tasks/half_cheetah.cpp's addresses of this model: MjModel, MjData, ctrl, qpos, qvel,
+        sensordata and the warning counters (buffers MuJoCo keeps for the data's lifetime)."""
+        model, data, _ = self.raw()
+        return (model._address, data._address, data.ctrl.ctypes.data, data.qpos.ctypes.data, data.qvel.ctypes.data,
+                data.sensordata.ctypes.data, self._warnings.ctypes.data)
 
     def forward_velocity(self) -> float:
         """Forward velocity of the torso subtree's centre of mass."""
@@ -185,21 +206,21 @@ class Physics(mujoco.Physics):
 
     def root_x(self) -> float:
         """The root's x position (the slide joint qpos[0]), whose rate is gym's reward."""
-        return float(self._mj()[1].qpos[0])
+        return float(self.raw()[1].qpos[0])
 
     def state_vector(self) -> np.ndarray:
         """rllab's 20-d observation: qpos[1:], qvel, torso subtree centre of mass."""
-        data = self._mj()[1]
+        data = self.raw()[1]
         return np.concatenate([data.qpos[1:], data.qvel, self.torso_com()])
 
     def gym_state_vector(self) -> np.ndarray:
         """gym's 17-d observation: qpos[1:], qvel."""
-        data = self._mj()[1]
+        data = self.raw()[1]
         return np.concatenate([data.qpos[1:], data.qvel])
 
 
 @functools.cache
-def _batch_kernel() -> tuple[ctypes.CDLL, np.ndarray] | None:
+def batch_kernel() -> tuple[ctypes.CDLL, np.ndarray] | None:
     """The compiled step of many models (tasks/half_cheetah.cpp) and MuJoCo's mj_step, mj_step1
     and mj_step2 from the library the bindings load; None where either is missing (the batch
     then steps each model through `Physics.step`)."""
@@ -241,7 +262,7 @@ class HalfCheetah(ImitationTask):
         self.observation_size = OBSERVATION_SIZES[convention]
         self._last_action = np.zeros(6)
         self._x_before = 0.0
-        self._noise_random = np.random.RandomState(0)
+        self.noise_random = np.random.RandomState(0)
 
     def initialize_episode(self, physics: Physics) -> None:
         nq, nv = physics.model.nq, physics.model.nv
@@ -253,7 +274,7 @@ class HalfCheetah(ImitationTask):
             physics.data.qvel[:] = self.random.normal(0.0, QVEL_NOISE, nv)
         # The novice's noise has its own stream, so `run` and `run_noisy` with one seed have
         # the same physics; only what the novice sees differs.
-        self._noise_random.seed(self.random.randint(2**31 - 1))  # as a fresh RandomState of that seed, cheaper
+        self.noise_random.seed(self.random.randint(2**31 - 1))  # as a fresh RandomState of that seed, cheaper
         self._last_action = np.zeros(physics.model.nu)
         super().initialize_episode(physics)
 
@@ -272,7 +293,7 @@ class HalfCheetah(ImitationTask):
         state = physics.gym_state_vector() if self.convention == "gym" else physics.state_vector()
         novice = state.copy()
         if self.novice_noise > 0:
-            novice += self._noise_random.normal(0.0, self.novice_noise, state.shape)
+            novice += self.noise_random.normal(0.0, self.novice_noise, state.shape)
         return collections.OrderedDict(state=state, novice_state=novice)
 
     def get_reward(self, physics: Physics) -> float:

@@ -38,7 +38,7 @@ _HANDLES = ("cpSpaceSegmentQueryFirst", "cpBodySetVelocity", "cpBodySetAngularVe
 
 
 @functools.cache
-def _room_kernel() -> ctypes.CDLL | None:
+def room_kernel() -> ctypes.CDLL | None:
     """The compiled step and scan (tasks/room.cpp), or None where they cannot be used (no
     compiler, $DROPDAGGER_COMPILED=0, or structs unlike pymunk's): Python runs them instead."""
     from . import compiled
@@ -98,14 +98,15 @@ class Physics(control.Physics):
         self._car = pymunk.Circle(self._body, self.config.car_radius)
         self._car.filter = pymunk.ShapeFilter(categories=_CAR_CATEGORY)
         self._space.add(self._body, self._car)
-        self._ray_angles = 2 * np.pi * np.arange(self.config.n_rays) / self.config.n_rays
+        self.ray_angles = 2 * np.pi * np.arange(self.config.n_rays) / self.config.n_rays
+        """Each ray's angle from the car's heading, radians (the lidar's layout, which a batch reads)."""
         self._walls = self.config.wall_boxes
         self._query_info = _ffi.new("cpSegmentQueryInfo *")
         on_boundary = (0.0, self.config.room_size)
         self._boundary_walls = all((x0 == x1 and x0 in on_boundary) or (y0 == y1 and y0 in on_boundary)
                                    for x0, y0, x1, y1 in self._walls)
         self._pose = np.zeros(3)  # exact (x, y, heading), float64, written in place (room.cpp reads it)
-        self._kernel = _room_kernel()
+        self._kernel = room_kernel()
         if self._kernel is not None:
             cfg = self.config
             self._handles = np.array([_address(_ffi.addressof(_cp, name)) for name in _HANDLES]
@@ -114,8 +115,9 @@ class Physics(control.Physics):
             self._params = np.array([cfg.speed, cfg.control_timestep, cfg.car_radius, cfg.room_size, *cfg.exit_span,
                                      float(self._boundary_walls), SWEEP_TOLERANCE, cfg.lidar_range, cfg.n_rays,
                                      len(self._walls), *np.ravel(self._walls)], dtype=np.float64)
-            self._addresses = (self._handles.ctypes.data, self._params.ctypes.data, self._pose.ctypes.data)
-            self._rays_address = self._ray_angles.ctypes.data
+            self.kernel_addresses = (self._handles.ctypes.data, self._params.ctypes.data, self._pose.ctypes.data)
+            """What tasks/room.cpp steps this room by: its chipmunk handles, parameters and pose."""
+            self._rays_address = self.ray_angles.ctypes.data
         self.reset()
         self.after_reset()
 
@@ -150,7 +152,7 @@ class Physics(control.Physics):
     def step(self, n_sub_steps: int = 1) -> None:
         for _ in range(n_sub_steps):
             if self._kernel is not None:  # the same chipmunk calls from C (tasks/room.cpp)
-                flags = self._kernel.dd_room_step(*self._addresses, self._omega, self._crashed | self._exited << 1)
+                flags = self._kernel.dd_room_step(*self.kernel_addresses, self._omega, self._crashed | self._exited << 1)
                 self._crashed, self._exited = bool(flags & 1), bool(flags & 2)
             else:
                 self._step_python()
@@ -234,6 +236,11 @@ class Physics(control.Physics):
         """Whether the car's centre has left through the exit (without crashing)."""
         return self._exited
 
+    def set_outcome(self, crashed: bool, exited: bool) -> None:
+        """Records how an episode stepped elsewhere (a batch's compiled step) ended, as its own
+        step would have."""
+        self._crashed, self._exited = bool(crashed), bool(exited)
+
     def lidar(self) -> np.ndarray:
         """Clean lidar ranges (n_rays,) at the current pose, by pymunk ray queries.
 
@@ -245,10 +252,10 @@ class Physics(control.Physics):
         """
         if self._kernel is not None:
             ranges = np.empty(self.config.n_rays)
-            self._kernel.dd_room_lidar(*self._addresses, self._rays_address, ranges.ctypes.data)
+            self._kernel.dd_room_lidar(*self.kernel_addresses, self._rays_address, ranges.ctypes.data)
             return ranges
         x, y, heading = (float(v) for v in self._pose)
-        angles = self._ray_angles + heading
+        angles = self.ray_angles + heading
         return self.lidar_loop(x, y, x + self.config.lidar_range * np.cos(angles),
                                y + self.config.lidar_range * np.sin(angles))
 
@@ -260,7 +267,7 @@ class Physics(control.Physics):
             return noisy_lidar(self.lidar(), sigma_1, sigma_2, self.config.lidar_range, random, draw)
         z = scan_normals(random, (self.config.n_rays,), sigma_1, sigma_2, draw)
         ranges = np.empty(self.config.n_rays)
-        self._kernel.dd_room_noisy_lidar(*self._addresses, self._rays_address, z.ctypes.data, sigma_1, sigma_2,
+        self._kernel.dd_room_noisy_lidar(*self.kernel_addresses, self._rays_address, z.ctypes.data, sigma_1, sigma_2,
                                          ranges.ctypes.data)
         return ranges
 
@@ -280,7 +287,7 @@ class Physics(control.Physics):
         x, y, heading = self._pose
         origin = (float(x), float(y))
         ranges = np.full(cfg.n_rays, cfg.lidar_range)
-        for i, angle in enumerate(self._ray_angles + heading):
+        for i, angle in enumerate(self.ray_angles + heading):
             end = (x + cfg.lidar_range * math.cos(angle), y + cfg.lidar_range * math.sin(angle))
             hit = self._space.segment_query_first(origin, end, 0.0, _WALLS_ONLY)
             if hit is not None:
@@ -352,7 +359,7 @@ class Physics(control.Physics):
         buffer, segmentation or text overlays: asking for them is a ValueError.
         """
         room_drawing.check_render_arguments(height, width, camera_id, overlays, depth, segmentation)
-        return room_drawing.draw(self.config, self._pose, self._ray_angles, self.lidar(), self._crashed, height, width)
+        return room_drawing.draw(self.config, self._pose, self.ray_angles, self.lidar(), self._crashed, height, width)
 
 
 class NamedView:

@@ -145,6 +145,25 @@ def test_no_import_circle() -> None:
     assert import_circles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
 
 
+UPSTREAM_PRIVATE = {"_step_limit", "_n_sub_steps",  # dm_control's control.Environment
+                    "_bit_generator",  # numpy's RandomState (the compiled normals draw from its MT19937)
+                    "_replace",  # a namedtuple's (dm_env.TimeStep)
+                    "_checked"}  # super()'s: BatchEnvironment's own check, in the same module
+
+
+def test_the_batch_reads_what_the_tasks_offer_publicly() -> None:
+    """tasks/batch.py reads the package's tasks and physics through their public names (noise
+    streams, outcomes, kernel addresses, sensor slices); the private names it reads are upstream's."""
+    tree = ast.parse((ROOT / "tasks" / "batch.py").read_text())
+    private = {node.attr for node in ast.walk(tree) if isinstance(node, ast.Attribute) and node.attr.startswith("_")
+               and not node.attr.startswith("__") and not (isinstance(node.value, ast.Name) and node.value.id == "self")}
+    assert private <= UPSTREAM_PRIVATE, sorted(private - UPSTREAM_PRIVATE)
+    defined = {node.attr for path in (ROOT / "tasks").glob("*.py") if path.name != "batch.py"
+               for node in ast.walk(ast.parse(path.read_text())) if isinstance(node, ast.Attribute)
+               and isinstance(node.ctx, ast.Store)}
+    assert not (UPSTREAM_PRIVATE - {"_checked"}) & defined  # none of them is a name the tasks define
+
+
 def test_the_checker_finds_what_it_looks_for() -> None:
     module = ROOT / "dropdagger" / "experts" / "m.py"  # never written: its text is given
     text = ("from dropdagger import rules\nimport dropdagger.tasks.base\nfrom . import base\nfrom ..tables import x\n"

@@ -94,7 +94,7 @@ def test_discrete_rooms_equal_single_rooms() -> None:
 def test_cheetahs_equal_single_cheetahs_through_the_time_limit(task: str, kwargs: dict, compiled: bool,
                                                                monkeypatch) -> None:
     if not compiled:  # every model through Physics.step, and numpy's own noise draws
-        monkeypatch.setattr(half_cheetah, "_batch_kernel", lambda: None)
+        monkeypatch.setattr(half_cheetah, "batch_kernel", lambda: None)
         monkeypatch.setattr(batch, "_normals_kernel", lambda: None)
     env = tasks.load_batch("half_cheetah", task, 3, task_kwargs=kwargs, seeds=[4, 1, 9])
     assert isinstance(env, batch.CheetahBatch) and (env._kernel is not None) == (compiled and compiled_code.enabled())
@@ -192,7 +192,7 @@ def test_an_invalid_cheetah_state_raises_dm_controls_physics_error(compiled: boo
     from dm_control.rl import control
 
     if not compiled:
-        monkeypatch.setattr(half_cheetah, "_batch_kernel", lambda: None)
+        monkeypatch.setattr(half_cheetah, "batch_kernel", lambda: None)
     env = tasks.load_batch("half_cheetah", "run", 2, seeds=[0, 1])
     env.reset()
     env.envs[1].physics.data.qpos[2] = np.nan
@@ -291,14 +291,14 @@ def test_each_episodes_noise_stream_is_a_fresh_randomstate_of_its_seed(domain: s
         assert _same_state(replay, env.task.random)
         if domain == "dubins_room":  # the first observation's noise
             fresh.standard_normal((2, 100))
-            assert _same_state(fresh, env.task._noise)
+            assert _same_state(fresh, env.task.noise_random)
         else:
             fresh.normal(0.0, 0.1, 20)
-            assert _same_state(fresh, env.task._noise_random)
+            assert _same_state(fresh, env.task.noise_random)
 
 
 def test_without_compiled_code_batches_step_in_python_with_the_same_numbers(monkeypatch) -> None:
-    kernels = (room._room_kernel, half_cheetah._batch_kernel, batch._normals_kernel)
+    kernels = (room.room_kernel, half_cheetah.batch_kernel, batch._normals_kernel)
     both = (("dubins_room", "exit"), ("half_cheetah", "run"))
     compiled = [tasks.load_batch(d, t, 2, seeds=[0, 1]) for d, t in both]
     monkeypatch.setenv("DROPDAGGER_COMPILED", "0")

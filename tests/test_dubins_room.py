@@ -73,12 +73,12 @@ def test_the_car_does_not_see_itself() -> None:
 def test_lidar_equals_space_segment_query_first() -> None:
     env = _clean_env()
     physics = env.physics
-    assert room._room_kernel() is not None, "the compiled lidar should build where the tests run"
+    assert room.room_kernel() is not None, "the compiled lidar should build where the tests run"
     rng = np.random.default_rng(7)
     for _ in range(50):
         physics.set_pose(*rng.uniform(1.5, 98.5, 2), rng.uniform(-math.pi, math.pi))
         x, y, heading = physics.pose()
-        angles = physics._ray_angles + heading
+        angles = physics.ray_angles + heading
         loop = physics.lidar_loop(x, y, x + 100.0 * np.cos(angles), y + 100.0 * np.sin(angles))
         np.testing.assert_array_equal(physics.lidar(), physics.lidar_reference())
         np.testing.assert_array_equal(loop, physics.lidar_reference())
@@ -88,15 +88,15 @@ def test_the_room_falls_back_to_python_without_the_compiled_kernel(monkeypatch) 
     env = _clean_env()
     compiled_scan = env.physics.lidar()
     monkeypatch.setenv("DROPDAGGER_COMPILED", "0")
-    room._room_kernel.cache_clear()
+    room.room_kernel.cache_clear()
     try:
-        assert room._room_kernel() is None
+        assert room.room_kernel() is None
         python = _clean_env()
         assert python.physics._kernel is None
         np.testing.assert_array_equal(python.physics.lidar(), compiled_scan)
     finally:
         monkeypatch.delenv("DROPDAGGER_COMPILED")
-        room._room_kernel.cache_clear()
+        room.room_kernel.cache_clear()
 
 
 @pytest.mark.compiled

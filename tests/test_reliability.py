@@ -549,7 +549,7 @@ def test_a_non_finite_reward_names_the_task(expert, monkeypatch, tmp_path: Path)
     from dropdagger.tasks import dubins_room, room
 
     monkeypatch.setattr(dubins_room.DubinsExit, "get_reward", lambda self, physics: math.nan)
-    monkeypatch.setattr(room, "_room_kernel", lambda: None)  # each room steps itself, through the patched reward
+    monkeypatch.setattr(room, "room_kernel", lambda: None)  # each room steps itself, through the patched reward
     with pytest.raises(ValueError, match=r"task 'dubins_room/exit' gave non-finite rewards: 2 of 2 combined-system"):
         dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
     assert not (tmp_path / "results.csv").exists()
