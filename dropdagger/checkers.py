@@ -83,7 +83,13 @@ def _compare_rule(rule: Any, q: Any, case: str) -> None:
     from dropdagger import rules
 
     before = _copies(q)
-    acts = rule.novice_acts(q)
+    try:
+        acts = rule.novice_acts(q)
+    except ValueError as err:
+        if "read-only" not in str(err):
+            raise
+        raise AssertionError(f"{case}: the rule changed the query's arrays (the loop hands them read-only: compute "
+                             "on copies)") from None
     b = len(q.expert_action)
     assert isinstance(acts, np.ndarray) and acts.dtype == bool and acts.shape == (b,), (
         f"{case}: novice_acts must return a numpy array of {b} booleans (dtype bool: the loop refuses 0/1 numbers), got "

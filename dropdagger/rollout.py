@@ -188,7 +188,7 @@ class CombinedController(_ExpertQueries):
             episodes=episodes,
             expert_observation=expert_obs,
         )
-        decision = self.rule.decide(query)
+        decision = self.rule.checked_decision(query)
         self.last_query, self.last_decision = query, decision  # what the rule saw (animations draw its p_hat)
         return Step(decision.action, decision.novice_acted, decision.expert_queried, labels)
 

@@ -523,6 +523,62 @@ def test_a_rules_answers_are_checked_and_named(expert, answer, match: str) -> No
         dagger.run(TASK, expert, _Answers(answer), TINY, seed=0)
 
 
+class _Decides(rules.DecisionRule):
+    """A rule of a plugin that overrides `decide` itself."""
+
+    id = "decides"
+
+    def __init__(self, decide) -> None:
+        self.decide_with = decide
+
+    def novice_acts(self, q: rules.Query):  # pragma: no cover - decide is overridden
+        raise AssertionError
+
+    def decide(self, q: rules.Query):
+        return self.decide_with(q)
+
+
+def _half(q):
+    return rules.Decision(q.expert_action, np.full(len(q.expert_action), 0.5), np.ones(len(q.expert_action), bool))
+
+
+def _nan_action(q):
+    return rules.Decision(np.full_like(q.expert_action, np.nan), np.zeros(len(q.expert_action), bool),
+                          np.ones(len(q.expert_action), bool))
+
+
+def _writes_label(q):
+    q.expert_action[:] = 0.0  # a plugin corrupting the expert's labels
+    return rules.Decision(q.expert_action, np.zeros(len(q.expert_action), bool), np.ones(len(q.expert_action), bool))
+
+
+@pytest.mark.parametrize("decide, match", [
+    (_half, r"decide's novice_acted must be booleans of shape \(2,\)"),
+    (_nan_action, r"decide's action must be finite numbers"),
+    (lambda q: "expert", r"decide must return a rules.Decision, got str"),
+    (_writes_label, r"decide raised ValueError: assignment destination is read-only"),
+])
+def test_a_rule_overriding_decide_is_checked_too(expert, decide, match: str) -> None:
+    """Whatever a rule overrides, the loop checks its answer; the arrays it is handed are read-only."""
+    with pytest.raises(ValueError, match=r"rule 'decides' \(.*_Decides\): " + match):
+        dagger.run(TASK, expert, _Decides(decide), TINY, seed=0)
+
+
+class _WritesLabels(rules.DropoutDAgger):
+    """DropoutDAgger, but it writes into the expert's actions it is handed."""
+
+    id = "writes_labels"
+
+    def novice_acts(self, q):
+        q.expert_action[0] = 0.0
+        return super().novice_acts(q)
+
+
+def test_a_rule_cannot_change_the_labels_it_is_handed(expert) -> None:
+    with pytest.raises(ValueError, match=r"novice_acts raised ValueError: assignment destination is read-only"):
+        dagger.run(TASK, expert, _WritesLabels(), TINY, seed=0)
+
+
 class _BadExpert(experts.base.Expert):
     """An expert of a plugin whose actions are wrong in a given way."""
 

@@ -69,7 +69,7 @@ class DecisionRule(abc.ABC):
     def decide(self, q: Query) -> Decision:
         """Who acts and with what, every answer of the rule checked before it acts (a rule of
         a plugin that answers 0.5 or NaN, or raises, is refused by name)."""
-        name = f"rule {self.id!r} ({type(self).__module__}.{type(self).__qualname__})"
+        name = self._named()
         expert = np.asarray(q.expert_action)
         if len(expert) != len(q.novice_observation):
             raise ValueError(f"{name} was given {len(expert)} expert actions for {len(q.novice_observation)} states")
@@ -83,6 +83,26 @@ class DecisionRule(abc.ABC):
             expert = checks.finite_array(f"{name}: expert_acts_with", taken, expert.shape)
         action = np.where(acts.reshape(acts.shape + (1,) * (expert.ndim - 1)), novice, expert)
         return Decision(action=action, novice_acted=acts, expert_queried=queried)
+
+    def _named(self) -> str:
+        """The rule as errors name it: its id and class."""
+        return f"rule {self.id!r} ({type(self).__module__}.{type(self).__qualname__})"
+
+    def checked_decision(self, q: Query) -> Decision:
+        """`decide(q)`, checked whatever the rule overrides: a rule that overrides `decide`
+        itself has its Decision checked as `decide` checks each answer (the loop calls this)."""
+        if type(self).decide is DecisionRule.decide:
+            return self.decide(q)
+        name = self._named()
+        decision = self._answer(name, self.decide, q)
+        if not isinstance(decision, Decision):
+            raise ValueError(f"{name}: decide must return a rules.Decision, got {type(decision).__name__}")
+        expert = np.asarray(q.expert_action)
+        batch = (len(expert),)
+        return Decision(action=checks.finite_array(f"{name}: decide's action", decision.action, expert.shape),
+                        novice_acted=checks.boolean_array(f"{name}: decide's novice_acted", decision.novice_acted, batch),
+                        expert_queried=checks.boolean_array(f"{name}: decide's expert_queried", decision.expert_queried,
+                                                            batch))
 
     @staticmethod
     def _answer(name: str, method: Callable, *args: object) -> object:

@@ -71,6 +71,22 @@ class Query:
     expert_observation: dict | None = None
     """What the expert sees of each state (by key, rows per state), for gates that judge by it."""
 
+    def __post_init__(self) -> None:
+        """Every array a rule is handed is a read-only view: the loop's labels and observations
+        cannot be changed by a rule (writing to one raises, naming the rule, in `decide`)."""
+        for name in ("novice_observation", "novice_action", "expert_action", "samples", "episodes"):
+            value = getattr(self, name)
+            if value is not None:
+                setattr(self, name, _read_only(value))
+        if self.expert_observation is not None:
+            self.expert_observation = {key: _read_only(v) for key, v in self.expert_observation.items()}
+
+
+def _read_only(value: object) -> np.ndarray:
+    view = np.asarray(value).view()
+    view.flags.writeable = False
+    return view
+
 
 @dataclasses.dataclass
 class Decision:
