@@ -34,6 +34,8 @@ from dropdagger.runs import RunFolder, RunFolderError, open_runs, recorded_ident
 
 __all__ = ["DaggerConfig", "RunSpec", "env_factory", "identity_columns", "load_run", "rollout", "run", "run_group"]
 
+CHECKPOINT_KEYS = ("epoch", "records", "obs", "labels", "hold_obs", "hold_labels", "novice", "rule")
+"""What a run's checkpoint holds (beside its identity)."""
 COLUMNS = ("rule", "tau", "p", "dropout", "seed", "epoch", "safety_return", "learning_return", "novice_fraction",
            "crashes", "dataset_size")
 
@@ -146,14 +148,34 @@ class _Run:
         self.pending: dict = {}
         state = folder.load() if folder is not None else None
         if state is not None:
-            self.epoch = int(state["epoch"])
-            self.records = list(state["records"])
-            self.obs, self.labels = state["obs"].numpy(), state["labels"].numpy()
-            self.hold_obs, self.hold_labels = state["hold_obs"].numpy(), state["hold_labels"].numpy()
-            self.novice.load_state_dict(state["novice"])
-            spec.rule.load_state_dict(state["rule"])
+            self._restore(state, folder)
             folder.write_table(self.rows(), COLUMNS)  # repairs a deleted or truncated table
             _check_trainer(folder, self.records, self.novice.config, self.done)
+
+    def _restore(self, state: dict, folder: RunFolder) -> None:
+        """Takes up a verified checkpoint, refusing one of another layout or whose epoch
+        disagrees with its records (nothing is written before it is whole)."""
+        def refuse(what: str, err: Exception | None = None) -> RunFolderError:
+            return RunFolderError(f"{folder.checkpoint} {what}; delete it to recompute the run"
+                                  + (f" ({type(err).__name__}: {err})" if err is not None else ""))
+
+        missing = [key for key in CHECKPOINT_KEYS if key not in state]
+        if missing:
+            raise refuse(f"was written by another layout of checkpoints (it lacks {missing})")
+        records = list(state["records"])
+        epoch = state["epoch"]
+        if not (checks.is_integer(epoch) and int(epoch) == len(records)
+                and [r.get("epoch") for r in records] == list(range(len(records)))):
+            raise refuse(f"says epoch {epoch!r} but holds the records of epochs {[r.get('epoch') for r in records]}")
+        try:
+            obs, labels = state["obs"].numpy(), state["labels"].numpy()
+            hold_obs, hold_labels = state["hold_obs"].numpy(), state["hold_labels"].numpy()
+            self.novice.load_state_dict(state["novice"])
+            self.spec.rule.load_state_dict(state["rule"])
+        except (KeyError, TypeError, AttributeError, RuntimeError) as err:  # torch's for weights of other shapes
+            raise refuse("does not fit this run's novice or rule", err) from err
+        self.epoch, self.records = int(epoch), records
+        self.obs, self.labels, self.hold_obs, self.hold_labels = obs, labels, hold_obs, hold_labels
 
     @property
     def done(self) -> bool:

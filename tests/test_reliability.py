@@ -804,3 +804,28 @@ def test_a_subclass_keeping_a_builtins_id_never_reads_the_builtins_folder(tmp_pa
     assert all(r["novice_fraction"] == 0 for r in rows)
     recorded = json.loads((tmp_path / "own" / "config.json").read_text())
     assert recorded["rule_class"].endswith("test_reliability:_KeepsTheId")
+
+
+@pytest.mark.parametrize("change, match", [
+    (lambda state: state.pop("hold_obs"), r"was written by another layout of checkpoints \(it lacks \['hold_obs'\]\)"),
+    (lambda state: state.update(epoch=1), r"says epoch 1 but holds the records of epochs \[0, 1\]"),
+    (lambda state: state["records"].pop(), r"says epoch 2 but holds the records of epochs \[0\]"),
+    (lambda state: state.update(novice={"params": 1}), r"does not fit this run's novice or rule; delete it to recompute the run \(AttributeError"),
+])
+def test_a_checkpoint_of_another_layout_or_epoch_is_one_error(tmp_path: Path, expert, monkeypatch, change,
+                                                                match: str) -> None:
+    """A checkpoint that verifies but does not hold what this version writes is refused by name,
+    before anything is written (the table keeps the finished epochs)."""
+    dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
+    table = (tmp_path / "results.csv").read_text()
+    verified = RunFolder.load
+
+    def load(self):
+        state = verified(self)
+        change(state)
+        return state
+
+    monkeypatch.setattr(RunFolder, "load", load)
+    with pytest.raises(RunFolderError, match=r"checkpoint.pt " + match):
+        dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
+    assert (tmp_path / "results.csv").read_text() == table
