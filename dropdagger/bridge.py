@@ -18,6 +18,7 @@ as dm_env has them.
 from __future__ import annotations
 
 import hashlib
+import math
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -46,19 +47,56 @@ class DmEnvFromGym(dm_env.Environment):
         self.env, self._seed, self._done = env, seed, True
         self._obs_space = _box(env.observation_space, "observation", env)
         self._act_space = _box(env.action_space, "action", env)
+        spec = getattr(env, "spec", None)
+        self.name = f"gymnasium environment {getattr(spec, 'id', None) or type(env).__name__}"
+        """The environment as errors name it (its gymnasium id, else its class)."""
+
+    def _call(self, method: str, *args: Any, **kwargs: Any) -> tuple:
+        """`env.method(...)`'s answer as the tuple gymnasium's API returns, or one error naming the environment."""
+        size = 2 if method == "reset" else 5
+        try:
+            answer = getattr(self.env, method)(*args, **kwargs)
+        except Exception as err:  # noqa: BLE001 - any fault of the environment's code, named
+            raise ValueError(f"{self.name}: its {method} raised {type(err).__name__}: {err}") from err
+        if not (isinstance(answer, tuple) and len(answer) == size):
+            expected = "(observation, info)" if size == 2 else "(observation, reward, terminated, truncated, info)"
+            got = f"a {len(answer)}-tuple" if isinstance(answer, tuple) else type(answer).__name__
+            raise ValueError(f"{self.name}: its {method} must return {expected} as gymnasium's API does, got {got}"
+                             + (" (gym's old 4-tuple step)" if size == 5 and got == "a 4-tuple" else ""))
+        return answer
+
+    def _observation(self, value: Any, method: str) -> dict[str, np.ndarray]:
+        """The observation as the dm_env view holds it, checked against the observation space."""
+        shape = tuple(self._obs_space.shape)
+        try:
+            array = np.asarray(value, dtype=np.float64)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"{self.name}: its {method} returned an observation that is not numbers ({err})") from err
+        if array.shape != shape:
+            raise ValueError(f"{self.name}: its {method} returned an observation of shape {array.shape}, not its "
+                             f"observation space's {shape}")
+        if not np.isfinite(array).all():
+            raise ValueError(f"{self.name}: its {method} returned a non-finite observation: {array.tolist()}")
+        return {KEY: array}
 
     def reset(self) -> dm_env.TimeStep:
-        observation, _ = self.env.reset(seed=self._seed)
+        observation, _ = self._call("reset", seed=self._seed)
         self._seed, self._done = None, False  # later episodes continue the environment's stream
-        return dm_env.restart({KEY: np.asarray(observation, dtype=np.float64)})
+        return dm_env.restart(self._observation(observation, "reset"))
 
     def step(self, action: np.ndarray) -> dm_env.TimeStep:
         if self._done:
             return self.reset()
         action = np.clip(np.asarray(action, dtype=self._act_space.dtype).reshape(self._act_space.shape),
                          self._act_space.low, self._act_space.high)
-        observation, reward, terminated, truncated, _ = self.env.step(action)
-        observation = {KEY: np.asarray(observation, dtype=np.float64)}
+        observation, reward, terminated, truncated, _ = self._call("step", action)
+        observation = self._observation(observation, "step")
+        try:
+            number = float(reward) if np.ndim(reward) == 0 else math.nan
+        except (TypeError, ValueError):
+            number = math.nan
+        if not math.isfinite(number):
+            raise ValueError(f"{self.name}: its step returned the reward {reward!r}, not a finite number")
         self._done = bool(terminated or truncated)
         if terminated:
             return dm_env.termination(float(reward), observation)

@@ -112,3 +112,53 @@ def test_the_default_novice_sees_a_small_observation_whole_and_its_folder_says_s
     assert spec.identity(3) == dagger.RunSpec(task, expert, rules.BehaviorCloning(), dataclasses.replace(
         config, novice=NoviceConfig(train_epochs=1, dropout_inputs=False))).identity()
     assert "dropout_inputs" not in spec.identity(100)["config"]["novice"]  # as the paper's tasks recorded it
+
+
+class _Faulty(gymnasium.Env):
+    """A small environment whose reset or step goes wrong in a given way."""
+
+    observation_space = gymnasium.spaces.Box(-1, 1, (2,))
+    action_space = gymnasium.spaces.Box(-1, 1, (1,))
+
+    def __init__(self, reset=None, step=None) -> None:
+        self.bad_reset, self.bad_step = reset, step
+
+    def reset(self, *, seed=None, options=None):
+        return self.bad_reset() if self.bad_reset else (np.zeros(2, np.float32), {})
+
+    def step(self, action):
+        return self.bad_step() if self.bad_step else (np.zeros(2, np.float32), 0.0, False, False, {})
+
+
+class _Still:
+    """A policy with SB3's predict that always answers 0."""
+
+    def predict(self, observation, deterministic=True):
+        return np.zeros((len(observation), 1), np.float32), None
+
+
+def _boom():
+    raise RuntimeError("the simulator died")
+
+
+@pytest.mark.parametrize("faults, match", [
+    ({"reset": lambda: (np.zeros(3), {})}, r"its reset returned an observation of shape \(3,\), not its observation "
+                                           r"space's \(2,\)"),
+    ({"reset": lambda: (np.array([np.nan, 0.0]), {})}, r"its reset returned a non-finite observation: \[nan, 0.0\]"),
+    ({"reset": lambda: (np.array(["a", "b"]), {})}, r"its reset returned an observation that is not numbers"),
+    ({"reset": lambda: np.zeros(2)}, r"its reset must return \(observation, info\) as gymnasium's API does, got ndarray"),
+    ({"step": _boom}, r"its step raised RuntimeError: the simulator died"),
+    ({"step": lambda: (np.zeros(2), 0.0, False, {})}, r"its step must return \(observation, reward, terminated, truncated, "
+                                                      r"info\) as gymnasium's API does, got a 4-tuple \(gym's old 4-tuple step\)"),
+    ({"step": lambda: (np.zeros(2), "much", False, False, {})}, r"its step returned the reward 'much', not a finite number"),
+])
+def test_a_faulty_gymnasium_environment_is_named_not_the_expert(faults, match: str) -> None:
+    task = bridge.gym_task(lambda: _Faulty(**faults)) if "step" in faults else None
+    env = bridge.DmEnvFromGym(_Faulty(**faults))
+    with pytest.raises(ValueError, match=r"^gymnasium environment _Faulty: " + match):
+        env.reset()
+        env.step(np.zeros(1))
+    if task is not None:  # in the loop, the same line (not the expert's or the rule's)
+        expert = bridge.PolicyExpert(_Still(), (2,), (1,))
+        with pytest.raises(ValueError, match=r"gymnasium environment _Faulty: " + match):
+            dagger.run(task, expert, rules.BehaviorCloning(), dagger.DaggerConfig(epochs=1, episodes=1, eval_episodes=1))
