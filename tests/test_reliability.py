@@ -829,3 +829,26 @@ def test_a_checkpoint_of_another_layout_or_epoch_is_one_error(tmp_path: Path, ex
     with pytest.raises(RunFolderError, match=r"checkpoint.pt " + match):
         dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
     assert (tmp_path / "results.csv").read_text() == table
+
+
+class _Gain(experts.base.Expert):
+    """A plugin's expert with one constructor setting and the default identity."""
+
+    domain = "dubins_room"
+    observation_shapes = {"pose": (3,)}
+    action_shape = (1,)
+
+    def __init__(self, gain: float) -> None:
+        self.gain = gain
+        self._cache = object()  # private state is no setting
+
+    def act(self, observations):
+        return np.clip(self.gain * observations["pose"][:, 2:3], -1.0, 1.0)
+
+
+def test_an_expert_built_with_other_settings_is_refused_in_the_first_ones_folder(tmp_path: Path) -> None:
+    assert _Gain(1.0).identity() == {"expert": "_Gain", "gain": 1.0}
+    dagger.run(TASK, _Gain(1.0), rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
+    dagger.run(TASK, _Gain(1.0), rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)  # the same: its records
+    with pytest.raises(RunFolderError, match="another configuration"):
+        dagger.run(TASK, _Gain(2.0), rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)

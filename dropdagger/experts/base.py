@@ -60,9 +60,11 @@ class Expert(abc.ABC):
         return actions, actions
 
     def identity(self) -> dict:
-        """What tells this expert apart in a run's identity: its class and settings (experts
-        with weights add their checksum)."""
-        return {"expert": type(self).__name__}
+        """What tells this expert apart in a run's identity: its class and settings (by
+        default every public attribute holding a number, string, boolean or a short list of
+        them; experts with weights add their checksum), so a run folder refuses the same
+        class built with other settings instead of returning the first one's records."""
+        return {"expert": type(self).__name__, **_settings(self)}
 
     def begin_episodes(self, episodes: np.ndarray, observations: Mapping[str, np.ndarray]) -> None:
         """Tells the expert that episodes `episodes` (ids) start at `observations` (stacked).
@@ -114,6 +116,32 @@ class Expert(abc.ABC):
                 raise ValueError(f"observation[{key!r}] must be finite")
             out[key] = value
         return out
+
+
+_NOT_SETTINGS = ("domain", "observation_shapes", "action_shape")
+_PLAIN = (bool, int, float, str, type(None))
+
+
+def _plain(value: object) -> object:
+    """`value` as JSON data where it is a setting (a number, string, boolean, None or up to 64
+    of them), else `_PLAIN` itself (not a setting)."""
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not np.isfinite(value):
+        return repr(value)
+    if isinstance(value, _PLAIN):
+        return value
+    if isinstance(value, (tuple, list, np.ndarray)) and np.ndim(value) <= 2 and np.size(value) <= 64:
+        items = [_plain(v) for v in (value.tolist() if isinstance(value, np.ndarray) else value)]
+        return _PLAIN if any(v is _PLAIN for v in items) else items
+    return _PLAIN
+
+
+def _settings(expert: Expert) -> dict:
+    """An expert's public attributes that are settings (`_plain`), by name."""
+    found = {name: _plain(value) for name, value in sorted(vars(expert).items())
+             if not name.startswith("_") and name not in _NOT_SETTINGS}
+    return {name: value for name, value in found.items() if value is not _PLAIN}
 
 
 class CheckedExpert(Expert):
