@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
+import threading
 from pathlib import Path
 
 # Names checked before anything heavy loads (torch, MuJoCo), so that `--help` and a mistyped name
@@ -315,16 +317,28 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, handled as Ctrl-C is: local workers ended, what finished kept, one exit line (and
+    no multiprocessing warnings after it: the interpreter exits normally)."""
+
+
+def _terminated(signum: int, frame: object) -> None:
+    raise Terminated
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = build_parser()
     args = parser.parse_args(argv)
     if os.getcwd() not in sys.path:  # "module:attribute" names from the current folder, as with `python -m`
         sys.path.insert(0, os.getcwd())
+    previous = signal.signal(signal.SIGTERM, _terminated) if threading.current_thread() is threading.main_thread() \
+        else None
     try:
         args.func(args)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as err:
         progress.close_all()  # a bar left open would be redrawn below the last line
-        parser.exit(130, f"dropdagger {args.command}: interrupted; {INTERRUPTED.get(args.command, 'files already written are kept')}\n")
+        how, code = ("terminated", 143) if isinstance(err, Terminated) else ("interrupted", 130)
+        parser.exit(code, f"dropdagger {args.command}: {how}; {INTERRUPTED.get(args.command, 'files already written are kept')}\n")
     except Exception as err:  # the library's errors are one line; anything else is a bug, shown whole
         experiments = sys.modules.get("dropdagger.experiments")  # where it is not loaded, no worker ran
         expected = (ValueError, OSError, ImportError,  # RunFolderError is a ValueError; a TypeError is a bug
@@ -333,6 +347,9 @@ def main(argv: list[str] | None = None) -> None:
             raise
         message = str(err).splitlines()[0] if str(err) else type(err).__name__
         parser.exit(2, f"dropdagger {args.command}: error: {message}\n")
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":
