@@ -342,7 +342,7 @@ def main(argv: list[str] | None = None) -> None:
     except Exception as err:  # the library's errors are one line; anything else is a bug, shown whole
         experiments = sys.modules.get("dropdagger.experiments")  # where it is not loaded, no worker ran
         expected = (ValueError, OSError, ImportError,  # RunFolderError is a ValueError; a TypeError is a bug
-                    *((experiments.WorkerDied,) if experiments else ()))
+                    *((experiments.Stopped,) if experiments else ()))
         if not isinstance(err, expected) or os.environ.get("DROPDAGGER_DEBUG"):
             raise
         message = str(err).splitlines()[0] if str(err) else type(err).__name__

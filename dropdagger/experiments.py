@@ -15,6 +15,7 @@ from __future__ import annotations
 import concurrent.futures
 import concurrent.futures.process
 import json
+import logging
 import os
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -31,8 +32,16 @@ from dropdagger.outputs import (_final_rows, _identity, log_invocation, output_r
 from dropdagger.runs import prepare_folder
 
 
-class WorkerDied(RuntimeError):
-    """A worker process of `reproduce --workers N` ended abruptly (its finished epochs are kept)."""
+class Stopped(RuntimeError):
+    """A sweep stopped by what runs it, not by its settings (its finished epochs are kept)."""
+
+
+class WorkerDied(Stopped):
+    """A worker process of `reproduce --workers N` ended abruptly."""
+
+
+class SchedulerLost(Stopped):
+    """The Dask scheduler of `reproduce --scheduler` went away mid-sweep."""
 
 
 def expert_for(task: str, task_kwargs: Mapping, options: Mapping = ()):
@@ -144,7 +153,22 @@ def executor_for(workers: int, scheduler: str | None,
         except (OSError, TimeoutError, ValueError) as err:
             raise ValueError(f"cannot reach the Dask scheduler at {scheduler!r} ({err}); check the address "
                              "(e.g. tcp://host:8786) and that the scheduler runs") from err
-        return client.get_executor(), client.close
+        # The client's own log of a lost connection (tracebacks at ERROR) would follow the one line
+        # the command ends with; a lost scheduler is reported as SchedulerLost instead.
+        loggers = [logging.getLogger(name) for name in list(logging.root.manager.loggerDict)
+                   if name == "distributed" or name.startswith("distributed.")]
+        levels = [logger.level for logger in loggers]
+        for logger in loggers:
+            logger.setLevel(logging.CRITICAL)
+
+        def release() -> None:
+            try:
+                client.close(timeout=10)
+            finally:
+                for logger, level in zip(loggers, levels):
+                    logger.setLevel(level)
+
+        return client.get_executor(), release
     if workers > 1:
         import multiprocessing
 
@@ -227,6 +251,10 @@ def _run_units(units: Sequence[Sequence[RunEntry]], out: Path, threads: int, exe
     except concurrent.futures.process.BrokenProcessPool as err:
         raise WorkerDied(f"a worker process died (killed, or out of memory) while running {out}; every finished "
                          "DAgger epoch is kept: rerun the same command to resume exactly") from err
+    except concurrent.futures.CancelledError as err:  # a Dask executor's futures, when its scheduler is gone
+        raise SchedulerLost(f"lost the Dask scheduler while running {out} (its work was cancelled); every finished "
+                            "DAgger epoch is kept: start the scheduler and workers again and rerun the same command "
+                            "to resume") from err
     except KeyboardInterrupt:  # local workers ignore Ctrl-C (so print nothing): end them; saved epochs are atomic
         for process in list((getattr(executor, "_processes", None) or {}).values()):
             process.terminate()
