@@ -180,9 +180,9 @@ class CombinedController(_ExpertQueries):
         query = Query(
             epoch=self.epoch,
             novice_observation=novice_obs,
-            novice_action=self.novice.act(novice_obs),
+            novice_action=finite_output(self.novice, "act", self.novice.act(novice_obs)),
             expert_action=actions,
-            samples=self.novice.sample(novice_obs, n) if n > 0 else None,
+            samples=finite_output(self.novice, "sample", self.novice.sample(novice_obs, n)) if n > 0 else None,
             rng=self.rng,
             space=self.space,
             episodes=episodes,
@@ -191,6 +191,18 @@ class CombinedController(_ExpertQueries):
         decision = self.rule.checked_decision(query)
         self.last_query, self.last_decision = query, decision  # what the rule saw (animations draw its p_hat)
         return Step(decision.action, decision.novice_acted, decision.expert_queried, labels)
+
+
+def finite_output(novice: Novice, method: str, value: np.ndarray) -> np.ndarray:
+    """`value`, the novice's answer, or ValueError naming the novice where it is not finite (a
+    module of one's own that outputs NaN is named, not the rule that reads its actions)."""
+    array = np.asarray(value)
+    if array.dtype.kind == "f" and not np.isfinite(array).all():
+        module = getattr(getattr(novice, "config", None), "module", None)
+        name = f"the novice module {module!r}" if module else "the novice"
+        raise ValueError(f"{name} gave non-finite actions ({method}, {int((~np.isfinite(array)).sum())} of "
+                         f"{array.size} numbers): check its weights and outputs, or lower the learning rate")
+    return value
 
 
 class NoviceController(Controller):
@@ -210,7 +222,7 @@ class NoviceController(Controller):
             actions = self.novice.sample(novice_obs, 1)[0]
         else:
             actions = self.space.center(self.novice.sample(novice_obs, MEAN_SAMPLES))
-        return Step(actions, np.ones(n, dtype=bool), np.zeros(n, dtype=bool))
+        return Step(finite_output(self.novice, self.policy, actions), np.ones(n, dtype=bool), np.zeros(n, dtype=bool))
 
 
 @dataclasses.dataclass

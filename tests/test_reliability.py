@@ -852,3 +852,33 @@ def test_an_expert_built_with_other_settings_is_refused_in_the_first_ones_folder
     dagger.run(TASK, _Gain(1.0), rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)  # the same: its records
     with pytest.raises(RunFolderError, match="another configuration"):
         dagger.run(TASK, _Gain(2.0), rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
+
+
+PLUGINS = '''
+import torch
+
+def raising_loader(env=None, **options):
+    raise RuntimeError("no expert here")
+
+class NaNNet(torch.nn.Module):
+    def __init__(self, inputs, outputs):
+        super().__init__()
+        self.layer, self.dropout = torch.nn.Linear(inputs, outputs), torch.nn.Dropout(0.1)
+
+    def forward(self, x):
+        return self.layer(self.dropout(x)) * float("nan")
+
+def nan_net(obs_size, act_size):
+    return NaNNet(obs_size, act_size)
+'''
+
+
+def test_a_raising_expert_loader_and_a_nan_novice_module_are_named(tmp_path: Path, monkeypatch, expert) -> None:
+    (tmp_path / "lab_plugins.py").write_text(PLUGINS)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    with pytest.raises(ValueError, match=r"^the expert loader 'lab_plugins:raising_loader' raised RuntimeError: "
+                                         r"no expert here$"):
+        experts.load(load="lab_plugins:raising_loader")
+    config = DaggerConfig(epochs=1, episodes=2, eval_episodes=2, novice=NoviceConfig(module="lab_plugins:nan_net"))
+    with pytest.raises(ValueError, match=r"^the novice module 'lab_plugins:nan_net' gave non-finite actions \(act, "):
+        dagger.run(TASK, expert, rules.DropoutDAgger(), config, seed=0)

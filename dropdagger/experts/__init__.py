@@ -99,7 +99,14 @@ def load(domain_name: str | None = None, env: object | None = None, load: str | 
         if task_expert is not None and domain_name is not None and task_expert.startswith(domain_name + "_"):
             name = task_expert  # a domain's variant task names its own expert
         loader = EXPERTS.lookup(name)
-    expert = loader(env=env, **options)
+    try:
+        expert = loader(env=env, **options)
+    except (ValueError, TypeError) as err:
+        if isinstance(err, ValueError) or options:  # the loader's own refusal, or settings it does not take
+            raise
+        raise ValueError(f"the expert loader {name!r} raised TypeError: {err}") from err
+    except Exception as err:  # noqa: BLE001 - any fault of a loader's code, named
+        raise ValueError(f"the expert loader {name!r} raised {type(err).__name__}: {err}") from err
     if not isinstance(expert, Expert):
         raise ValueError(f"the expert loader for {name!r} gave {expert!r}, not an Expert")
     return expert
