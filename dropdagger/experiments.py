@@ -251,6 +251,12 @@ def _run_units(units: Sequence[Sequence[RunEntry]], out: Path, threads: int, exe
     except concurrent.futures.process.BrokenProcessPool as err:
         raise WorkerDied(f"a worker process died (killed, or out of memory) while running {out}; every finished "
                          "DAgger epoch is kept: rerun the same command to resume exactly") from err
+    except ValueError as err:
+        if isinstance(executor, concurrent.futures.ProcessPoolExecutor):  # local workers share this path
+            raise
+        hint = " (a plugin must be importable where the workers run: install it there, or start them from the " \
+               "folder that holds it)" if "cannot import" in str(err) else ""
+        raise ValueError(f"on a Dask worker: {err}{hint}") from err
     except concurrent.futures.CancelledError as err:  # a Dask executor's futures, when its scheduler is gone
         raise SchedulerLost(f"lost the Dask scheduler while running {out} (its work was cancelled); every finished "
                             "DAgger epoch is kept: start the scheduler and workers again and rerun the same command "

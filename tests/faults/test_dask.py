@@ -118,3 +118,35 @@ def test_a_lost_scheduler_is_one_line_and_the_rerun_resumes(tmp_path: Path, loca
         _, stderr = rerun.communicate(timeout=600)
     assert rerun.returncode == 0, stderr[-2000:]
     assert _tables(out) == local_table
+
+
+RULE = '''
+import dataclasses
+from typing import ClassVar
+
+from dropdagger import rules
+
+
+@dataclasses.dataclass
+class Never(rules.DecisionRule):
+    id: ClassVar[str] = "never"
+
+    def novice_acts(self, q):
+        return q.expert_action[:, 0] != q.expert_action[:, 0]
+'''
+
+
+def test_a_plugin_the_workers_cannot_import_is_named_with_where(tmp_path: Path) -> None:
+    """The client imports a rule from its folder; the workers, started elsewhere, cannot."""
+    here = tmp_path / "course"
+    here.mkdir()
+    (here / "lab_rules.py").write_text(RULE)
+    (here / "never.toml").write_text('figure = "never"\ntask = "dubins_room/exit"\n[[runs]]\nrule = "lab_rules:Never"\n')
+    with cluster(tmp_path / "cluster") as (address, _, _):
+        process = _cli([*SWEEP[:1], str(here / "never.toml"), *SWEEP[2:], "--scheduler", address], tmp_path / "out",
+                       cwd=here)
+        _, stderr = process.communicate(timeout=300)
+    last = [line for line in stderr.replace("\r", "\n").splitlines() if line.strip()][-1]
+    assert process.returncode == 2 and "Traceback" not in stderr, stderr[-2000:]
+    assert last.startswith("dropdagger reproduce: error: on a Dask worker: rule 'lab_rules:Never': cannot import "
+                           "'lab_rules'") and "importable where the workers run" in last, last
