@@ -185,20 +185,19 @@ def test_the_text_reports_do_without_matplotlib() -> None:
 
 
 def test_a_run_builds_the_environments_it_steps_and_one_that_checks_its_parameters(tmp_path: Path, monkeypatch) -> None:
+    from dm_control.rl import control
+
     from dropdagger import cli, environments
-    from dropdagger import tasks as task_package
-    from dropdagger.tasks import suite
 
     monkeypatch.setattr(environments, "_FACTORIES", {})
     built = []
-    real = suite.load
+    real = control.Environment.__init__
 
-    def counting(*args, **kwargs):
-        built.append(args[:2])
-        return real(*args, **kwargs)
+    def counting(self, *args, **kwargs):  # every dm_control environment, however it is made
+        built.append(type(self).__name__)
+        real(self, *args, **kwargs)
 
-    monkeypatch.setattr(suite, "load", counting)
-    monkeypatch.setattr(task_package, "load", counting)
+    monkeypatch.setattr(control.Environment, "__init__", counting)
     cli.main(["run", "--task", "dubins_room/exit", "--rule", "dropout_dagger", "--quick", "--episodes", "4",
               "--eval-episodes", "4", "--epochs", "1", "--out", str(tmp_path), "--quiet"])
     assert len(built) == 4 + 1  # the batch of 4 it steps, and the probe that checked the task's parameters
