@@ -66,9 +66,9 @@ many tradeoff_dubins_grid results/tradeoff_dubins_grid 0 2 tradeoff_dubins_grid
 many tradeoff_fig5_grid results/tradeoff_fig5_grid 0 2 tradeoff_fig5_grid
 many tradeoff_cheetah_hidden_grid results/tradeoff_cheetah_hidden_grid 0 2 tradeoff_cheetah_hidden_grid
 many tradeoff_cheetah_hidden results/tradeoff_cheetah_hidden 0 9 tradeoff_cheetah_hidden
-# Every gate on three tasks (docs/gates.md), 10 seeds at full size: its report, the burden
+# Every gate on three tasks (docs/gates.md), 20 seeds at full size: its report, the burden
 # figures and which gate wins where.
-"$BIN/dropdagger" reproduce gates --seeds $(seq 0 9) --out results/gates --workers 2 --quiet
+"$BIN/dropdagger" reproduce gates --seeds $(seq 0 19) --out results/gates --workers 2 --quiet
 mkdir -p docs/results/gates
 cp results/gates/results.csv results/gates/reproduce.json docs/results/gates/
 "$BIN/dropdagger" plot results/gates --out docs/results/gates
