@@ -20,7 +20,7 @@ import numpy as np
 from dm_control.suite import base
 
 from dropdagger.experts.base import Expert
-from dropdagger.novice import Novice
+from dropdagger.novice.protocol import NovicePolicy, finite_output
 from dropdagger.rules import CONTINUOUS, ActionSpace, Decision, DecisionRule, Query
 from dropdagger import tasks
 # Re-exported: how the loop resolves and sees a task (dropdagger.environments) was first here.
@@ -160,7 +160,7 @@ class ExpertController(_ExpertQueries):
 class CombinedController(_ExpertQueries):
     """The combined system: expert and novice propose, the rule decides."""
 
-    def __init__(self, expert: Expert, novice: Novice, rule: DecisionRule, epoch: int, rng: np.random.Generator,
+    def __init__(self, expert: Expert, novice: NovicePolicy, rule: DecisionRule, epoch: int, rng: np.random.Generator,
                  space: ActionSpace = CONTINUOUS) -> None:
         super().__init__(expert)
         self.novice, self.rule, self.epoch, self.rng, self.space = novice, rule, epoch, rng, space
@@ -193,23 +193,11 @@ class CombinedController(_ExpertQueries):
         return Step(decision.action, decision.novice_acted, decision.expert_queried, labels)
 
 
-def finite_output(novice: Novice, method: str, value: np.ndarray) -> np.ndarray:
-    """`value`, the novice's answer, or ValueError naming the novice where it is not finite (a
-    module of one's own that outputs NaN is named, not the rule that reads its actions)."""
-    array = np.asarray(value)
-    if array.dtype.kind == "f" and not np.isfinite(array).all():
-        module = getattr(getattr(novice, "config", None), "module", None)
-        name = f"the novice module {module!r}" if module else "the novice"
-        raise ValueError(f"{name} gave non-finite actions ({method}, {int((~np.isfinite(array)).sum())} of "
-                         f"{array.size} numbers): check its weights and outputs, or lower the learning rate")
-    return value
-
-
 class NoviceController(Controller):
     """The novice alone (learning performance): its deterministic action (dropout off), one
     MC-dropout sample ("sample"), or the summary of `MEAN_SAMPLES` samples ("mean")."""
 
-    def __init__(self, novice: Novice, policy: str = "deterministic", space: ActionSpace = CONTINUOUS) -> None:
+    def __init__(self, novice: NovicePolicy, policy: str = "deterministic", space: ActionSpace = CONTINUOUS) -> None:
         if policy not in EVAL_POLICIES:
             raise ValueError(f"policy must be one of {list(EVAL_POLICIES)}, got {policy!r}")
         self.novice, self.policy, self.space = novice, policy, space
@@ -406,7 +394,7 @@ class Phase:
         return episode_seeds(seed, epoch, self.starts, episodes)
 
 
-def phase(expert: Expert, novice: Novice | None, rule: DecisionRule | None, seed: int, epoch: int,
+def phase(expert: Expert, novice: NovicePolicy | None, rule: DecisionRule | None, seed: int, epoch: int,
           space: ActionSpace, policy: str = "deterministic") -> Phase:
     """The controller of DAgger epoch `epoch` of run seed `seed`, seeded as the loop seeds it, so
     the loop, `rollout` and `animation.record` drive the same episodes: the combined system under
@@ -427,7 +415,7 @@ def phase(expert: Expert, novice: Novice | None, rule: DecisionRule | None, seed
 def rollout(
     task: str | EnvFactory,
     expert: Expert,
-    novice: Novice | None,
+    novice: NovicePolicy | None,
     rule: DecisionRule | None,
     episodes: int,
     seed: int = 0,

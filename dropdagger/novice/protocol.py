@@ -50,3 +50,15 @@ class NovicePolicy(Protocol):
 
     def load_state_dict(self, state: dict) -> None:
         """Restores what `state_dict` gave."""
+
+
+def finite_output(novice: NovicePolicy, method: str, value: np.ndarray) -> np.ndarray:
+    """`value`, the novice's answer, or ValueError naming the novice where it is not finite (a
+    module of one's own that outputs NaN is named, not the rule that reads its actions)."""
+    array = np.asarray(value)
+    if array.dtype.kind == "f" and not np.isfinite(array).all():
+        module = getattr(getattr(novice, "config", None), "module", None)
+        name = f"the novice module {module!r}" if module else "the novice"
+        raise ValueError(f"{name} gave non-finite actions ({method}, {int((~np.isfinite(array)).sum())} of "
+                         f"{array.size} numbers): check its weights and outputs, or lower the learning rate")
+    return value
