@@ -201,3 +201,31 @@ def test_the_gates_figures_are_drawn_with_their_own_panels_and_titles() -> None:
     assert entry["title"] == "Every gate: Dubins room, 5 m/s" and "interventions" in entry["panels"]
     assert presets.shipped_figure("fig5") == presets.load_preset("fig5")
     assert presets.shipped_figure("my_own_figure") == {}
+
+
+QUIET_GATES = """
+import warnings
+from dropdagger import dagger, experts, rules
+from dropdagger.dagger import DaggerConfig
+from dropdagger.novice import NoviceConfig
+
+config = DaggerConfig(epochs=2, episodes=2, eval_episodes=1, novice=NoviceConfig(train_steps=20),
+                      task_kwargs={"time_limit": 6.0})
+expert = experts.load("dubins_room")
+with warnings.catch_warnings(record=True) as caught:
+    warnings.simplefilter("always")
+    for rule in (rules.SafeDAgger(epochs=2), rules.LazyDAgger(epochs=2), rules.ThriftyDAgger(fit_steps=20)):
+        dagger.run("dubins_room/exit", expert, rule, config, seed=0)
+print([str(w.message)[:80] for w in caught])
+"""
+
+
+def test_the_learned_parts_read_the_read_only_arrays_without_a_warning() -> None:
+    """The arrays handed to rules are read-only; the networks that learn from them copy, so torch
+    has nothing to warn about (it would warn once per process: a fresh one)."""
+    import subprocess
+    import sys
+
+    result = subprocess.run([sys.executable, "-c", QUIET_GATES], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert "not writable" not in result.stdout + result.stderr, result.stdout

@@ -43,7 +43,7 @@ class DeviationClassifier:
     def fit(cls, observations: np.ndarray, deviates: np.ndarray, seed: int, epochs: int) -> DeviationClassifier:
         """Cross-entropy on minibatches of 256 in a fresh order each epoch, Adam 1e-3."""
         generator = torch.Generator().manual_seed(int(seed))
-        x = torch.as_tensor(np.asarray(observations, dtype=np.float32))
+        x = torch.as_tensor(np.array(observations, dtype=np.float32))
         y = torch.as_tensor(deviates, dtype=torch.float32)
         mean, std = x.mean(0), x.std(0, unbiased=False).clamp(min=1e-6)
         x = (x - mean) / std
@@ -58,7 +58,7 @@ class DeviationClassifier:
 
     def safe_probability(self, observations: np.ndarray) -> np.ndarray:
         """The predicted probability of staying close, (B,)."""
-        x = (torch.as_tensor(np.asarray(observations, dtype=np.float32)) - self.mean) / self.std
+        x = (torch.as_tensor(np.array(observations, dtype=np.float32)) - self.mean) / self.std
         with torch.no_grad():
             return torch.sigmoid(-self.net(x)[:, 0]).double().numpy()
 
@@ -93,11 +93,11 @@ class SuccessQ:
                           std=x.std(0, unbiased=False).clamp(min=1e-6))
 
     def inputs(self, observations: np.ndarray, actions: np.ndarray) -> torch.Tensor:
-        x = (torch.as_tensor(np.asarray(observations, dtype=np.float32)) - self.state["mean"]) / self.state["std"]
+        x = (torch.as_tensor(np.array(observations, dtype=np.float32)) - self.state["mean"]) / self.state["std"]
         if self.levels is not None:
             a = np.eye(self.levels, dtype=np.float32)[np.asarray(actions, dtype=int)]
         else:
-            a = np.asarray(actions, dtype=np.float32).reshape(len(x), -1)
+            a = np.array(actions, dtype=np.float32).reshape(len(x), -1)
         return torch.cat([x, torch.as_tensor(a)], 1)
 
     def fit(self, seed: int, steps: int) -> None:
