@@ -99,10 +99,10 @@ class DmEnvFromGym(dm_env.Environment):
             raise ValueError(f"{self.name}: its step returned the reward {reward!r}, not a finite number")
         self._done = bool(terminated or truncated)
         if terminated:
-            return dm_env.termination(float(reward), observation)
+            return dm_env.termination(number, observation)
         if truncated:
-            return dm_env.truncation(float(reward), observation)
-        return dm_env.transition(float(reward), observation)
+            return dm_env.truncation(number, observation)
+        return dm_env.transition(number, observation)
 
     def observation_spec(self) -> dict[str, specs.Array]:
         return {KEY: specs.Array(self._obs_space.shape, np.float64, name=KEY)}

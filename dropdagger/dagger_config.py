@@ -8,7 +8,7 @@ import json
 from collections.abc import Mapping
 
 from dropdagger import checks
-from dropdagger.novice.config import LATER_DEFAULTS, NoviceConfig
+from dropdagger.novice.config import LATER_DEFAULTS, NoviceConfig, known_settings
 
 EVAL_POLICIES = ("deterministic", "sample", "mean")
 """How the novice acts alone (`DaggerConfig.eval_policy`)."""
@@ -57,11 +57,5 @@ class DaggerConfig:
         Raises:
           ValueError: for a setting that is not a field, or a bad value.
         """
-        if not isinstance(data, Mapping):
-            raise ValueError(f"a DAgger config must be a table of settings, got {data!r}")
-        data = dict(data)
-        valid = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - valid)
-        if unknown:
-            raise ValueError(f"unknown DAgger settings {unknown}; valid: {sorted(valid)}")
+        data = known_settings(cls, data, "DAgger")
         return cls(novice=NoviceConfig.from_dict(data.pop("novice", {})), **data)

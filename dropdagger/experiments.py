@@ -30,6 +30,7 @@ from dropdagger.presets import (FIGURES, RunEntry, apply_overrides, check_preset
 from dropdagger.outputs import (_final_rows, _identity, log_invocation, output_rows, quick_figures,  # noqa: F401
                                  read_table, write_table)
 from dropdagger.runs import prepare_folder
+from dropdagger.tasks import plugins
 
 
 class Stopped(RuntimeError):
@@ -255,7 +256,7 @@ def _run_units(units: Sequence[Sequence[RunEntry]], out: Path, threads: int, exe
         if isinstance(executor, concurrent.futures.ProcessPoolExecutor):  # local workers share this path
             raise
         hint = " (a plugin must be importable where the workers run: install it there, or start them from the " \
-               "folder that holds it)" if "cannot import" in str(err) else ""
+               "folder that holds it)" if isinstance(err, plugins.NotImportable) else ""
         raise ValueError(f"on a Dask worker: {err}{hint}") from err
     except concurrent.futures.CancelledError as err:  # a Dask executor's futures, when its scheduler is gone
         raise SchedulerLost(f"lost the Dask scheduler while running {out} (its work was cancelled); every finished "

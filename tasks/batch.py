@@ -261,7 +261,7 @@ class RoomBatch(BatchEnvironment):
         self._config = first.config
         self._kernel = room.room_kernel()
         self._rooms = np.array([env.physics.kernel_addresses for env in self.envs], dtype=np.uintp)
-        self.ray_angles = first.ray_angles
+        self._ray_angles = first.ray_angles
         self._flags = np.zeros(self.num_envs, dtype=np.int32)  # room.cpp's bits: 1 crashed, 2 exited
         self._sigmas = (task.sigma_1, task.sigma_2)
         rays = self._config.n_rays
@@ -294,7 +294,7 @@ class RoomBatch(BatchEnvironment):
             self._z[live] = self._pairs[live]
         lidar, pose = observation["lidar"], observation["pose"]
         self._kernel.dd_rooms_step(self.num_envs, self._rooms.ctypes.data, mask.ctypes.data, omegas.ctypes.data,
-                                   self._flags.ctypes.data, self.ray_angles.ctypes.data, self._z.ctypes.data,
+                                   self._flags.ctypes.data, self._ray_angles.ctypes.data, self._z.ctypes.data,
                                    *self._sigmas, lidar.ctypes.data, pose.ctypes.data)
         flags = self._flags[live]
         crashed, exited = (flags & 1).astype(bool), (flags & 2).astype(bool)

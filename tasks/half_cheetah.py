@@ -145,10 +145,10 @@ class Physics(mujoco.Physics):
         """dm_control's step: the same MuJoCo calls in the same order (its legacy step,
         mj_step2, mj_step(nstep - 1), mj_step1) and its invalid-state check, on the raw
         structs; an RK4 model takes dm_control's own step."""
-        model, data, option = self.raw()
-        if not self.legacy_step or option.integrator == _RK4:
+        if not self.steps_legacy():
             super().step(nstep)
             return
+        model, data, _ = self.raw()
         before = self._warnings.tobytes()  # MuJoCo's warning counters; a step only raises them
         _mujoco.mj_step2(model, data)
         if nstep > 1:

@@ -31,6 +31,11 @@ T = TypeVar("T")
 SPEC = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_][\w.]*$")
 
 
+class NotImportable(ValueError):
+    """A plugin's module that cannot be imported where the code runs (not installed, not on the
+    path): told apart so that a caller can say where it was looked for (a Dask worker)."""
+
+
 def is_spec(name: object) -> bool:
     """Whether `name` has the form "module:attribute"."""
     return isinstance(name, str) and bool(SPEC.match(name))
@@ -54,7 +59,7 @@ def import_object(spec: str, what: str, kind: type | None = None) -> object:
     try:
         target = importlib.import_module(module_name)
     except ImportError as err:
-        raise ValueError(f"{what} {spec!r}: cannot import {module_name!r} ({err}); is it installed or on the path?") from err
+        raise NotImportable(f"{what} {spec!r}: cannot import {module_name!r} ({err}); is it installed or on the path?") from err
     except Exception as err:  # noqa: BLE001 - any fault of the plugin's module, named
         raise ValueError(f"{what} {spec!r}: importing {module_name!r} raised {type(err).__name__}: {err}") from err
     for part in attribute.split("."):

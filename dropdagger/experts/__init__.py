@@ -101,11 +101,11 @@ def load(domain_name: str | None = None, env: object | None = None, load: str | 
         loader = EXPERTS.lookup(name)
     try:
         expert = loader(env=env, **options)
-    except (ValueError, TypeError) as err:
-        if isinstance(err, ValueError) or options:  # the loader's own refusal, or settings it does not take
-            raise
-        raise ValueError(f"the expert loader {name!r} raised TypeError: {err}") from err
+    except ValueError:  # the loader's own refusal, already worded
+        raise
     except Exception as err:  # noqa: BLE001 - any fault of a loader's code, named
+        if isinstance(err, TypeError) and options:  # settings it does not take: the caller names them
+            raise
         raise ValueError(f"the expert loader {name!r} raised {type(err).__name__}: {err}") from err
     if not isinstance(expert, Expert):
         raise ValueError(f"the expert loader for {name!r} gave {expert!r}, not an Expert")

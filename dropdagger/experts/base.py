@@ -120,11 +120,13 @@ class Expert(abc.ABC):
 
 _NOT_SETTINGS = ("domain", "observation_shapes", "action_shape")
 _PLAIN = (bool, int, float, str, type(None))
+_NO_SETTING = object()
+"""What `_plain` gives for a value that is no setting."""
 
 
 def _plain(value: object) -> object:
     """`value` as JSON data where it is a setting (a number, string, boolean, None or up to 64
-    of them), else `_PLAIN` itself (not a setting)."""
+    of them), else `_NO_SETTING`."""
     if isinstance(value, np.generic):
         value = value.item()
     if isinstance(value, float) and not np.isfinite(value):
@@ -133,15 +135,15 @@ def _plain(value: object) -> object:
         return value
     if isinstance(value, (tuple, list, np.ndarray)) and np.ndim(value) <= 2 and np.size(value) <= 64:
         items = [_plain(v) for v in (value.tolist() if isinstance(value, np.ndarray) else value)]
-        return _PLAIN if any(v is _PLAIN for v in items) else items
-    return _PLAIN
+        return _NO_SETTING if any(v is _NO_SETTING for v in items) else items
+    return _NO_SETTING
 
 
 def _settings(expert: Expert) -> dict:
     """An expert's public attributes that are settings (`_plain`), by name."""
     found = {name: _plain(value) for name, value in sorted(vars(expert).items())
              if not name.startswith("_") and name not in _NOT_SETTINGS}
-    return {name: value for name, value in found.items() if value is not _PLAIN}
+    return {name: value for name, value in found.items() if value is not _NO_SETTING}
 
 
 class CheckedExpert(Expert):

@@ -157,13 +157,19 @@ class NoviceConfig:
         Raises:
           ValueError: for a setting that is not a field, or a bad value.
         """
-        if not isinstance(data, Mapping):
-            raise ValueError(f"a novice config must be a table of settings, got {data!r}")
-        valid = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - valid)
-        if unknown:
-            raise ValueError(f"unknown novice settings {unknown}; valid: {sorted(valid)}")
-        return cls(**data)
+        return cls(**known_settings(cls, data, "novice"))
+
+
+def known_settings(cls: type, data: object, what: str) -> dict:
+    """`data` as a dict of settings of the dataclass `cls`, or ValueError naming a value that is
+    no table or the settings that are no field of it (`what`: whose settings, for the message)."""
+    if not isinstance(data, Mapping):
+        raise ValueError(f"a {what} config must be a table of settings, got {data!r}")
+    valid = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - valid)
+    if unknown:
+        raise ValueError(f"unknown {what} settings {unknown}; valid: {sorted(valid)}")
+    return dict(data)
 
 
 def optimiser_key(cfg: NoviceConfig) -> tuple:

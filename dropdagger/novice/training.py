@@ -8,8 +8,8 @@ ends with the same weights whether it trains alone or beside others.
 
 Two trainers compute the same schedule:
   * "native": kernel.cpp through `native.py`, on the CPU (the default where a C++ compiler
-    is found and the kernel passes its self-check against torch, `training.preferred`): each model's whole schedule runs on one thread, models spread over
-    threads;
+    is found and the kernel passes its self-check against torch, `preferred`): each model's
+    whole schedule runs on one thread, models spread over threads;
   * "torch": batched matmuls over the models in lockstep (any device, Concrete Dropout and
     bounded outputs).
 They agree to float rounding (tests compare them); each is deterministic.

@@ -12,9 +12,7 @@ checkpoint. What each reads into its paper where the paper leaves a choice: docs
 from __future__ import annotations
 
 import dataclasses
-from typing import ClassVar
-
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
