@@ -24,6 +24,7 @@ import torch
 from dropdagger import checks
 from dropdagger.experts.base import CheckedExpert, Expert
 from dropdagger.files import read_json
+from dropdagger.identity import SCHEMA
 from dropdagger.progress import bar as progress_bar
 from dropdagger.novice import NoviceConfig, fit_many, make_novice, novice_from_state, optimiser_key, trainer_for
 from dropdagger.dagger_config import DaggerConfig
@@ -94,31 +95,17 @@ class RunSpec:
         ident = identity_columns(self.rule.id, self.rule.params(), self.config.novice, self.seed)
         return [{**ident, **record} for record in records]
 
-    def identity(self, obs_size: int | None = None) -> dict:
-        """What a run's results depend on (its folder refuses anything else); given the novice's
-        observation size, with the novice's settings decided for it (`NoviceConfig.for_observations`)."""
+    def identity(self, obs_size: int | None = None, discrete: bool = False) -> dict:
+        """What a run's results depend on, in the current schema (`identity`; its folder refuses
+        anything else); given the novice's observation size and whether the actions are discrete,
+        with the novice's settings decided for the task (`NoviceConfig.for_task`)."""
         config = self.config
         if obs_size is not None:
-            config = dataclasses.replace(config, novice=config.novice.for_observations(obs_size))
-        ident = {"task": task_identity(self.task, self.task_name), "rule": self.rule.id,
-                 "rule_params": self.rule.params(), "config": config.to_dict(), "seed": self.seed,
-                 "expert": self.expert.identity()}
-        other = unregistered_class(self.rule)
-        return {**ident, "rule_class": other} if other else ident
-
-
-def unregistered_class(rule: DecisionRule) -> str | None:
-    """"module:Class" of a rule that is not the class registered for its id (a subclass keeping
-    the id, a rule never registered), None for a registered one: runs of two classes that share
-    an id never share a folder, while the built-ins' identities stay as they were recorded."""
-    from dropdagger.rules import RULES
-
-    try:
-        registered = RULES.lookup(rule.id)
-    except ValueError:
-        registered = None
-    cls = type(rule)
-    return None if cls is registered else f"{cls.__module__}:{cls.__qualname__}"
+            config = dataclasses.replace(config, novice=config.novice.for_task(obs_size, discrete))
+        cls = type(self.rule)
+        return {"schema": SCHEMA, "task": task_identity(self.task, self.task_name), "rule": self.rule.id,
+                "rule_class": f"{cls.__module__}:{cls.__qualname__}", "rule_params": self.rule.params(),
+                "config": config.to_dict(), "seed": self.seed, "expert": self.expert.identity()}
 
 
 def identity_columns(rule: str, rule_params: Mapping, novice: NoviceConfig, seed: int) -> dict:
@@ -134,11 +121,7 @@ class _Run:
         self.spec, self.batch, self.folder = spec, batch, folder
         self.expert = CheckedExpert(spec.expert)  # its answers checked before they act
         view = batch.view
-        config = spec.config.novice
-        if isinstance(view.space, DiscreteActions) and config.loss != "cross_entropy":
-            config = dataclasses.replace(config, loss="cross_entropy")  # a categorical novice
-        elif not isinstance(view.space, DiscreteActions) and config.loss == "cross_entropy":
-            raise ValueError("loss='cross_entropy' needs a task with discrete actions; this one's are continuous")
+        config = spec.config.novice.for_task(view.obs_size, isinstance(view.space, DiscreteActions))
         self.novice = make_novice(view.obs_size, view.act_size, config, seed=spec.seed)
         self.obs = np.zeros((0, view.obs_size), np.float32)
         self.labels = np.zeros((0, view.label_size), np.float32)
@@ -302,7 +285,7 @@ def run_group(specs: Sequence[RunSpec], progress: bool = False) -> list[list[dic
     make_env = env_factory(first.task, first.config.task_kwargs)
     size = max(max(s.config.episodes, s.config.eval_episodes) for s in specs)
     batch = EnvBatch(make_env, min(size, 64))  # its observation size decides the novice's defaults
-    folders = [RunFolder(s.out, s.identity(batch.view.obs_size), s.run_hash) if s.out is not None else None
+    folders = [RunFolder(s.out, s.identity(batch.view.obs_size, isinstance(batch.view.space, DiscreteActions)), s.run_hash) if s.out is not None else None
                for s in specs]
     with open_runs([f for f in folders if f is not None]):  # locks every folder before any training
         for spec in specs:

@@ -8,7 +8,7 @@ import json
 from collections.abc import Mapping
 
 from dropdagger import checks
-from dropdagger.novice.config import LATER_DEFAULTS, NoviceConfig, known_settings
+from dropdagger.novice.config import NoviceConfig, known_settings
 
 EVAL_POLICIES = ("deterministic", "sample", "mean")
 """How the novice acts alone (`DaggerConfig.eval_policy`)."""
@@ -42,13 +42,8 @@ class DaggerConfig:
             raise ValueError(f"eval_policy must be one of {list(EVAL_POLICIES)}, got {self.eval_policy!r}")
 
     def to_dict(self) -> dict:
-        """Plain data (a run's identity and folder hash): novice settings added later are left out
-        at their defaults (`LATER_DEFAULTS`), so runs recorded before them keep their names."""
-        data = json.loads(json.dumps(dataclasses.asdict(self)))
-        for name, defaults in LATER_DEFAULTS.items():
-            if any(data["novice"][name] is value for value in defaults):
-                del data["novice"][name]
-        return data
+        """Plain data, every setting (a run's identity; names hash `identity.name_form` of it)."""
+        return json.loads(json.dumps(dataclasses.asdict(self)))
 
     @classmethod
     def from_dict(cls, data: Mapping) -> DaggerConfig:

@@ -27,6 +27,7 @@ else:  # pragma: no cover
 from dropdagger import checks
 from dropdagger.dagger import DaggerConfig, RunSpec
 from dropdagger.experts.base import Expert
+from dropdagger.identity import name_form
 from dropdagger.novice import NoviceConfig
 from dropdagger.names import FIGURES, PRESET_DIR, preset_names, unknown_figure  # noqa: F401 - presets' own names
 from dropdagger.rules import make_rule
@@ -330,8 +331,9 @@ def resolve(preset: Mapping, seeds: Iterable[int], quick: bool = False) -> list[
         nov = {**novice, **{k: run.pop(k) for k in list(run) if k in novice_fields}}
         params = make_rule(rule, **run).params()  # validates; unset hyperparameters take their defaults
         config = DaggerConfig.from_dict({**dagger, "novice": nov, "task_kwargs": task_kwargs})
+        named = name_form({"rule": rule, "rule_params": params, "config": config.to_dict()})  # names as recorded
         for seed in seeds:
-            entries.append(RunEntry(figure, task, task_kwargs, rule, params, config.to_dict(), seed, expert))
+            entries.append(RunEntry(figure, task, task_kwargs, rule, named["rule_params"], named["config"], seed, expert))
     _refuse_repeats(figure, entries[::len(seeds)])
     return entries
 

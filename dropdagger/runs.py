@@ -15,9 +15,8 @@ renames leaves a pair that verifies (and resumes from the older state). A checkp
 only if its checksum matches and it carries the folder's identity (the record itself, compared
 field by field: the run's one hash names its folder, `presets.RunEntry.run_hash`); results.csv is
 rewritten from the checkpoint whenever the folder is opened, so a deleted or truncated table is
-repaired. Folders written before checkpoints carried their identity tie a checkpoint to its
-config.json by the hash both record ("identity_hash"): they resume, and carry the identity from
-their next save on.
+repaired. Identities of every schema are compared as `identity.migrate` brings them to the
+current one, so older folders resume, and carry the current identity from their next save on.
 """
 
 from __future__ import annotations
@@ -31,6 +30,7 @@ import tempfile
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 
+from dropdagger import identity as schema
 from dropdagger.files import atomic_write, read_json
 from dropdagger.tables import csv_text
 
@@ -112,9 +112,9 @@ class RunFolder:
         """`identity`: what the run's results depend on (`dagger.RunSpec.identity`); `run_hash`:
         the hash naming its folder, recorded in config.json for people and tools."""
         self.out = Path(out)
-        self.identity = json.loads(json.dumps(identity, default=str))
+        self.identity = schema.migrate(json.loads(json.dumps(identity, default=str)))
         self.run_hash = run_hash
-        self._legacy: str | None = None  # an older folder's tie: the hash its config.json records
+        self._recorded: dict | None = None  # what config.json records, once read
         self._lock = contextlib.ExitStack()
         self._verified: str | None = None  # checksum of the checkpoint on disk, once verified or written
 
@@ -137,11 +137,18 @@ class RunFolder:
         config = self.out / "config.json"
         if config.exists():
             saved = read_json(config, f"delete the folder {self.out} to rerun", RunFolderError)
-            if {k: saved.get(k) for k in self.identity} != self.identity:
+            try:
+                recorded = schema.migrate(recorded_identity(saved), self.identity)
+            except ValueError as err:
+                raise RunFolderError(f"{config}: {err}") from err
+            if recorded != self.identity:
                 raise RunFolderError(
                     f"{self.out} holds results of another configuration ({config}); refusing to mix them with "
                     f"this one: choose another output folder")
-            self._legacy = saved.get("identity_hash") if isinstance(saved.get("identity_hash"), str) else None
+            if schema.schema_of(saved) < schema.SCHEMA:  # recorded in the current schema from now on
+                saved = {**self.identity, **{k: saved[k] for k in RECORD_KEYS if k in saved}}
+                atomic_write(config, (json.dumps(saved, indent=2) + "\n").encode())
+            self._recorded = saved
         else:
             from dropdagger import __version__
 
@@ -149,11 +156,12 @@ class RunFolder:
             atomic_write(config, (json.dumps(body, indent=2) + "\n").encode())
 
     def _owns(self, stamped: Mapping) -> bool:
-        """Whether a checkpoint (or its checksum file) carrying `stamped` belongs to this folder:
-        it carries this identity, or (an older folder's) the hash this folder's config.json records."""
-        if "identity" in stamped:
-            return stamped["identity"] == self.identity
-        return self._legacy is not None and stamped.get("identity_hash") == self._legacy
+        """Whether a checkpoint (or its checksum file) carrying `stamped` belongs to this folder
+        (`identity.stamped`: the identity it names, of any schema)."""
+        try:
+            return schema.stamped(stamped, self._recorded, self.identity) == self.identity
+        except ValueError:
+            return False
 
     def load(self) -> dict | None:
         """The saved state, verified, or None where nothing was saved yet.
@@ -164,6 +172,9 @@ class RunFolder:
         """
         if not self.checkpoint.exists():
             return None
+        if self._recorded is None and (self.out / "config.json").exists():  # read without opening the folder
+            self._recorded = read_json(self.out / "config.json", f"delete the folder {self.out} to rerun",
+                                       RunFolderError)
         sidecar = self.out / "checkpoint.sha256"
         data = self.checkpoint.read_bytes()
         record = read_json(sidecar, f"so {self.checkpoint} cannot be verified: delete it to recompute the run",

@@ -111,7 +111,7 @@ def test_the_default_novice_sees_a_small_observation_whole_and_its_folder_says_s
     spec = dagger.RunSpec(task, expert, rules.BehaviorCloning(), config)
     assert spec.identity(3) == dagger.RunSpec(task, expert, rules.BehaviorCloning(), dataclasses.replace(
         config, novice=NoviceConfig(train_epochs=1, dropout_inputs=False))).identity()
-    assert "dropout_inputs" not in spec.identity(100)["config"]["novice"]  # as the paper's tasks recorded it
+    assert spec.identity(100)["config"]["novice"]["dropout_inputs"] is True
 
 
 class _Faulty(gymnasium.Env):

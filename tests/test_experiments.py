@@ -188,15 +188,18 @@ def test_committed_tables_keep_the_names_their_presets_give(preset: str, table: 
     assert {e.key() for e in resolve(load_preset(preset), [0])} == committed
 
 
-def test_a_later_novice_setting_at_its_default_leaves_the_identity_out() -> None:
+def test_a_later_novice_setting_at_its_default_is_left_out_of_names_only() -> None:
     from dropdagger.dagger import DaggerConfig
+    from dropdagger.identity import name_form
     from dropdagger.novice import NoviceConfig
 
     plain = DaggerConfig().to_dict()
-    assert "dropout_inputs" not in plain["novice"] and "output_bound" not in plain["novice"]
+    assert plain["novice"]["dropout_inputs"] is None and plain["novice"]["output_bound"] is None  # every setting
+    named = name_form({"config": plain})["config"]
+    assert "dropout_inputs" not in named["novice"] and "output_bound" not in named["novice"]
     hidden = DaggerConfig(novice=NoviceConfig(dropout_inputs=False, output_bound=2.0)).to_dict()
-    assert hidden["novice"]["dropout_inputs"] is False and hidden["novice"]["output_bound"] == 2.0
-    assert DaggerConfig.from_dict(plain) == DaggerConfig()
+    assert name_form({"config": hidden})["config"] == hidden
+    assert DaggerConfig.from_dict(plain) == DaggerConfig() == DaggerConfig.from_dict(named)
     assert DaggerConfig.from_dict(hidden).novice.output_bound == 2.0
     whole = DaggerConfig(novice=NoviceConfig(dropout_inputs=True)).to_dict()  # the value runs had before the option
-    assert whole == plain
+    assert name_form({"config": whole}) == name_form({"config": plain})

@@ -159,7 +159,7 @@ def test_an_older_folder_tied_by_its_identity_hash_resumes_and_then_carries_its_
     with RunFolder(tmp_path / "a", {"run": 1}) as folder:
         assert folder.load()["epoch"] == 4
         folder.save({"epoch": 5}, [])
-    assert json.loads((tmp_path / "a" / "checkpoint.sha256").read_text())["identity"] == {"run": 1}
+    assert json.loads((tmp_path / "a" / "checkpoint.sha256").read_text())["identity"] == {"run": 1, "schema": 2}
     with RunFolder(tmp_path / "a", {"run": 1}) as folder:
         assert folder.load()["epoch"] == 5
     for name in ("checkpoint.pt", "checkpoint.sha256"):  # b's older checkpoint moved into a folder of {"run": 1}
@@ -793,11 +793,10 @@ class _KeepsTheId(rules.DropoutDAgger):
 
 
 def test_a_subclass_keeping_a_builtins_id_never_reads_the_builtins_folder(tmp_path: Path, expert) -> None:
-    """The identity names a rule's class where it is not the one registered for its id, so the
-    subclass's run is refused in the built-in's folder instead of returning its records; the
-    built-in's identity is as it was recorded (no class named)."""
+    """The identity names a rule's class, so the subclass's run is refused in the built-in's
+    folder instead of returning its records."""
     dagger.run("dubins_room/exit", expert, rules.DropoutDAgger(), TINY, seed=0, out=tmp_path)
-    assert "rule_class" not in json.loads((tmp_path / "config.json").read_text())
+    assert json.loads((tmp_path / "config.json").read_text())["rule_class"] == "dropdagger.rules.paper:DropoutDAgger"
     with pytest.raises(RunFolderError, match="another|differ|configuration"):
         dagger.run("dubins_room/exit", expert, _KeepsTheId(), TINY, seed=0, out=tmp_path)
     rows = dagger.run("dubins_room/exit", expert, _KeepsTheId(), TINY, seed=0, out=tmp_path / "own")

@@ -16,10 +16,6 @@ MAX_MEMBERS = 1000
 MAX_WEIGHTS = 100_000_000
 """A novice's weights between hidden layers, all members: far above any novice trained here, and
 below what a 24 GiB machine can allocate with its Adam moments and gradients."""
-LATER_DEFAULTS = {"dropout_inputs": (None, True), "output_bound": (None,)}
-"""Settings added after runs were first recorded, with the values that leave a run as it was:
-at these values `DaggerConfig.to_dict` leaves them out, so a run keeps its folder and identity
-(`dropout_inputs=None` decides True on every task recorded before it: see `for_observations`)."""
 INPUT_DROPOUT_MIN_SIZE = 17
 """The fewest observation numbers the default (`dropout_inputs=None`) drops: the paper's
 smallest observation (HalfCheetah's 17 in the gym convention; 20 in rllab's, 100 lidar rays and
@@ -134,6 +130,20 @@ class NoviceConfig:
             return self
         checks.integer("obs_size", obs_size, 1)
         return dataclasses.replace(self, dropout_inputs=self.concrete or obs_size >= INPUT_DROPOUT_MIN_SIZE)
+
+    def for_task(self, obs_size: int, discrete: bool) -> NoviceConfig:
+        """This config as a task decides it (`for_observations`), with the loss its actions
+        take: cross-entropy of logits for discrete actions, else as set.
+
+        Raises:
+          ValueError: for `loss="cross_entropy"` on continuous actions.
+        """
+        config = self.for_observations(obs_size)
+        if discrete:
+            return config if config.loss == "cross_entropy" else dataclasses.replace(config, loss="cross_entropy")
+        if config.loss == "cross_entropy":
+            raise ValueError("loss='cross_entropy' needs a task with discrete actions; this one's are continuous")
+        return config
 
     def layer_rates(self, layers: int) -> tuple[float, ...]:
         """The fixed dropout probability of each weight layer's input (the first: the observations).

@@ -142,12 +142,6 @@ class DropoutDAgger(SamplingRule):
         """Fraction of samples (N, B, ...) inside the tau-ball around the expert action (B, ...)."""
         return (space.distance(samples, np.asarray(expert_action)[None]) <= tau).mean(0)
 
-    def params(self) -> dict:
-        params = super().params()
-        if self.norm == "l2":  # the default: runs keep the identity they had before the option
-            del params["norm"]
-        return params
-
     def confidence(self, q: Query) -> np.ndarray:
         """p_hat: the fraction of the samples inside this rule's ball (its norm) per state."""
         if self.norm == "max" and not isinstance(q.space, DiscreteActions):
