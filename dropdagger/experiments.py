@@ -23,7 +23,6 @@ from pathlib import Path
 
 from dropdagger import checks
 from dropdagger.dagger import identity_columns, run_group
-from dropdagger.novice import NoviceConfig
 from dropdagger.progress import Board, Sink, reporting_to
 from dropdagger.presets import (FIGURES, RunEntry, apply_overrides, check_preset, figures_of,  # noqa: F401
                                 load_preset, preset_names, resolve, shrink, sized)
@@ -188,7 +187,7 @@ def _check_devices(entries: Sequence[RunEntry]) -> None:
     """Refuses novices to be trained on CUDA here where torch finds no CUDA device."""
     import torch
 
-    cuda = sorted({e.config["novice"]["device"] for e in entries if e.config["novice"]["device"] != "cpu"})
+    cuda = sorted({e.settings.novice.device for e in entries if e.settings.novice.device != "cpu"})
     if cuda and not torch.cuda.is_available():
         raise ValueError(f"device {cuda[0]!r}: torch finds no CUDA device on this machine (torch.cuda.is_available() "
                          "is False); train on device 'cpu'")
@@ -219,7 +218,7 @@ def execute(
         import torch
 
         threads = torch.get_num_threads() if executor is None else default_threads(workers)
-    board = Board(sum(e.config["epochs"] for unit in units for e in unit), len(units), progress)
+    board = Board(sum(e.settings.epochs for unit in units for e in unit), len(units), progress)
     try:
         outputs = _run_units(units, out, threads, executor, board, queue)
     finally:
@@ -286,7 +285,7 @@ def tidy_rows(entries: Sequence[RunEntry], results: Mapping[Path, list[dict]]) -
     setting, seed, epoch). `output_rows` reads them back from a folder."""
     rows = []
     for e in entries:
-        ident = identity_columns(e.rule, e.rule_params, NoviceConfig.from_dict(e.config["novice"]), e.seed)
+        ident = identity_columns(e.rule, e.rule_params, e.settings.novice, e.seed)
         for record in results[e.directory(Path("."))]:
             rows.append({"figure": e.figure, **ident, **{k: v for k, v in record.items() if k != "unit_seconds"},
                          "setting": e.key(), "task": e.task})

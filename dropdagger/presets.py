@@ -153,17 +153,25 @@ def setting_hash(setting: Mapping) -> str:
 
 @dataclasses.dataclass(frozen=True)
 class RunEntry:
-    """One rule setting of a figure, fully resolved (plain data, sent to workers)."""
+    """One rule setting of a figure, fully resolved: its settings checked and built once
+    (plain data and frozen config objects, sent to workers as they are)."""
 
     figure: str
     task: str
     task_kwargs: dict
     rule: str
     rule_params: dict
-    config: dict
+    """The rule's hyperparameters as names record them (`identity.name_form`)."""
+    settings: DaggerConfig
+    """The run's DAgger and novice settings, the one object the run is built with."""
     seed: int
     expert: dict = dataclasses.field(default_factory=dict)
     """The expert's settings (`experts.load` options), e.g. the Dubins expert's replan_distance."""
+
+    @functools.cached_property
+    def config(self) -> dict:
+        """The settings as plain data, as names record them (`identity.name_form`)."""
+        return name_form({"config": self.settings.to_dict()})["config"]
 
     def setting_identity(self) -> dict:
         """What the setting's seeds share, known before any expert is built."""
@@ -185,13 +193,12 @@ class RunEntry:
 
     def spec(self, expert: Expert, out: Path | None = None) -> RunSpec:
         """The run built (its rule, configs and `expert`), checkpointing under `out` if given."""
-        return RunSpec(self.task, expert, make_rule(self.rule, **self.rule_params), DaggerConfig.from_dict(self.config),
-                       self.seed, self.directory(out) if out is not None else None, label=self.setting(),
+        return RunSpec(self.task, expert, make_rule(self.rule, **self.rule_params), self.settings, self.seed, self.directory(out) if out is not None else None, label=self.setting(),
                        run_hash=self.run_hash)
 
     def dropout_label(self) -> float | str:
         """The novice's dropout rate, or "concrete" where it is learned."""
-        return NoviceConfig.from_dict(self.config["novice"]).rate_label
+        return self.settings.novice.rate_label
 
     def setting(self) -> str:
         """The rule setting's readable name (rule, hyperparameters, dropout rate), usable in paths."""
@@ -331,9 +338,9 @@ def resolve(preset: Mapping, seeds: Iterable[int], quick: bool = False) -> list[
         nov = {**novice, **{k: run.pop(k) for k in list(run) if k in novice_fields}}
         params = make_rule(rule, **run).params()  # validates; unset hyperparameters take their defaults
         config = DaggerConfig.from_dict({**dagger, "novice": nov, "task_kwargs": task_kwargs})
-        named = name_form({"rule": rule, "rule_params": params, "config": config.to_dict()})  # names as recorded
+        params = name_form({"rule": rule, "rule_params": params})["rule_params"]  # as names record them
         for seed in seeds:
-            entries.append(RunEntry(figure, task, task_kwargs, rule, named["rule_params"], named["config"], seed, expert))
+            entries.append(RunEntry(figure, task, task_kwargs, rule, params, config, seed, expert))
     _refuse_repeats(figure, entries[::len(seeds)])
     return entries
 

@@ -16,6 +16,8 @@ MAX_MEMBERS = 1000
 MAX_WEIGHTS = 100_000_000
 """A novice's weights between hidden layers, all members: far above any novice trained here, and
 below what a 24 GiB machine can allocate with its Adam moments and gradients."""
+ADAM_EPS = 1e-8
+"""Adam's epsilon (torch.optim.Adam's default), in both trainers."""
 INPUT_DROPOUT_MIN_SIZE = 17
 """The fewest observation numbers the default (`dropout_inputs=None`) drops: the paper's
 smallest observation (HalfCheetah's 17 in the gym convention; 20 in rllab's, 100 lidar rays and

@@ -122,9 +122,8 @@ class Novice:
             return self._bounded(out[torch.arange(n) % self.members])
         keeps = keep
         if sampler_for(self.config) == "native":
-            sizes = (self.obs_size, *self.config.hidden, self.act_size)
-            out = native.sample(sizes, self.config.batch_size, self.discrete, self.params.numpy(), keeps.numpy(),
-                                x.numpy(), int(n), self.sample_key, call, torch.get_num_threads())
+            out = native.sample(native.Kernel.of(self.obs_size, self.act_size, self.config), self.params.numpy(),
+                                keeps.numpy(), x.numpy(), int(n), self.sample_key, call, torch.get_num_threads())
             return self._bounded(torch.from_numpy(out))
         with torch.no_grad():
             return self._bounded(hashed_samples(self.params, self.sizes, x, keeps, int(n), self.sample_key, call,

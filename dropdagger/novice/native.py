@@ -9,14 +9,17 @@ models spread over `threads` threads.
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 import functools
 import os
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
+from dropdagger.novice.config import ADAM_EPS, NoviceConfig
 from dropdagger.tasks import compiled
 
 SOURCE = Path(__file__).with_name("kernel.cpp")
@@ -44,15 +47,43 @@ def variant() -> str:
     return "generic"
 
 
-def _defines(sizes: tuple[int, ...], batch: int, cross_entropy: bool) -> tuple[str, ...]:
-    return (f"-DDD_SIZES={','.join(map(str, sizes))}", f"-DDD_BATCH={batch}",
-            f"-DDD_CROSS_ENTROPY={int(cross_entropy)}", f"-DDD_VARIANT={VARIANTS[variant()]}")
+@dataclasses.dataclass(frozen=True)
+class Kernel:
+    """What one compiled kernel is built for: the layer widths (observations to actions), the
+    minibatch and the loss."""
+
+    sizes: tuple[int, ...]
+    batch: int
+    cross_entropy: bool
+
+    @classmethod
+    def of(cls, obs_size: int, act_size: int, config: NoviceConfig) -> Kernel:
+        """The kernel a novice with `config` trains and samples with."""
+        return cls((int(obs_size), *config.hidden, int(act_size)), int(config.batch_size),
+                   config.loss == "cross_entropy")
+
+    @property
+    def defines(self) -> tuple[str, ...]:
+        return (f"-DDD_SIZES={','.join(map(str, self.sizes))}", f"-DDD_BATCH={self.batch}",
+                f"-DDD_CROSS_ENTROPY={int(self.cross_entropy)}", f"-DDD_VARIANT={VARIANTS[variant()]}")
+
+
+class Model(Protocol):
+    """One model's training as the kernel reads it (`training.Schedule`)."""
+
+    x: np.ndarray
+    y: np.ndarray
+    boot: np.ndarray | None
+    total: int
+    mask_key: int
+    order_key: int
+    keep: tuple[float, ...]
 
 
 @functools.cache
-def library(sizes: tuple[int, ...], batch: int, cross_entropy: bool) -> ctypes.CDLL:
+def library(kernel: Kernel) -> ctypes.CDLL:
     """The kernel for one network shape, compiled on first use (a few seconds) and cached."""
-    lib = compiled.build(SOURCE, FLAGS, _defines(sizes, batch, cross_entropy))
+    lib = compiled.build(SOURCE, FLAGS, kernel.defines)
     pointers = ctypes.POINTER(ctypes.c_void_p)
     lib.dd_train.argtypes = [ctypes.c_int, ctypes.c_int, pointers, pointers, pointers, ctypes.c_void_p, ctypes.c_void_p,
                              pointers,
@@ -74,7 +105,7 @@ def available() -> bool:
     if os.environ.get("DROPDAGGER_TRAINER", "").lower() == "torch" or not compiled.enabled():
         return False
     try:
-        library(*PROBE[:3])
+        library(PROBE[0])
         return True
     except (RuntimeError, OSError) as err:
         warnings.warn(f"the native training kernel is unavailable ({err}); training runs on torch, slower",
@@ -82,41 +113,27 @@ def available() -> bool:
         return False
 
 
-PROBE = ((20, 64, 64, 32, 6), 32, False, 4, 8)
-"""The shape `training.self_check` trains (sizes, minibatch, cross-entropy, models, steps)."""
+PROBE = (Kernel((20, 64, 64, 32, 6), 32, False), 4, 8)
+"""What `training.self_check` trains (the kernel, models, steps)."""
 
 
 def _pointers(arrays: Sequence[np.ndarray | None]):
     return (ctypes.c_void_p * len(arrays))(*[None if a is None else a.ctypes.data for a in arrays])
 
 
-def train(
-    sizes: tuple[int, ...],
-    batch: int,
-    cross_entropy: bool,
-    xs: Sequence[np.ndarray],
-    ys: Sequence[np.ndarray],
-    boots: Sequence[np.ndarray | None],
-    totals: Sequence[int],
-    params: np.ndarray,
-    adam_m: np.ndarray,
-    adam_v: np.ndarray,
-    mask_keys: Sequence[int],
-    order_keys: Sequence[int],
-    keeps: Sequence[Sequence[float]],
-    passes: tuple[int, int],
-    hyper: tuple[float, float, float, float, float],
-    threads: int,
-) -> None:
-    """Trains models (rows of `params`, updated in place with their Adam moments) over passes
-    [begin, end), model i up to Adam step totals[i]. xs[i] (n_i, in) float32, ys[i]
-    (n_i, out or 1) float32, boots[i] int64 or None, keeps[i] model i's keep rate per weight layer; hyper = (lr, beta1, beta2, eps, weight decay)."""
-    lib = library(tuple(sizes), int(batch), bool(cross_entropy))
-    n = len(xs)
+def train(kernel: Kernel, config: NoviceConfig, models: Sequence[Model], params: np.ndarray, adam_m: np.ndarray,
+          adam_v: np.ndarray, passes: tuple[int, int], threads: int) -> None:
+    """Trains `models` (rows of `params`, updated in place with their Adam moments, with
+    `config`'s optimiser) over passes [begin, end), model i up to Adam step models[i].total.
+    A model's x (n, in) and y (n, out or 1) are float32, its boot int64 or None, its keep the
+    keep rate per weight layer."""
+    lib = library(kernel)
+    n = len(models)
     for name, array, dtype in (("params", params, np.float32), ("adam_m", adam_m, np.float32),
                                ("adam_v", adam_v, np.float32)):
         if array.dtype != dtype or not array.flags.c_contiguous or array.shape != (n, lib.dd_param_count()):
             raise ValueError(f"{name} must be a C-contiguous float32 array of shape ({n}, {lib.dd_param_count()})")
+    xs, ys, boots = [m.x for m in models], [m.y for m in models], [m.boot for m in models]
     for x, y, boot in zip(xs, ys, boots):
         if x.dtype != np.float32 or y.dtype != np.float32 or not (x.flags.c_contiguous and y.flags.c_contiguous):
             raise ValueError("xs and ys must be C-contiguous float32 arrays")
@@ -124,12 +141,14 @@ def train(
             raise ValueError("bootstrap rows must be int64 arrays as long as their data")
     # Everything the kernel reads stays referenced here until it returns.
     counts = np.array([len(x) for x in xs], dtype=np.int64)
-    total = np.asarray(totals, dtype=np.int64)
-    masks = np.asarray(mask_keys, dtype=np.uint64)
-    orders = np.asarray(order_keys, dtype=np.uint64)
-    keep = np.ascontiguousarray(keeps, dtype=np.float32)
-    if keep.shape != (n, len(sizes) - 1):
-        raise ValueError(f"keeps must be ({n}, {len(sizes) - 1}): a keep rate per model and weight layer, got {keep.shape}")
+    total = np.asarray([m.total for m in models], dtype=np.int64)
+    masks = np.asarray([m.mask_key for m in models], dtype=np.uint64)
+    orders = np.asarray([m.order_key for m in models], dtype=np.uint64)
+    keep = np.ascontiguousarray([m.keep for m in models], dtype=np.float32)
+    layers = len(kernel.sizes) - 1
+    if keep.shape != (n, layers):
+        raise ValueError(f"keeps must be ({n}, {layers}): a keep rate per model and weight layer, got {keep.shape}")
+    hyper = (config.learning_rate, *config.betas, ADAM_EPS, config.weight_decay)
     code = lib.dd_train(
         n, int(threads), _pointers(xs), _pointers(ys), _pointers(boots), counts.ctypes.data, total.ctypes.data,
         _pointers(list(params)), _pointers(list(adam_m)), _pointers(list(adam_v)),
@@ -139,21 +158,12 @@ def train(
         raise RuntimeError(f"the native training kernel failed with code {code}")
 
 
-def sample(
-    sizes: tuple[int, ...],
-    batch: int,
-    cross_entropy: bool,
-    params: np.ndarray,
-    keeps: np.ndarray,
-    x: np.ndarray,
-    n: int,
-    key: int,
-    call: int,
-    threads: int,
-) -> np.ndarray:
+def sample(kernel: Kernel, params: np.ndarray, keeps: np.ndarray, x: np.ndarray, n: int, key: int, call: int,
+           threads: int) -> np.ndarray:
     """n MC-dropout forward passes of normalised states x (rows, in): (n, rows, out) outputs,
     sample i drawn by member i % members of `params` (members, P) with keeps (members, layers)."""
-    lib = library(tuple(sizes), int(batch), bool(cross_entropy))
+    lib = library(kernel)
+    sizes = kernel.sizes
     params = np.ascontiguousarray(params, dtype=np.float32)
     keeps = np.ascontiguousarray(keeps, dtype=np.float32)
     x = np.ascontiguousarray(x, dtype=np.float32)

@@ -29,11 +29,9 @@ import torch
 
 from dropdagger.novice import native, streams
 from dropdagger.novice.concrete import ConcreteStep
-from dropdagger.novice.config import NoviceConfig, optimiser_key
+from dropdagger.novice.config import ADAM_EPS as EPS, NoviceConfig, optimiser_key
 from dropdagger.novice.gradients import loss_gradient
 from dropdagger.novice.mlp import init_params, layer_sizes
-
-EPS = 1e-8
 
 
 @dataclasses.dataclass
@@ -99,7 +97,8 @@ def self_check() -> bool:
 def _probe() -> tuple:
     """`native.PROBE`'s network (what the trainers read of a novice), its models' schedules
     and their stacked initial weights."""
-    sizes, batch, _, models, steps = native.PROBE
+    kernel, models, steps = native.PROBE
+    sizes, batch = kernel.sizes, kernel.batch
     config = NoviceConfig(hidden=sizes[1:-1], batch_size=batch, train_steps=steps, dropout=0.05)
     first = types.SimpleNamespace(config=config, obs_size=sizes[0], act_size=sizes[-1],
                                   sizes=layer_sizes(sizes[0], sizes[-1], config.hidden))
@@ -228,7 +227,7 @@ def fit_many(novices: Sequence, datasets: Sequence[tuple[np.ndarray, np.ndarray]
 def _fit_native(first, rows: list[Schedule], params: torch.Tensor, threads: int) -> torch.Tensor:
     """The native kernel, called once per slice of passes (so an interrupt lands between them)."""
     cfg = first.config
-    sizes = (first.obs_size, *cfg.hidden, first.act_size)
+    kernel = native.Kernel.of(first.obs_size, first.act_size, cfg)
     # Most passes first, so the models still training in a slice are a leading block of p;
     # then most steps first, so threads finish together.
     order = sorted(range(len(rows)), key=lambda i: (-rows[i].passes, -rows[i].total))
@@ -236,17 +235,13 @@ def _fit_native(first, rows: list[Schedule], params: torch.Tensor, threads: int)
     m, v = np.zeros_like(p), np.zeros_like(p)
     passes = max(r.passes for r in rows)
     slice_size = max(1, -(-passes // 10))
-    hyper = (cfg.learning_rate, cfg.betas[0], cfg.betas[1], EPS, cfg.weight_decay)
     for begin in range(0, passes, slice_size):
         live = [i for i, k in enumerate(order) if rows[k].passes > begin]
         if live != list(range(len(live))):  # p[:len(live)] must be these models, each with its own data
             raise RuntimeError(f"models still training in pass {begin} are not a leading block: {live}")
-        picked = [rows[order[i]] for i in live]
-        native.train(sizes, cfg.batch_size, cfg.loss == "cross_entropy", [r.x for r in picked],
-                     [r.y for r in picked], [r.boot for r in picked], [r.total for r in picked],
-                     p[: len(live)], m[: len(live)], v[: len(live)], [r.mask_key for r in picked],
-                     [r.order_key for r in picked], [r.keep for r in picked],
-                     (begin, begin + slice_size), hyper, threads)
+        n = len(live)
+        native.train(kernel, cfg, [rows[order[i]] for i in live], p[:n], m[:n], v[:n], (begin, begin + slice_size),
+                     threads)
     out = np.empty_like(p)
     out[order] = p
     return torch.from_numpy(out)
