@@ -43,7 +43,7 @@ nav:
       - "presets, experiments, claims": api/experiments.md
       - "plotting, curves, report, tradeoff, drawing": api/plotting.md
       - "train_expert, gym_adapter, bridge": api/training.md
-      - dropdagger.tutorial: api/tutorial.md
+      - dropdagger.teaching.tutorial: api/tutorial.md
 plugins:
   - search
   - mkdocs-jupyter:

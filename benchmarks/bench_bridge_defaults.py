@@ -30,10 +30,11 @@ import time
 import numpy as np
 import torch
 
-from dropdagger import bridge, dagger, rules
+from dropdagger import bridge, rules
+from dropdagger.loop import dagger
 from dropdagger.experts.half_cheetah import DATA_DIR
 from dropdagger.novice import Novice, NoviceConfig
-from dropdagger.rollout import rollout
+from dropdagger.loop.rollout import rollout
 
 TAU, P, SAMPLES = 0.3, 0.6, 50
 RULES = {"BehaviorCloning": rules.BehaviorCloning, "VanillaDAgger": rules.VanillaDAgger,

@@ -15,8 +15,9 @@ import time
 
 import torch
 
-from dropdagger import dagger, experts, rules
-from dropdagger.dagger import DaggerConfig, env_factory
+from dropdagger import experts, rules
+from dropdagger.loop import dagger
+from dropdagger.loop.dagger import DaggerConfig, env_factory
 
 
 def main() -> None:

@@ -25,7 +25,7 @@ import numpy as np
 
 from dropdagger import tasks
 from dropdagger.experts.dubins import DubinsExpert
-from dropdagger.rollout import drive
+from dropdagger.loop.rollout import drive
 from dropdagger.tasks import dubins_room
 from dropdagger.tasks.dubins_room import RoomConfig
 

@@ -1,6 +1,6 @@
 """What shapes the learning curves: each hypothesis a variant of the paper's presets, run at a
 reduced size on 3 seeds, ranked by its distance to the published curves and the checks of
-the paper's claims that hold (dropdagger.claims).
+the paper's claims that hold (dropdagger.results.claims).
 
     python scripts/fidelity_study.py                    # run (or read) every hypothesis, write the table
     python scripts/fidelity_study.py --only D0 D10      # some of them
@@ -29,9 +29,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from dropdagger import claims, experiments, presets  # noqa: E402
-from dropdagger.tradeoff import verdicts as tradeoff_verdicts  # noqa: E402
-from dropdagger.tables import read_results, write_csv  # noqa: E402
+from dropdagger import experiments, presets  # noqa: E402
+from dropdagger.results import claims
+from dropdagger.results.tradeoff import verdicts as tradeoff_verdicts  # noqa: E402
+from dropdagger.util.tables import read_results, write_csv  # noqa: E402
 
 SEEDS = (0, 1, 2)
 REDUCED = ["dagger.epochs=6", "dagger.episodes=25", "dagger.eval_episodes=25"]
@@ -245,7 +246,7 @@ def hand_over(rows: list[dict]) -> dict[str, float]:
 
 
 def tradeoff(hid: str, note: str, out: Path) -> list[dict]:
-    """The trade-off verdict (`dropdagger.tradeoff`) of the row's DropoutDAgger run, with the
+    """The trade-off verdict (`dropdagger.results.tradeoff`) of the row's DropoutDAgger run, with the
     wall minutes of the runs' recorded phases (on a shared machine, not CPU time)."""
     rows = rows_of(hid, out)
     found = tradeoff_verdicts(rows) if rows else []
@@ -368,7 +369,7 @@ def write_table(docs: Path, table: list[dict], render) -> None:
 
 
 def read_results_any(path: Path) -> list[dict]:
-    from dropdagger.tables import read_csv
+    from dropdagger.util.tables import read_csv
 
     return read_csv(path)
 

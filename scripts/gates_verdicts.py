@@ -18,9 +18,9 @@ from __future__ import annotations
 import argparse
 from collections.abc import Callable, Mapping, Sequence
 
-from dropdagger.outputs import output_rows
-from dropdagger.report import summarise
-from dropdagger.tradeoff import margin_of
+from dropdagger.presets.outputs import output_rows
+from dropdagger.results.report import summarise
+from dropdagger.results.tradeoff import margin_of
 
 ENDS = ("BehaviorCloning", "ExpertLabelsOnly")
 

@@ -28,7 +28,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from dropdagger import dagger  # noqa: E402
+from dropdagger.loop import dagger  # noqa: E402
 from dropdagger.rules import DropoutDAgger  # noqa: E402
 
 

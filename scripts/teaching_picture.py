@@ -18,7 +18,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from dropdagger import animation, dagger, experts, rules  # noqa: E402
+from dropdagger import experts, rules  # noqa: E402
+from dropdagger.results import animation
+from dropdagger.loop import dagger
 from dropdagger.novice import NoviceConfig  # noqa: E402
 
 

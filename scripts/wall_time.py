@@ -11,7 +11,7 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
-from dropdagger.tables import read_csv
+from dropdagger.util.tables import read_csv
 
 PHASES = ("time_rollout", "time_label", "time_train", "time_eval")
 

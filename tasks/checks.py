@@ -1,4 +1,4 @@
-"""Argument checks shared by the tasks and the library (`dropdagger.checks`): one message style,
+"""Argument checks shared by the tasks and the library (`dropdagger.util.checks`): one message style,
 naming the value and what was expected."""
 
 from __future__ import annotations

@@ -95,7 +95,7 @@ def load_entry_point(point: metadata.EntryPoint, what: str, kind: type | None = 
 def unknown(what: str, name: object, names: list[str], form: str | None) -> str:
     """The one message for a name no registry of `what` knows, listing the valid `names` (and
     the ``module:attribute`` `form`, where one is accepted); the command line's early checks
-    (`dropdagger.names`) give the same."""
+    (`dropdagger.util.names`) give the same."""
     alternative = f", or '{form}'" if form is not None else ""
     return f"unknown {what} {name!r}; valid {what}s: {names}{alternative}"
 

@@ -10,7 +10,7 @@ import pytest
 
 from dropdagger import experiments
 from dropdagger.presets import load_preset, resolve
-from dropdagger.tables import read_results
+from dropdagger.util.tables import read_results
 
 ROOT = Path(__file__).resolve().parent.parent
 TABLE = ROOT / "docs" / "results" / "tradeoff_dubins" / "results.csv"

@@ -7,7 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dropdagger import animation, demo, experts, rules, tasks
+from dropdagger import experts, rules, tasks
+from dropdagger.results import animation
+from dropdagger.teaching import demo
 from dropdagger.novice import Novice, NoviceConfig
 
 
@@ -58,7 +60,7 @@ def test_demo_videos(tmp_path: Path) -> None:
 @pytest.mark.parametrize("height, width", [(60, 80), (96, 128), (240, 320), (480, 640)])
 def test_captions_fit_the_frame_and_read_on_any_background(height: int, width: int) -> None:
     """White caption on the band of who acted, clear of the picture and of the frame's edge."""
-    from dropdagger.animation import NOVICE_RGB, annotate
+    from dropdagger.results.animation import NOVICE_RGB, annotate
 
     sky = np.full((height, width, 3), (235, 240, 255), np.uint8)  # a pale sky, as behind the cheetah
     frame = annotate(sky, "novice", 123, -45.6, 0.42, 0.6)
@@ -70,7 +72,7 @@ def test_captions_fit_the_frame_and_read_on_any_background(height: int, width: i
 
 
 def test_stamp_writes_its_text_in_the_lower_left_corner() -> None:
-    from dropdagger.animation import stamp
+    from dropdagger.results.animation import stamp
 
     frame = stamp(np.full((120, 160, 3), 230, np.uint8), "x = 12.5 m")
     changed = (frame != 230).any(axis=-1)

@@ -166,10 +166,10 @@ def test_the_batch_reads_what_the_tasks_offer_publicly() -> None:
 
 def test_the_checker_finds_what_it_looks_for() -> None:
     module = ROOT / "dropdagger" / "experts" / "m.py"  # never written: its text is given
-    text = ("from dropdagger import rules\nimport dropdagger.tasks.base\nfrom . import base\nfrom ..tables import x\n"
-            "def f():\n    from dropdagger.plotting import plot_results\n    importlib.import_module('dropdagger.cli')\n")
+    text = ("from dropdagger import rules\nimport dropdagger.tasks.base\nfrom . import base\nfrom ..util.tables import x\n"
+            "def f():\n    from dropdagger.results.plotting import plot_results\n    importlib.import_module('dropdagger.cli')\n")
     assert _imports(module, MODULES, text) == {"dropdagger.rules", "dropdagger.tasks.base", "dropdagger.experts.base",
-                                         "dropdagger.tables", "dropdagger.plotting", "dropdagger.cli"}
+                                         "dropdagger.util.tables", "dropdagger.results.plotting", "dropdagger.cli"}
     assert module_name(ROOT / "tasks" / "__init__.py") == "dropdagger.tasks"
     assert module_name(ROOT / "dropdagger" / "novice" / "protocol.py") == "dropdagger.novice.protocol"
 
@@ -178,7 +178,7 @@ def test_the_text_reports_do_without_matplotlib() -> None:
     import subprocess
     import sys
 
-    code = ("import sys; import dropdagger.report, dropdagger.claims, dropdagger.seeds, dropdagger.tradeoff; "
+    code = ("import sys; import dropdagger.results.report, dropdagger.results.claims, dropdagger.results.seeds, dropdagger.results.tradeoff; "
             "print('matplotlib' in sys.modules)")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
     assert result.stdout.strip() == "False"
@@ -187,7 +187,8 @@ def test_the_text_reports_do_without_matplotlib() -> None:
 def test_a_run_builds_the_environments_it_steps_and_one_that_checks_its_parameters(tmp_path: Path, monkeypatch) -> None:
     from dm_control.rl import control
 
-    from dropdagger import cli, environments
+    from dropdagger import cli
+    from dropdagger.loop import environments
 
     monkeypatch.setattr(environments, "_FACTORIES", {})
     built = []
@@ -201,3 +202,34 @@ def test_a_run_builds_the_environments_it_steps_and_one_that_checks_its_paramete
     cli.main(["run", "--task", "dubins_room/exit", "--rule", "dropout_dagger", "--quick", "--episodes", "4",
               "--eval-episodes", "4", "--epochs", "1", "--out", str(tmp_path), "--quiet"])
     assert len(built) == 4 + 1  # the batch of 4 it steps, and the probe that checked the task's parameters
+
+
+def test_each_folder_holds_one_layer() -> None:
+    """The tree shows the layers: every module of a folder of the package is in one layer."""
+    level = {name: layer for layer, names in layers() for name in names}
+    folders: dict[str, set[str]] = {}
+    for name, path in MODULES.items():
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        folders.setdefault(package, set()).add(level.get(name, "?"))
+    mixed = {folder: sorted(found) for folder, found in folders.items() if len(found) > 1}
+    assert not mixed, mixed
+
+
+def test_the_flat_paths_of_earlier_versions_import_the_same_modules() -> None:
+    import importlib
+
+    import dropdagger
+
+    for old, new in dropdagger.MOVED.items():
+        assert f"dropdagger.{new}" in MODULES, new
+        moved = importlib.import_module(f"dropdagger.{old}")
+        assert moved is importlib.import_module(f"dropdagger.{new}") and moved.__spec__.name == f"dropdagger.{new}"
+
+
+def test_the_package_imports_its_modules_by_their_folders_paths() -> None:
+    import dropdagger
+
+    flat = {f"dropdagger.{old}" for old in dropdagger.MOVED}
+    found = sorted(f"{name} imports {imported}" for name, path in MODULES.items()
+                   for imported in _imports(path, MODULES | dict.fromkeys(flat)) if imported in flat)
+    assert not found, found

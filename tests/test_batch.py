@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from dropdagger.tasks import compiled as compiled_code
-from dropdagger import experts, rollout, tasks
+from dropdagger import experts, tasks
+from dropdagger.loop import rollout
 from dropdagger.tasks import batch, dubins_room, half_cheetah, room
 
 # A small room so that random steering crashes, exits and runs out of time within a few steps.

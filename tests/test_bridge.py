@@ -8,7 +8,8 @@ import gymnasium
 import numpy as np
 import pytest
 
-from dropdagger import bridge, dagger, rules
+from dropdagger import bridge, rules
+from dropdagger.loop import dagger
 
 
 class Proportional:

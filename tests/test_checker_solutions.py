@@ -13,8 +13,10 @@ import numpy as np
 import pytest
 from test_checkers import NB, _factory
 
-from dropdagger import dagger, rules, tutorial
-from dropdagger.dagger import DaggerConfig
+from dropdagger import rules
+from dropdagger.loop import dagger
+from dropdagger.teaching import tutorial
+from dropdagger.loop.dagger import DaggerConfig
 from dropdagger.novice import NoviceConfig
 
 Annealed = NB["AnnealedDropoutDAgger"]

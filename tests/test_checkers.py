@@ -1,4 +1,4 @@
-"""Notebook 6's exercise checkers (dropdagger.tutorial.check_exercise_*) pass the worked
+"""Notebook 6's exercise checkers (dropdagger.teaching.tutorial.check_exercise_*) pass the worked
 solutions and real runs of the loop, through `dagger.run` and `dagger.run_group` alike. The
 task, the expert and the solutions' definitions are read from the notebook itself; the
 catalogue of wrong and right answers is tests/test_checker_solutions.py."""
@@ -14,8 +14,10 @@ from typing import Any, ClassVar
 import numpy as np
 import pytest
 
-from dropdagger import dagger, rules, tutorial
-from dropdagger.dagger import DaggerConfig
+from dropdagger import rules
+from dropdagger.loop import dagger
+from dropdagger.teaching import tutorial
+from dropdagger.loop.dagger import DaggerConfig
 from dropdagger.novice import NoviceConfig
 
 NOTEBOOK = Path(__file__).resolve().parent.parent / "notebooks" / "06_course_exercises.ipynb"

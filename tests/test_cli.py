@@ -94,7 +94,7 @@ def test_help_imports_nothing_heavy_and_shows_defaults_once() -> None:
     assert "(default: results/run)" in text and "(default 0.05)" in text
     import dataclasses
 
-    from dropdagger.dagger import DaggerConfig
+    from dropdagger.loop.dagger import DaggerConfig
     from dropdagger.novice import NoviceConfig
 
     settings = [f.name for cls in (DaggerConfig, NoviceConfig) for f in dataclasses.fields(cls)
@@ -160,7 +160,7 @@ def test_cuda_without_a_cuda_device_is_one_line(tmp_path: Path) -> None:
 
 
 def test_plot_into_a_file_is_one_line(tmp_path: Path) -> None:
-    from dropdagger.tables import write_csv
+    from dropdagger.util.tables import write_csv
 
     write_csv(tmp_path / "results.csv", [{"figure": "fig5", "rule": "behavior_cloning", "dropout": 0.05, "seed": 0,
                                           "epoch": 0, "safety_return": 1.0, "learning_return": 1.0,
@@ -218,7 +218,8 @@ def test_mistyped_names_are_refused_before_anything_heavy_loads() -> None:
 
 
 SAME_WORDS = """
-from dropdagger import names, presets, rules, tasks
+from dropdagger import presets, rules, tasks
+from dropdagger.util import names
 for early, late, bad in ((names.check_task, tasks.parse_task, "nope/x"), (names.check_rule, rules.RULES.lookup, "nope"),
                          (lambda name: names.check_presets([name]), presets.load_preset, "fig7")):
     said = []

@@ -15,8 +15,9 @@ import pytest
 import torch
 
 from dropdagger import tasks
-from dropdagger import dagger, experts, rollout, rules
-from dropdagger.dagger import DaggerConfig, RunSpec
+from dropdagger import experts, rules
+from dropdagger.loop import dagger, rollout
+from dropdagger.loop.dagger import DaggerConfig, RunSpec
 from dropdagger.novice import NoviceConfig
 
 TINY = DaggerConfig(epochs=3, episodes=4, eval_episodes=3, novice=NoviceConfig(train_epochs=3))
@@ -101,8 +102,9 @@ def test_resume_after_kill_gives_the_same_results(tmp_path: Path, expert) -> Non
     reference = dagger.run(TASK, expert, rules.DropoutDAgger(), config, seed=5, out=tmp_path / "reference")
     out = tmp_path / "killed"
     script = textwrap.dedent(f"""
-        from dropdagger import dagger, experts, rollout, rules
-        from dropdagger.dagger import DaggerConfig
+        from dropdagger import experts, rules
+        from dropdagger.loop import dagger, rollout
+        from dropdagger.loop.dagger import DaggerConfig
         from dropdagger.novice import NoviceConfig
         config = DaggerConfig(epochs=5, episodes=4, eval_episodes=2, novice=NoviceConfig(train_epochs=30))
         dagger.run({TASK!r}, experts.load("dubins_room"), rules.DropoutDAgger(), config, seed=5, out={str(out)!r})

@@ -53,6 +53,8 @@ def _modules() -> dict[str, object]:
         for info in pkgutil.walk_packages(package.__path__, f"{package.__name__}."):
             if not info.name.endswith("__main__"):
                 found[info.name] = importlib.import_module(info.name)
+    for old, new in dropdagger.MOVED.items():  # the flat paths of earlier versions, which the docs may cite
+        found[f"dropdagger.{old}"] = importlib.import_module(f"dropdagger.{old}")
     return found
 
 
@@ -192,7 +194,7 @@ def test_every_recipe_of_the_architecture_page_runs_as_written(monkeypatch, tmp_
 def test_a_task_factory_as_documented_works_under_every_name(tmp_path: Path, monkeypatch) -> None:
     """The tasks page's factory signature, `factory(random=None, **task_kwargs)`, is the one the
     loop calls: by a `module:factory` name (the command line's form) and as a Python callable."""
-    from dropdagger.environments import env_factory
+    from dropdagger.loop.environments import env_factory
 
     (tmp_path / "my_tasks.py").write_text(
         "from dropdagger.tasks import dubins_room\n\n"

@@ -10,7 +10,7 @@ import pytest
 from dropdagger import tasks
 from dropdagger.experts import dubins_paths
 from dropdagger.experts.dubins import DubinsExpert
-from dropdagger.rollout import drive
+from dropdagger.loop.rollout import drive
 from dropdagger.tasks.dubins_room import RoomConfig
 
 
@@ -166,7 +166,7 @@ def test_gets_out_from_1000_starts(expert: DubinsExpert) -> None:
 
 def test_discrete_expert_leaves_through_the_exit() -> None:
     from dropdagger import experts
-    from dropdagger.rollout import drive
+    from dropdagger.loop.rollout import drive
     from dropdagger.experts.dubins_discrete import DiscreteDubinsExpert
 
     envs = [tasks.load("dubins_room", "exit_discrete", task_kwargs={"random": seed}) for seed in range(40)]

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from dropdagger import experiments  # noqa: F401
-from dropdagger.tables import RESULT_COLUMNS
+from dropdagger.util.tables import RESULT_COLUMNS
 from dropdagger.experiments import apply_overrides, load_preset, plan_units, reproduce, resolve, shrink
 
 SMALL = ["dagger.epochs=2", "dagger.episodes=2", "dagger.eval_episodes=2", "novice.train_steps=20"]
@@ -161,7 +161,7 @@ def test_a_run_leaves_the_callers_torch_threads_as_they_were(tmp_path) -> None:
     import torch
 
     from dropdagger import experiments
-    from dropdagger.threads import torch_threads
+    from dropdagger.util.threads import torch_threads
 
     small = ["dagger.epochs=1", "dagger.episodes=1", "dagger.eval_episodes=1", "novice.train_steps=5"]
     before = torch.get_num_threads()
@@ -189,8 +189,8 @@ def test_committed_tables_keep_the_names_their_presets_give(preset: str, table: 
 
 
 def test_a_later_novice_setting_at_its_default_is_left_out_of_names_only() -> None:
-    from dropdagger.dagger import DaggerConfig
-    from dropdagger.identity import name_form
+    from dropdagger.loop.dagger import DaggerConfig
+    from dropdagger.loop.identity import name_form
     from dropdagger.novice import NoviceConfig
 
     plain = DaggerConfig().to_dict()

@@ -255,7 +255,7 @@ def test_a_stochastic_expert_can_label_with_its_samples() -> None:
 def test_an_expert_needs_only_its_public_act() -> None:
     """A subclass writing `act` alone labels one observation, a batch and a DAgger loop's states;
     one still naming the hook `_act` is read as `act` with a DeprecationWarning."""
-    from dropdagger import dagger
+    from dropdagger.loop import dagger
     from dropdagger.experts.base import Expert
     from dropdagger.rules import BehaviorCloning
 

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from dropdagger import demo, extras
+from dropdagger.teaching import demo
+from dropdagger.util import extras
 
 
 def _without(monkeypatch: pytest.MonkeyPatch, *names: str) -> None:
@@ -23,7 +24,7 @@ def test_demo_video_without_imageio_names_the_extra_before_any_work(monkeypatch,
 
 
 def test_training_an_expert_without_its_extra_is_named(monkeypatch, tmp_path: Path) -> None:
-    from dropdagger.train_expert import TrainConfig, train
+    from dropdagger.cli.train_expert import TrainConfig, train
 
     _without(monkeypatch, "sb3_contrib")
     with pytest.raises(ImportError, match=r"sb3_contrib.*pip install 'dropdagger\[train\]'"):

@@ -8,7 +8,8 @@ from __future__ import annotations
 import dm_env
 import pytest
 
-from dropdagger import environments, rollout, tasks
+from dropdagger import tasks
+from dropdagger.loop import environments, rollout
 from dropdagger.tasks import dubins_room
 
 

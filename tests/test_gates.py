@@ -11,11 +11,12 @@ import numpy as np
 import pytest
 import torch
 
-from dropdagger import dagger, experts, rules
+from dropdagger import experts, rules
+from dropdagger.loop import dagger
 from dropdagger.rules import gates
-from dropdagger.dagger import DaggerConfig
+from dropdagger.loop.dagger import DaggerConfig
 from dropdagger.novice import NoviceConfig
-from dropdagger.rollout import Step, _Tally
+from dropdagger.loop.rollout import Step, _Tally
 from dropdagger.rules import Query, make_rule
 
 TASK = "dubins_room/exit"
@@ -140,8 +141,9 @@ SMOKE = ["dagger.epochs=1", "dagger.episodes=1", "dagger.eval_episodes=1", "novi
 
 
 def test_the_gates_preset_runs_every_rule_on_its_three_tasks_at_a_smoke_size(tmp_path: Path) -> None:
-    from dropdagger import experiments, report
-    from dropdagger.tables import read_results
+    from dropdagger import experiments
+    from dropdagger.results import report
+    from dropdagger.util.tables import read_results
 
     table = experiments.reproduce(["gates"], [0], tmp_path, overrides=SMOKE, progress=False, plot=False, threads=1)
     rows = read_results(table)
@@ -166,7 +168,7 @@ TOLERANCE = 0.03
 @pytest.mark.slow
 def test_thrifty_dagger_gives_the_expert_its_target_share_at_two_alphas(tmp_path: Path) -> None:
     from dropdagger import experiments
-    from dropdagger.tables import read_results
+    from dropdagger.util.tables import read_results
 
     rows = read_results(experiments.reproduce([CALIBRATION], [0, 1, 2], tmp_path, progress=False, plot=False))
     for alpha in (0.1, 0.3):
@@ -176,7 +178,7 @@ def test_thrifty_dagger_gives_the_expert_its_target_share_at_two_alphas(tmp_path
 
 
 def test_the_burden_figure_names_each_gate_by_the_knobs_it_sets_and_needs_the_columns(tmp_path: Path) -> None:
-    from dropdagger import curves, frontier
+    from dropdagger.results import curves, frontier
 
     row = {"figure": "gates", "rule": "hg_dagger", "tau": 1.0, "p": "", "dropout": 0.05,
            "setting": "hg_dagger_clearance10.0_room_size100.0_tau1.0_tau_back0.3_d0.05-624d0c10af"}
@@ -205,8 +207,9 @@ def test_the_gates_figures_are_drawn_with_their_own_panels_and_titles() -> None:
 
 QUIET_GATES = """
 import warnings
-from dropdagger import dagger, experts, rules
-from dropdagger.dagger import DaggerConfig
+from dropdagger import experts, rules
+from dropdagger.loop import dagger
+from dropdagger.loop.dagger import DaggerConfig
 from dropdagger.novice import NoviceConfig
 
 config = DaggerConfig(epochs=2, episodes=2, eval_episodes=1, novice=NoviceConfig(train_steps=20),

@@ -12,11 +12,11 @@ from pathlib import Path
 import pytest
 import torch
 
-from dropdagger import dagger, experts, identity, rules
-from dropdagger.dagger import DaggerConfig
+from dropdagger import experts, rules
+from dropdagger.loop import dagger, identity
+from dropdagger.loop.dagger import DaggerConfig
 from dropdagger.novice import NoviceConfig
-from dropdagger.presets import load_preset, resolve
-from dropdagger.runs import RunFolderError
+from dropdagger.loop.runs import RunFolderError
 
 TASK = "dubins_room/exit_discrete"
 TINY = DaggerConfig(epochs=2, episodes=2, eval_episodes=2, novice=NoviceConfig(train_epochs=1, hidden=(8,)),
@@ -49,6 +49,7 @@ def test_a_schema_one_identity_migrates_to_the_current_one(expert) -> None:
     assert current["rule_params"]["norm"] == "l2" and current["config"]["novice"]["dropout_inputs"] is True
     old = schema_one(current)
     assert "schema" not in old and "rule_class" not in old and "norm" not in old["rule_params"]
+    assert "rule_attributes" not in old and current["rule_attributes"] == {}
     assert identity.migrate(old, current) == current
     assert identity.migrate(current, current) == current  # the current schema is left as it is
     other = dict(old, task="dubins_room/exit")  # the loss is read from the current run only on the same task

@@ -7,7 +7,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from dropdagger import plotting  # noqa: E402
+from dropdagger.results import plotting  # noqa: E402
 
 
 def _rows(rule: str, safety: list[float], learning_offset: float) -> list[dict]:

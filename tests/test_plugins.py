@@ -11,7 +11,8 @@ from pathlib import Path
 import pytest
 
 from dropdagger import tasks
-from dropdagger import dagger, experts, rules
+from dropdagger import experts, rules
+from dropdagger.loop import dagger
 from dropdagger.presets import resolve, single_run
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "coursework"

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from dropdagger import progress
+from dropdagger.util import progress
 
 
 def test_a_group_reports_its_runs_epochs_and_episodes_to_the_sink(tmp_path: Path) -> None:

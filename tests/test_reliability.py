@@ -18,12 +18,14 @@ import numpy as np
 import pytest
 import torch
 
-from dropdagger import dagger, experiments, experts, plotting, report, rules
-from dropdagger.dagger import DaggerConfig, RunSpec
+from dropdagger import experiments, experts, rules
+from dropdagger.loop import dagger
+from dropdagger.results import plotting, report
+from dropdagger.loop.dagger import DaggerConfig, RunSpec
 from dropdagger.novice import NoviceConfig
 from dropdagger.presets import load_preset, resolve
-from dropdagger.runs import RunFolder, RunFolderError
-from dropdagger.tables import read_csv, read_results, write_csv
+from dropdagger.loop.runs import RunFolder, RunFolderError
+from dropdagger.util.tables import read_csv, read_results, write_csv
 
 TASK = "dubins_room/exit"
 TINY = DaggerConfig(epochs=2, episodes=2, eval_episodes=2, novice=NoviceConfig(train_epochs=1, hidden=(8,)))
@@ -66,7 +68,7 @@ def test_a_damaged_checkpoint_is_refused_with_its_name(tmp_path: Path, expert) -
 @pytest.mark.parametrize("fail_at", [0, 1, 2])
 def test_a_save_interrupted_at_any_write_leaves_a_folder_that_verifies(tmp_path: Path, monkeypatch, fail_at: int) -> None:
     """A process killed between any two renames of a save resumes from the old or the new state."""
-    import dropdagger.runs as runs
+    import dropdagger.loop.runs as runs
 
     with RunFolder(tmp_path, {"run": 1}) as folder:
         folder.save({"epoch": 1}, [{"epoch": 1}])
@@ -363,8 +365,9 @@ def test_four_kills_at_random_times_resume_to_the_same_results(tmp_path: Path, e
     reference = dagger.run(TASK, expert, rules.DropoutDAgger(), config, seed=5)
     out = tmp_path / "run"
     script = textwrap.dedent(f"""
-        from dropdagger import dagger, experts, rules
-        from dropdagger.dagger import DaggerConfig
+        from dropdagger import experts, rules
+        from dropdagger.loop import dagger
+        from dropdagger.loop.dagger import DaggerConfig
         from dropdagger.novice import NoviceConfig
         config = DaggerConfig(epochs=6, episodes=3, eval_episodes=2, novice=NoviceConfig(train_epochs=20))
         dagger.run({TASK!r}, experts.load("dubins_room"), rules.DropoutDAgger(), config, seed=5, out={str(out)!r})
@@ -418,7 +421,7 @@ def test_an_experts_settings_are_part_of_a_runs_identity(tmp_path: Path) -> None
 @pytest.mark.parametrize("mask, mode", [(0o022, 0o644), (0o077, 0o600), (0o002, 0o664)])
 def test_written_files_honour_the_umask(tmp_path: Path, mask: int, mode: int) -> None:
     from dropdagger.experts.half_cheetah import MLPPolicy, save_policy
-    from dropdagger.files import atomic_write
+    from dropdagger.util.files import atomic_write
 
     old = os.umask(mask)
     try:
@@ -612,7 +615,7 @@ def test_a_non_finite_reward_names_the_task(expert, monkeypatch, tmp_path: Path)
 
 
 def test_a_run_in_progress_is_not_reported_as_final(tmp_path: Path, expert) -> None:
-    from dropdagger.runs import folder_lock
+    from dropdagger.loop.runs import folder_lock
 
     run = tmp_path / "runs" / "dubins_room-exit" / "behavior_cloning" / "seed0"  # as `dropdagger run` lays it out
     dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0, out=run)
@@ -660,7 +663,7 @@ def test_a_merge_writes_whole_numbers_back_as_written_and_every_seed_exact(tmp_p
 def test_the_tables_merge_waits_for_the_folders_lock(tmp_path: Path) -> None:
     import threading
 
-    from dropdagger.runs import folder_lock
+    from dropdagger.loop.runs import folder_lock
 
     experiments.write_table(_rows(seeds=(0,)), tmp_path)
     other = [{**r, "figure": "fig6"} for r in _rows(seeds=(0,))]
@@ -772,7 +775,7 @@ def test_only_plugins_are_loaded_by_name_and_checked_before_a_call(tmp_path: Pat
     assert capsys.readouterr().out == ""  # print was never called
     for spec, kind, match in [("os:system", None, "must be a class or a function of your own"),
                               ("subprocess:call", None, "of the standard library"),
-                              ("dropdagger.runs:RunFolder", rules.DecisionRule, "must be a subclass of DecisionRule")]:
+                              ("dropdagger.loop.runs:RunFolder", rules.DecisionRule, "must be a subclass of DecisionRule")]:
         with pytest.raises(ValueError, match=match):
             plugins.import_object(spec, "plugin", kind)
     with pytest.raises(ValueError, match=r"rule 'collections:OrderedDict' is .* of the standard library"):

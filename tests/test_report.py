@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from dropdagger import report
-from dropdagger.tables import write_csv
+from dropdagger.results import report
+from dropdagger.util.tables import write_csv
 
 
 def _row(figure, rule, seed, epoch, safety, learning, share=0.5, tau="", p="", dropout=0.05, rates=None):

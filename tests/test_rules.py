@@ -53,7 +53,7 @@ def test_dropout_dagger_max_norm_ball_is_tau_per_dimension() -> None:
     np.testing.assert_array_equal(rules.make_rule("dropout_dagger", tau=0.3, p=0.6, n=4, norm="max").novice_acts(q),
                                   [True, False])
     assert rules.DropoutDAgger().params()["norm"] == "l2"  # an identity records it; names leave the default out
-    from dropdagger.identity import name_form
+    from dropdagger.loop.identity import name_form
     assert "norm" not in name_form({"rule": "dropout_dagger", "rule_params": rules.DropoutDAgger().params()})["rule_params"]
     assert rules.DropoutDAgger(norm="max").params()["norm"] == "max"
     with pytest.raises(ValueError, match="norm"):

@@ -9,10 +9,10 @@ import sys
 import numpy as np
 import pytest
 
-from dropdagger import seeds
-from dropdagger import plotting
-from dropdagger.plotting import paper_curves
-from dropdagger.tables import write_csv
+from dropdagger.results import seeds
+from dropdagger.results import plotting
+from dropdagger.results.plotting import paper_curves
+from dropdagger.util.tables import write_csv
 
 DD, VAN, SDS, BC, ELO = "dropout_dagger", "vanilla_dagger", "safe_dagger_star", "behavior_cloning", "expert_labels_only"
 EPOCHS = 3
@@ -123,7 +123,7 @@ def test_report_per_seed_from_the_command_line(tmp_path, capsys):
 
 def test_fans_draw_every_seed_and_the_published_run_on_top(tmp_path):
     from dropdagger.cli import main
-    from dropdagger.fans import fan_figure
+    from dropdagger.results.fans import fan_figure
 
     rows = _around_published(OFFSETS)
     fig = fan_figure(rows, "fig5")
@@ -141,7 +141,7 @@ def test_fans_draw_every_seed_and_the_published_run_on_top(tmp_path):
 
 
 def test_fans_of_a_figure_without_published_runs_do_not_promise_them():
-    from dropdagger.fans import fan_figure
+    from dropdagger.results.fans import fan_figure
 
     rows = [{**r, "figure": "tradeoff_dubins"} for r in _around_published(OFFSETS)]
     fig = fan_figure(rows, "tradeoff_dubins")
@@ -155,6 +155,6 @@ def test_fans_of_a_figure_without_published_runs_do_not_promise_them():
 
 
 def test_the_text_module_needs_no_torch():
-    code = "import sys, dropdagger.seeds; print('torch' in sys.modules)"
+    code = "import sys, dropdagger.results.seeds; print('torch' in sys.modules)"
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert result.stdout.strip() == "False", result.stderr

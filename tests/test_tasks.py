@@ -239,9 +239,10 @@ def test_a_users_own_tasks_module_breaks_nothing_of_dropdagger(tmp_path) -> None
     script = """
 import tasks
 assert tasks.WHOSE == 'mine'
-from dropdagger import dagger, experts, rules
+from dropdagger import experts, rules
+from dropdagger.loop import dagger
 from dropdagger import tasks as dd_tasks
-from dropdagger.dagger import DaggerConfig
+from dropdagger.loop.dagger import DaggerConfig
 from dropdagger.novice import NoviceConfig
 env = dd_tasks.load("dubins_room", "exit", task_kwargs={"random": 0})
 expert = experts.load("dubins_room", env=env)

@@ -1,4 +1,4 @@
-"""The trade-off verdicts (dropdagger.tradeoff): each condition against the margin, on shared
+"""The trade-off verdicts (dropdagger.results.tradeoff): each condition against the margin, on shared
 seeds, with ties within the margin not counted as wins."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from dropdagger import tradeoff  # noqa: E402
+from dropdagger.results import tradeoff  # noqa: E402
 
 
 def _rows(rule: str, safety: float, learning: float, seeds=(0, 1, 2), setting: str | None = None,
@@ -83,7 +83,7 @@ def test_each_line_has_one_colour_and_marker_in_every_panel_and_the_figure_fits_
 
     import matplotlib.pyplot as plt
 
-    from dropdagger import plotting
+    from dropdagger.results import plotting
 
     rows = _table(0.95, 0.3) + _rows("dropout_dagger", 0.97, 0.2, setting="dd-2", tau=1.0, p=0.99)
     rows = [{**r, "safety_return": r["safety_return"] - 0.01 * r["seed"] * r["epoch"]} for r in rows]  # not flat

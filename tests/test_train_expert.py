@@ -10,7 +10,7 @@ import pytest
 
 from dropdagger.experts.half_cheetah import DATA_DIR, HalfCheetahExpert, sha256, weights_path
 
-train_expert = pytest.importorskip("dropdagger.train_expert")
+train_expert = pytest.importorskip("dropdagger.cli.train_expert")
 TrainConfig = train_expert.TrainConfig
 
 

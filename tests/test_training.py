@@ -200,8 +200,9 @@ def test_one_switch_turns_every_compiled_part_off(monkeypatch: pytest.MonkeyPatc
 
 
 def test_a_run_resumes_only_under_the_trainer_its_records_name(tmp_path, monkeypatch) -> None:
-    from dropdagger import dagger, experts, rules
-    from dropdagger.runs import RunFolderError
+    from dropdagger import experts, rules
+    from dropdagger.loop import dagger
+    from dropdagger.loop.runs import RunFolderError
 
     config = dagger.DaggerConfig(epochs=2, episodes=1, eval_episodes=1, novice=NoviceConfig(train_epochs=1))
     expert = experts.load("dubins_room")

@@ -1,5 +1,5 @@
-"""The notebooks' support (dropdagger.tutorial: quick mode, output folders, analyses) and
-the library's drawings they use (dropdagger.drawing)."""
+"""The notebooks' support (dropdagger.teaching.tutorial: quick mode, output folders, analyses) and
+the library's drawings they use (dropdagger.results.drawing)."""
 
 from __future__ import annotations
 
@@ -13,9 +13,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from dropdagger import tutorial  # noqa: E402
+from dropdagger.teaching import tutorial  # noqa: E402
 from dropdagger import rules  # noqa: E402
-from dropdagger.dagger import DaggerConfig  # noqa: E402
+from dropdagger.loop.dagger import DaggerConfig  # noqa: E402
 from dropdagger.novice import Novice, NoviceConfig  # noqa: E402
 
 
@@ -145,7 +145,9 @@ def test_setting_means_and_plot_by_setting() -> None:
 
 
 def test_as_rows_feeds_plot_figure() -> None:
-    from dropdagger import dagger, experts, plotting
+    from dropdagger import experts
+    from dropdagger.loop import dagger
+    from dropdagger.results import plotting
 
     config = DaggerConfig(epochs=2, episodes=2, eval_episodes=1, novice=NoviceConfig(dropout=0.1, train_epochs=1))
     records = dagger.run("dubins_room/exit", experts.load("dubins_room"), rules.DropoutDAgger(tau=0.2), config, seed=3)
@@ -286,9 +288,10 @@ def test_live_frames_show_the_exit_a_visible_car_and_any_rule() -> None:
     """The live view of notebook 7 under any rule (VanillaDAgger has no p): the caption strip
     lies above the room, so the exit's green shows; the car covers more than a few pixels; the
     novice's lidar points are drawn only when asked for."""
-    from dropdagger import animation, tasks
+    from dropdagger import tasks
+    from dropdagger.results import animation
     from dropdagger.experts.person import PersonExpert
-    from dropdagger.rollout import CombinedController, EnvBatch, run_episodes
+    from dropdagger.loop.rollout import CombinedController, EnvBatch, run_episodes
 
     env = tasks.load("dubins_room", "exit", task_kwargs={"random": 0})
     novice = Novice(100, 1, NoviceConfig(), seed=0)

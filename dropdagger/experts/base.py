@@ -12,6 +12,8 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from dropdagger.util.plain import settings_of
+
 
 class Expert(abc.ABC):
     """Base class: subclasses set `observation_shapes` and `action_shape` and implement `act`.
@@ -61,10 +63,12 @@ class Expert(abc.ABC):
 
     def identity(self) -> dict:
         """What tells this expert apart in a run's identity: its class and settings (by
-        default every public attribute holding a number, string, boolean or a short list of
-        them; experts with weights add their checksum), so a run folder refuses the same
-        class built with other settings instead of returning the first one's records."""
-        return {"expert": type(self).__name__, **_settings(self)}
+        default every attribute, public or of one leading underscore, holding a number,
+        string, boolean or a short list of them: `util.plain.settings_of`; experts with weights
+        add their checksum), so a run folder refuses the same class built with other settings
+        instead of returning the first one's records. An expert whose plain attributes change
+        as it runs (counters) overrides this with its settings alone."""
+        return {"expert": type(self).__name__, **settings_of(self, _NOT_SETTINGS, private=True)}
 
     def begin_episodes(self, episodes: np.ndarray, observations: Mapping[str, np.ndarray]) -> None:
         """Tells the expert that episodes `episodes` (ids) start at `observations` (stacked).
@@ -119,31 +123,6 @@ class Expert(abc.ABC):
 
 
 _NOT_SETTINGS = ("domain", "observation_shapes", "action_shape")
-_PLAIN = (bool, int, float, str, type(None))
-_NO_SETTING = object()
-"""What `_plain` gives for a value that is no setting."""
-
-
-def _plain(value: object) -> object:
-    """`value` as JSON data where it is a setting (a number, string, boolean, None or up to 64
-    of them), else `_NO_SETTING`."""
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not np.isfinite(value):
-        return repr(value)
-    if isinstance(value, _PLAIN):
-        return value
-    if isinstance(value, (tuple, list, np.ndarray)) and np.ndim(value) <= 2 and np.size(value) <= 64:
-        items = [_plain(v) for v in (value.tolist() if isinstance(value, np.ndarray) else value)]
-        return _NO_SETTING if any(v is _NO_SETTING for v in items) else items
-    return _NO_SETTING
-
-
-def _settings(expert: Expert) -> dict:
-    """An expert's public attributes that are settings (`_plain`), by name."""
-    found = {name: _plain(value) for name, value in sorted(vars(expert).items())
-             if not name.startswith("_") and name not in _NOT_SETTINGS}
-    return {name: value for name, value in found.items() if value is not _NO_SETTING}
 
 
 class CheckedExpert(Expert):
@@ -164,7 +143,7 @@ class CheckedExpert(Expert):
 
     def propose(self, observations: Mapping[str, np.ndarray],
                 episodes: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        from dropdagger import checks
+        from dropdagger.util import checks
 
         batch = len(episodes) if episodes is not None else len(next(iter(observations.values()), ()))
         try:

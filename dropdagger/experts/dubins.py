@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dropdagger import checks
+from dropdagger.util import checks
 from dropdagger.tasks import compiled
 from dropdagger.experts.dubins_plans import Plans
 from dropdagger.experts import dubins_paths

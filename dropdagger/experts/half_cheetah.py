@@ -32,7 +32,7 @@ import torch
 from torch import nn
 
 from dropdagger.experts.base import Expert
-from dropdagger.files import atomic_write, read_json
+from dropdagger.util.files import atomic_write, read_json
 from dropdagger.tasks.half_cheetah import CONVENTIONS, FRAME_SKIP, OBSERVATION_SIZES
 
 DATA_DIR = Path(__file__).resolve().parent.parent / "data"

@@ -19,7 +19,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from dropdagger import checks
+from dropdagger.util import checks
 from dropdagger.experts.base import Expert
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping
 
-from dropdagger import checks
+from dropdagger.util import checks
 
 LOSSES = ("mse", "cross_entropy")
 DEVICES = ("cpu", "cuda")

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from dropdagger import checks
+from dropdagger.util import checks
 from dropdagger.novice import native, streams
 from dropdagger.novice.config import MAX_SAMPLES, NoviceConfig
 from dropdagger.novice.mlp import hashed_samples, init_params, layer_sizes, stacked_forward

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
-from dropdagger import checks
+from dropdagger.util import checks
 from dropdagger.rules.decisions import CONTINUOUS, ActionSpace, Decision, Query
 
 if TYPE_CHECKING:
@@ -90,10 +90,18 @@ class DecisionRule(abc.ABC):
 
     def checked_decision(self, q: Query) -> Decision:
         """`decide(q)`, checked whatever the rule overrides: a rule that overrides `decide`
-        itself has its Decision checked as `decide` checks each answer (the loop calls this)."""
-        if type(self).decide is DecisionRule.decide:
-            return self.decide(q)
+        itself has its Decision checked as `decide` checks each answer, and a rule that wrote
+        into the arrays it was handed is refused (the loop calls this)."""
         name = self._named()
+        decision = self.decide(q) if type(self).decide is DecisionRule.decide else self._checked_own(name, q)
+        written = q.written()
+        if written:
+            raise ValueError(f"{name} wrote into q.{written[0]}: the arrays a rule is handed are the loop's "
+                             f"states and labels; copy one to change it (np.array(q.{written[0]}))")
+        return decision
+
+    def _checked_own(self, name: str, q: Query) -> Decision:
+        """The Decision of a rule's own `decide`, checked."""
         decision = self._answer(name, self.decide, q)
         if not isinstance(decision, Decision):
             raise ValueError(f"{name}: decide must return a rules.Decision, got {type(decision).__name__}")

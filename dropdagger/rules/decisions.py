@@ -71,21 +71,42 @@ class Query:
     expert_observation: dict | None = None
     """What the expert sees of each state (by key, rows per state), for gates that judge by it."""
 
+    _given: dict = dataclasses.field(default_factory=dict, init=False, repr=False, compare=False)
+
     def __post_init__(self) -> None:
-        """Every array a rule is handed is a read-only view: the loop's labels and observations
-        cannot be changed by a rule (writing to one raises, naming the rule, in `decide`)."""
-        for name in ("novice_observation", "novice_action", "expert_action", "samples", "episodes"):
+        """Every array a rule is handed is a read-only copy of the loop's: the loop's labels and
+        observations cannot be changed by a rule (writing to one raises; a copy made writable
+        again and written is refused by `written`, naming the rule)."""
+        for name in ARRAYS:
             value = getattr(self, name)
             if value is not None:
+                self._given[name] = value
                 setattr(self, name, _read_only(value))
         if self.expert_observation is not None:
+            self._given["expert_observation"] = self.expert_observation
             self.expert_observation = {key: _read_only(v) for key, v in self.expert_observation.items()}
+
+    def written(self) -> list[str]:
+        """The arrays of this query that differ from the loop's (a rule wrote into its copy)."""
+        def same(a: object, b: object) -> bool:
+            return np.array_equal(np.asarray(a), np.asarray(b), equal_nan=np.asarray(b).dtype.kind in "fc")
+
+        changed = [name for name in ARRAYS if name in self._given and not same(getattr(self, name), self._given[name])]
+        given = self._given.get("expert_observation")
+        if given is not None and (self.expert_observation.keys() != given.keys()
+                                  or not all(same(self.expert_observation[k], given[k]) for k in given)):
+            changed.append("expert_observation")
+        return changed
+
+
+ARRAYS = ("novice_observation", "novice_action", "expert_action", "samples", "episodes")
+"""The arrays of a `Query` (besides `expert_observation`, a dict of them)."""
 
 
 def _read_only(value: object) -> np.ndarray:
-    view = np.asarray(value).view()
-    view.flags.writeable = False
-    return view
+    copy = np.array(value, copy=True)
+    copy.flags.writeable = False
+    return copy
 
 
 @dataclasses.dataclass

@@ -16,11 +16,11 @@ from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
-from dropdagger import checks
+from dropdagger.util import checks
 from dropdagger.rules.base import DecisionRule, check_number, check_tau
 from dropdagger.rules.decisions import CONTINUOUS, ActionSpace, Decision, DiscreteActions, Query
 from dropdagger.rules.paper import SafeDAgger, SamplingRule
-from dropdagger.threads import torch_threads
+from dropdagger.util.threads import torch_threads
 
 if TYPE_CHECKING:
     from dropdagger.novice.protocol import NovicePolicy

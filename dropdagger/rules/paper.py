@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
-from dropdagger import checks
+from dropdagger.util import checks
 from dropdagger.novice.config import MAX_SAMPLES
 from dropdagger.rules.base import DecisionRule, check_number, check_tau
 from dropdagger.rules.decisions import CONTINUOUS, ActionSpace, DiscreteActions, Query

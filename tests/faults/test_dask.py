@@ -150,3 +150,25 @@ def test_a_plugin_the_workers_cannot_import_is_named_with_where(tmp_path: Path) 
     assert process.returncode == 2 and "Traceback" not in stderr, stderr[-2000:]
     assert last.startswith("dropdagger reproduce: error: on a Dask worker: rule 'lab_rules:Never': cannot import "
                            "'lab_rules'") and "importable where the workers run" in last, last
+
+
+@pytest.mark.parametrize("address, said", [
+    ("tcp://127.0.0.1:{port}", "did not answer within 20 s (does something else listen there?)"),
+    ("tls://127.0.0.1:{port}", "cannot reach the Dask scheduler at 'tls://"),
+])
+def test_an_address_where_no_scheduler_answers_is_one_line(tmp_path: Path, address: str, said: str) -> None:
+    """Something else listens there (an HTTP server accepts the connection and never answers the
+    handshake), or the address asks for TLS without a configuration: one line, no hang."""
+    server = subprocess.Popen([sys.executable, "-m", "http.server", "0", "--bind", "127.0.0.1"],
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path)
+    try:
+        port = server.stdout.readline().split("port ")[1].split()[0]
+        tic = time.monotonic()
+        process = _cli([*SWEEP, "--scheduler", address.format(port=port)], tmp_path / "out")
+        _, stderr = process.communicate(timeout=120)
+        assert time.monotonic() - tic < 90
+    finally:
+        server.kill()
+        server.wait(timeout=30)
+    lines = stderr.strip().splitlines()
+    assert process.returncode == 2 and len(lines) == 1 and said in lines[0], stderr

@@ -5,6 +5,7 @@ tests/test_reliability.py)."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -63,3 +64,35 @@ def test_an_ended_command_says_one_line_and_nothing_after(tmp_path: Path, how, c
     assert not any(word in stderr for word in NOISE), stderr[-2000:]
     time.sleep(0.5)  # the workers' exits are the parent's; none is left behind
     assert _workers(process.pid) == []
+
+
+LEAK = ("import multiprocessing, os; lock = multiprocessing.get_context('spawn').Lock(); "
+        "os._exit(0)")  # a semaphore its process never released, as a worker ended by a signal leaves
+
+
+@pytest.mark.parametrize("quiet", [False, True])
+def test_the_resource_trackers_warning_is_silenced_for_a_commands_processes(quiet: bool) -> None:
+    from dropdagger.cli import TRACKER_QUIET
+
+    env = {**os.environ, "PYTHONWARNINGS": TRACKER_QUIET if quiet else ""}
+    result = subprocess.run([sys.executable, "-c", LEAK], capture_output=True, text=True, env=env, timeout=60)
+    assert ("leaked semaphore" in result.stderr) is not quiet, result.stderr
+
+
+def _sigint_handler() -> object:
+    return signal.getsignal(signal.SIGINT)
+
+
+def test_local_workers_start_with_ctrl_c_ignored() -> None:
+    """A worker still importing when Ctrl-C comes prints no traceback: it was started ignoring it."""
+    import concurrent.futures
+    import multiprocessing
+
+    from dropdagger.experiments.execute import _workers_start_deaf
+
+    for deaf in (True, False):
+        with concurrent.futures.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+            with _workers_start_deaf(pool) if deaf else contextlib.nullcontext():
+                future = pool.submit(_sigint_handler)
+            assert (future.result(timeout=120) == signal.SIG_IGN) is deaf
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler

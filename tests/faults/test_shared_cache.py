@@ -164,3 +164,25 @@ def test_a_cache_that_is_a_file_falls_back_with_one_warning(tmp_path: Path, monk
         assert compiled.build(source, FLAGS).answer() == 42
     assert len(caught) == 1 and str(tmp_path / "cache") in str(caught[0].message)
     assert compiled.entry(source, FLAGS).parent == tmp_path / "mine" / "kernels"
+
+
+@needs_root
+def test_a_figure_into_another_users_folder_names_the_folder(lab: Path) -> None:
+    """`plot` (any atomic write) into a folder one cannot write: one error naming the file and the
+    folder, not the hidden temporary file it would have written first."""
+    from dropdagger.util.files import atomic_write
+
+    folder = lab / "figures"
+    folder.mkdir(mode=0o755)
+
+    def write() -> str:
+        try:
+            atomic_write(folder / "fig5.png", b"png")
+        except OSError as err:
+            return str(err)
+        return "written"
+
+    said = as_other_user(write)
+    assert said.startswith(f"[Errno 13] cannot write {folder / 'fig5.png'}: Permission denied (the folder {folder} "
+                           "is not writable by you)"), said
+    assert ".tmp" not in said and not any(folder.iterdir())

@@ -1,0 +1,93 @@
+"""A plugin's own settings and writes, however it holds them: a rule that makes the arrays it is
+handed writable again and writes is refused by name (the loop's labels are untouched either way),
+and an expert's private setting or a rule subclass's own attribute is part of the run's identity,
+so a folder never returns another setting's records."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dropdagger import dagger, experts, rules
+from dropdagger.loop.config import DaggerConfig
+from dropdagger.loop.runs import RunFolderError
+from dropdagger.novice import NoviceConfig
+
+TASK = "dubins_room/exit"
+TINY = DaggerConfig(epochs=1, episodes=2, eval_episodes=2, novice=NoviceConfig(train_epochs=1, hidden=(8,)))
+
+
+@pytest.fixture(scope="module")
+def expert():
+    return experts.load("dubins_room")
+
+
+@dataclasses.dataclass
+class _Unlocks(rules.BehaviorCloning):
+    """Makes its copy of the expert's actions writable again, as torch's warning invites."""
+
+    which: str = "expert_action"
+
+    def novice_acts(self, q):
+        array = getattr(q, self.which)
+        array.setflags(write=True)
+        array[...] = 0
+        return np.zeros(len(q.expert_action), dtype=bool)
+
+
+@pytest.mark.parametrize("which", ["expert_action", "novice_observation", "novice_action"])
+def test_a_rule_that_unlocks_and_writes_its_arrays_is_refused_by_name(expert, which: str) -> None:
+    with pytest.raises(ValueError, match=rf"rule 'behavior_cloning' \(.*_Unlocks\) wrote into q\.{which}: .*copy one"):
+        dagger.run(TASK, expert, _Unlocks(which=which), TINY, seed=0)
+
+
+def test_a_rule_that_only_unlocks_its_arrays_runs_as_its_parent(expert) -> None:
+    @dataclasses.dataclass
+    class Unlocks(rules.BehaviorCloning):
+        def novice_acts(self, q):
+            q.novice_observation.setflags(write=True)  # silences torch.from_numpy's warning; writes nothing
+            return super().novice_acts(q)
+
+    plain = dagger.run(TASK, expert, rules.BehaviorCloning(), TINY, seed=0)
+    ours = dagger.run(TASK, expert, Unlocks(), TINY, seed=0)
+    assert [r["safety_return"] for r in ours] == [r["safety_return"] for r in plain]
+
+
+class _PrivateGain(experts.base.Expert):
+    """A plugin's expert that keeps its setting in a private attribute (and declares its views
+    per instance, which are no settings)."""
+
+    def __init__(self, gain: float) -> None:
+        self.domain, self.observation_shapes, self.action_shape, self._gain = "dubins_room", {"pose": (3,)}, (1,), gain
+
+    def act(self, observations):
+        return np.full((len(observations["pose"]), 1), np.tanh(self._gain))
+
+
+def test_an_experts_private_setting_keeps_its_runs_apart(tmp_path: Path) -> None:
+    assert _PrivateGain(1.0).identity() == {"expert": "_PrivateGain", "_gain": 1.0}
+    dagger.run(TASK, _PrivateGain(1.0), rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
+    with pytest.raises(RunFolderError, match="another configuration"):
+        dagger.run(TASK, _PrivateGain(5.0), rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
+
+
+class _Margin(rules.DropoutDAgger):
+    """A rule subclass with a setting of its own that is no dataclass field."""
+
+    def __init__(self, margin: float = 0.0, **params) -> None:
+        super().__init__(**params)
+        self.margin = margin
+
+    def novice_acts(self, q):
+        return super().novice_acts(q) & (q.rng.random(len(q.expert_action)) >= self.margin)
+
+
+def test_a_rule_subclasss_own_attribute_keeps_its_runs_apart(tmp_path: Path, expert) -> None:
+    spec = dagger.RunSpec(TASK, expert, _Margin(margin=1.0), TINY)
+    assert spec.identity()["rule_attributes"] == {"margin": 1.0}
+    dagger.run(TASK, expert, _Margin(margin=0.0), TINY, seed=0, out=tmp_path)
+    with pytest.raises(RunFolderError, match="another configuration"):
+        dagger.run(TASK, expert, _Margin(margin=1.0), TINY, seed=0, out=tmp_path)
