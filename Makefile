@@ -11,7 +11,7 @@ TORCH_INDEX ?=
 # `make lock` installs with CONSTRAINTS= (nothing pinned) and writes the resolved versions back.
 CONSTRAINTS ?= constraints.txt
 
-.PHONY: install lock browser reproduce demo test test-all docs bench student-notebooks clean
+.PHONY: install lock browser reproduce demo test test-all docs bench bench-peers student-notebooks clean
 
 # constraints.txt pins every package the tests, notebooks and docs build were run with (on Python
 # 3.11), so a fresh machine resolves what was tested, not the newest releases of the day.
@@ -65,10 +65,23 @@ docs: install  # the site with the notebooks executed (quick mode) into site/
 	NO_MKDOCS_2_WARNING=1 DOCS_EXECUTE=true DROPDAGGER_QUICK=1 $(BIN)/mkdocs build --strict
 
 bench: install
-	for f in benchmarks/bench_*.py; do $(BIN)/python $$f || exit 1; done
+	for f in benchmarks/bench_*.py; do [ $$f = benchmarks/bench_peers.py ] || $(BIN)/python $$f || exit 1; done
+
+# dropdagger beside the imitation library (benchmarks/bench_peers.py), which needs an environment of
+# its own (imitation 1.0.1 pins gymnasium 0.29 and stable-baselines3 2.2, with numpy 1.x).
+PEERS ?= .venv-peers
+$(PEERS)/.installed: benchmarks/peers-requirements.txt
+	$(PYTHON) -m venv $(PEERS)
+	$(PEERS)/bin/python -m pip install --quiet pip==26.3.1
+	$(PEERS)/bin/python -m pip install --quiet torch==2.13.0 $(if $(TORCH_INDEX),--index-url $(TORCH_INDEX))
+	$(PEERS)/bin/python -m pip install --quiet -r benchmarks/peers-requirements.txt
+	touch $@
+
+bench-peers: install $(PEERS)/.installed
+	$(BIN)/python benchmarks/bench_peers.py --peers-python $(PEERS)/bin/python
 
 student-notebooks: install  # the notebooks without their solutions, into results/student-notebooks/
 	$(BIN)/python scripts/student_notebooks.py
 
 clean:
-	rm -rf $(VENV) site .pytest_cache
+	rm -rf $(VENV) $(PEERS) site .pytest_cache

@@ -103,3 +103,11 @@ def dataclasses_replace(config: DaggerConfig, **changes) -> DaggerConfig:
     import dataclasses
 
     return dataclasses.replace(config, **changes)
+
+
+def test_a_plugin_experts_schema_one_identity_reads_its_class_from_the_current_one() -> None:
+    current = {"schema": 2, "task": "t", "expert": {"expert": "Mine", "expert_class": "lab:Mine", "gain": 1.0}}
+    assert identity.migrate({"task": "t", "expert": {"expert": "Mine", "gain": 1.0}}, current)["expert"] == \
+        current["expert"]
+    assert "expert_class" not in identity.migrate({"task": "t", "expert": {"expert": "Mine", "gain": 2.0}},
+                                                  current)["expert"]

@@ -849,7 +849,7 @@ class _Gain(experts.base.Expert):
 
 
 def test_an_expert_built_with_other_settings_is_refused_in_the_first_ones_folder(tmp_path: Path) -> None:
-    assert _Gain(1.0).identity() == {"expert": "_Gain", "gain": 1.0}
+    assert _Gain(1.0).identity() == {"expert": "_Gain", "expert_class": f"{__name__}:_Gain", "gain": 1.0}
     dagger.run(TASK, _Gain(1.0), rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
     dagger.run(TASK, _Gain(1.0), rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)  # the same: its records
     with pytest.raises(RunFolderError, match="another configuration"):

@@ -68,7 +68,9 @@ class Expert(abc.ABC):
         add their checksum), so a run folder refuses the same class built with other settings
         instead of returning the first one's records. An expert whose plain attributes change
         as it runs (counters) overrides this with its settings alone."""
-        return {"expert": type(self).__name__, **settings_of(self, _NOT_SETTINGS, private=True)}
+        cls = type(self)
+        return {"expert": cls.__name__, "expert_class": f"{cls.__module__}:{cls.__qualname__}",
+                **settings_of(self, _NOT_SETTINGS, private=True)}
 
     def begin_episodes(self, episodes: np.ndarray, observations: Mapping[str, np.ndarray]) -> None:
         """Tells the expert that episodes `episodes` (ids) start at `observations` (stacked).

@@ -7,8 +7,9 @@ settings), the novice's settings as decided for the task (the input dropout for 
 observation's size, the loss for the action space). Schema 1 (records without a "schema" key)
 left out the settings in `ADDED` where they held the value that left runs as they were before
 the setting existed, recorded the rule's class only for a class other than the registered one,
-no attributes beyond the hyperparameters, and the novice's loss as given ("mse") where a discrete
-task trained with cross-entropy. Schema 0 checkpoints named their folder's config.json by a hash.
+no attributes beyond the hyperparameters, the class of an expert with the default identity
+without its module, and the novice's loss as given ("mse") where a discrete task trained with
+cross-entropy. Schema 0 checkpoints named their folder's config.json by a hash.
 
 `migrate` brings a record of any schema to the current one, so records compare field by field;
 `name_form` leaves `ADDED`'s settings out again where they hold those values, so the hash that
@@ -99,6 +100,10 @@ def migrate(record: Mapping, current: Mapping | None = None) -> dict:
         if "rule" in ident:
             ident.setdefault("rule_class", registered_class(ident["rule"]))
             ident.setdefault("rule_attributes", {})
+        expert, now = ident.get("expert"), (current or {}).get("expert") if isinstance(current, Mapping) else None
+        if isinstance(expert, dict) and isinstance(now, Mapping) and "expert_class" in now and \
+                "expert_class" not in expert and {k: v for k, v in now.items() if k != "expert_class"} == expert:
+            expert["expert_class"] = now["expert_class"]  # the default identity names the class's module now
         novice = ident.get("config", {}).get("novice") if isinstance(ident.get("config"), dict) else None
         decided = (current or {}).get("config", {}).get("novice", {}) if isinstance(current, Mapping) else {}
         if isinstance(novice, dict) and novice.get("loss") == "mse" and decided.get("loss") == "cross_entropy" \

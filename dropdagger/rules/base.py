@@ -96,8 +96,10 @@ class DecisionRule(abc.ABC):
         decision = self.decide(q) if type(self).decide is DecisionRule.decide else self._checked_own(name, q)
         written = q.written()
         if written:
+            how = "{key: np.array(v) for key, v in q.expert_observation.items()}" \
+                if written[0] == "expert_observation" else f"np.array(q.{written[0]})"
             raise ValueError(f"{name} wrote into q.{written[0]}: the arrays a rule is handed are the loop's "
-                             f"states and labels; copy one to change it (np.array(q.{written[0]}))")
+                             f"states and labels; copy one to change it ({how})")
         return decision
 
     def _checked_own(self, name: str, q: Query) -> Decision:

@@ -68,7 +68,8 @@ class _PrivateGain(experts.base.Expert):
 
 
 def test_an_experts_private_setting_keeps_its_runs_apart(tmp_path: Path) -> None:
-    assert _PrivateGain(1.0).identity() == {"expert": "_PrivateGain", "_gain": 1.0}
+    assert _PrivateGain(1.0).identity() == {"expert": "_PrivateGain", "expert_class": f"{__name__}:_PrivateGain",
+                                            "_gain": 1.0}
     dagger.run(TASK, _PrivateGain(1.0), rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
     with pytest.raises(RunFolderError, match="another configuration"):
         dagger.run(TASK, _PrivateGain(5.0), rules.BehaviorCloning(), TINY, seed=0, out=tmp_path)
@@ -91,3 +92,38 @@ def test_a_rule_subclasss_own_attribute_keeps_its_runs_apart(tmp_path: Path, exp
     dagger.run(TASK, expert, _Margin(margin=0.0), TINY, seed=0, out=tmp_path)
     with pytest.raises(RunFolderError, match="another configuration"):
         dagger.run(TASK, expert, _Margin(margin=1.0), TINY, seed=0, out=tmp_path)
+
+
+class _Settings(experts.base.Expert):
+    """A plugin's expert holding its settings as a plugin might: a dict, a 0-d tensor, a long array."""
+
+    domain, observation_shapes, action_shape = "dubins_room", {"pose": (3,)}, (1,)
+
+    def __init__(self, gain: float) -> None:
+        import torch
+
+        self.params, self.scale, self.table = {"gain": gain}, torch.tensor(gain), np.full(100, gain)
+
+    def act(self, observations):
+        return np.full((len(observations["pose"]), 1), np.tanh(self.params["gain"]))
+
+
+def test_settings_in_dicts_tensors_and_long_arrays_are_read() -> None:
+    one, five = _Settings(1.0).identity(), _Settings(5.0).identity()
+    assert one["params"] == {"gain": 1.0} and one["scale"] == 1.0 and set(one["table"]) == {"shape", "sha256"}
+    assert all(one[k] != five[k] for k in ("params", "scale", "table"))
+
+
+def test_two_experts_of_one_name_in_two_modules_are_told_apart() -> None:
+    other = type("_PrivateGain", (_PrivateGain,), {"__module__": "elsewhere"})
+    assert other(1.0).identity() != _PrivateGain(1.0).identity()
+
+
+def test_a_rule_subclasss_dict_attribute_keeps_its_runs_apart(expert) -> None:
+    class Options(rules.DropoutDAgger):
+        def __init__(self, options: dict) -> None:
+            super().__init__()
+            self.options = options
+
+    identities = [dagger.RunSpec(TASK, expert, Options({"margin": m}), TINY).identity() for m in (0.0, 1.0)]
+    assert identities[0]["rule_attributes"] == {"options": {"margin": 0.0}} and identities[0] != identities[1]
