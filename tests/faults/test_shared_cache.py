@@ -186,3 +186,20 @@ def test_a_figure_into_another_users_folder_names_the_folder(lab: Path) -> None:
     assert said.startswith(f"[Errno 13] cannot write {folder / 'fig5.png'}: Permission denied (the folder {folder} "
                            "is not writable by you)"), said
     assert ".tmp" not in said and not any(folder.iterdir())
+
+
+@pytest.mark.parametrize("ours", [True, False])
+def test_no_writable_home_gives_matplotlib_a_folder_of_ones_own(tmp_path: Path, ours: bool) -> None:
+    """HOME naming a file (as an unwritable home): importing the figures' modules points
+    matplotlib at this user's folder under the temporary directory, so it prints no warning."""
+    import subprocess
+    import sys
+
+    home = tmp_path / "home"
+    home.write_text("")
+    env = {k: v for k, v in os.environ.items() if k not in ("MPLCONFIGDIR", "XDG_CONFIG_HOME", "XDG_CACHE_HOME")}
+    code = "import dropdagger.results.plotting" if ours else "import matplotlib.pyplot"
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env={**env, "HOME": str(home)},
+                            timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert ("temporary cache directory" in result.stderr) is not ours, result.stderr
