@@ -25,7 +25,6 @@ from dropdagger.util import checks
 from dropdagger.experts.base import CheckedExpert, Expert
 from dropdagger.util.files import read_json
 from dropdagger.loop.identity import SCHEMA, identity_columns
-from dropdagger.util.plain import settings_of
 from dropdagger.util.progress import bar as progress_bar
 from dropdagger.novice import NoviceConfig, fit_many, make_novice, novice_from_state, optimiser_key, trainer_for
 from dropdagger.loop.config import DaggerConfig
@@ -104,10 +103,9 @@ class RunSpec:
         if obs_size is not None:
             config = dataclasses.replace(config, novice=config.novice.for_task(obs_size, discrete))
         cls = type(self.rule)
-        fields = {f.name for f in dataclasses.fields(self.rule)}
         return {"schema": SCHEMA, "task": task_identity(self.task, self.task_name), "rule": self.rule.id,
                 "rule_class": f"{cls.__module__}:{cls.__qualname__}", "rule_params": self.rule.params(),
-                "rule_attributes": settings_of(self.rule, fields), "config": config.to_dict(), "seed": self.seed,
+                "rule_attributes": self.rule.attributes(), "config": config.to_dict(), "seed": self.seed,
                 "expert": self.expert.identity()}
 
 

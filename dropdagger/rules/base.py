@@ -6,12 +6,14 @@ from __future__ import annotations
 
 import abc
 import dataclasses
+import functools
 from collections.abc import Callable
 from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
 from dropdagger.util import checks
+from dropdagger.util.plain import settings_of
 from dropdagger.rules.decisions import CONTINUOUS, ActionSpace, Decision, Query
 
 if TYPE_CHECKING:
@@ -84,6 +86,13 @@ class DecisionRule(abc.ABC):
         action = np.where(acts.reshape(acts.shape + (1,) * (expert.ndim - 1)), novice, expert)
         return Decision(action=action, novice_acted=acts, expert_queried=queried)
 
+    def attributes(self) -> dict:
+        """The settings a rule keeps beyond its dataclass fields (a run's identity records them):
+        its plain attributes, public or private, less the private ones the package's own rules it
+        derives from use (their learned state and scratch, which change as they run)."""
+        fields = {f.name for f in dataclasses.fields(self)}
+        return settings_of(self, fields | _package_state(type(self)), private=True)
+
     def _named(self) -> str:
         """The rule as errors name it: its id and class."""
         return f"rule {self.id!r} ({type(self).__module__}.{type(self).__qualname__})"
@@ -132,3 +141,21 @@ class DecisionRule(abc.ABC):
 
     def load_state_dict(self, state: dict) -> None:
         pass
+
+
+@functools.cache
+def _package_state(cls: type) -> frozenset[str]:
+    """The private names the package's own rules among `cls`'s bases use in their code: their
+    learned state and scratch, which they set as they run."""
+    names: set[str] = set()
+    for base in cls.__mro__:
+        if not base.__module__.startswith("dropdagger."):
+            continue
+        codes = [getattr(getattr(v, "__func__", v), "__code__", None) for v in vars(base).values()]
+        stack = [code for code in codes if code is not None]
+        while stack:
+            code = stack.pop()
+            names.update(name for name in code.co_names if name.startswith("_"))  # self._x = ...
+            names.update(c for c in code.co_consts if isinstance(c, str) and c.startswith("_") and c.isidentifier())
+            stack += [const for const in code.co_consts if hasattr(const, "co_names")]
+    return frozenset(names)

@@ -127,3 +127,21 @@ def test_a_rule_subclasss_dict_attribute_keeps_its_runs_apart(expert) -> None:
 
     identities = [dagger.RunSpec(TASK, expert, Options({"margin": m}), TINY).identity() for m in (0.0, 1.0)]
     assert identities[0]["rule_attributes"] == {"options": {"margin": 0.0}} and identities[0] != identities[1]
+
+
+def test_a_rule_subclasss_private_setting_keeps_its_runs_apart_and_learned_state_does_not(expert) -> None:
+    class Private(rules.DropoutDAgger):
+        def __init__(self, margin: float) -> None:
+            super().__init__()
+            self._margin = margin
+
+    class Thrifty(rules.ThriftyDAgger):  # a subclass of a rule with learned state of its own
+        pass
+
+    assert Private(0.5).attributes() == {"_margin": 0.5} and Private(0.5).attributes() != Private(1.0).attributes()
+    assert Thrifty().attributes() == {}
+    for rule_id in rules.available():
+        assert rules.make_rule(rule_id).attributes() == {}, rule_id
+    thrifty = rules.make_rule("thrifty_dagger")
+    dagger.run(TASK, expert, thrifty, TINY, seed=0)  # learns, and keeps its scratch
+    assert thrifty.attributes() == {}
