@@ -27,10 +27,10 @@ import tempfile
 import time
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 import torch
 from bench_bridge_defaults import cpu_name, spread
+from peers_imitation import evaluate
 
 from dropdagger import bridge, rules
 from dropdagger.experts.half_cheetah import DATA_DIR
@@ -45,19 +45,20 @@ PAIRS = {"dropdagger BehaviorCloning": "imitation BC", "dropdagger VanillaDAgger
          "dropdagger DropoutDAgger (tau 0.3, p 0.6)": "imitation DAgger"}
 
 
-def evaluate(act, seeds: list[int]) -> float:
-    """Mean deterministic return of `act` (observation -> action) from each of `seeds`' starts."""
-    env = gym.make("Pendulum-v1")
-    returns = []
-    for seed in seeds:
-        obs, _ = env.reset(seed=seed)
-        total, done = 0.0, False
-        while not done:
-            obs, reward, terminated, truncated, _ = env.step(act(obs))
-            total += float(reward)
-            done = terminated or truncated
-        returns.append(total)
-    return float(np.mean(returns))
+def mean_return(policy, seeds: list[int]) -> float:
+    """Mean deterministic return of `policy` (SB3's `predict`) from each of `seeds`' starts, as the
+    peers' runs score theirs."""
+    return float(np.mean(evaluate(policy, seeds)))
+
+
+class NovicePolicy:
+    """A trained novice behind SB3's `predict`, to be scored as the peers' policies are."""
+
+    def __init__(self, novice) -> None:
+        self.novice = novice
+
+    def predict(self, obs, deterministic: bool = True):
+        return self.novice.act(np.asarray(obs, np.float32)[None])[0], None
 
 
 def peer(python: str, algo: str, seed: int, args: argparse.Namespace) -> dict:
@@ -78,7 +79,7 @@ def ours(task, expert, make_rule, seed: int, args: argparse.Namespace) -> dict:
         dagger.run(task, expert, make_rule(), config, seed=seed, out=out)
         wall = time.perf_counter() - tic
         novice = dagger.load_run(out)["novice"]
-    final = evaluate(lambda obs: novice.act(np.asarray(obs, np.float32)[None])[0], args.eval_seeds)
+    final = mean_return(NovicePolicy(novice), args.eval_seeds)
     return {"wall": wall, "final": final}
 
 
@@ -102,7 +103,7 @@ def main() -> None:
           f"({args.episodes * 200} steps) per round; MLP (64, 64, 32), batch 32, Adam 1e-3, L2 1e-5, {args.passes} "
           f"passes per round, warm start; DAgger's expert share 0.63^round; final return: the deterministic policy "
           f"from reset seeds {args.eval_seeds[0]}-{args.eval_seeds[-1]}; {args.seeds} seeds, interleaved")
-    expert_return = evaluate(lambda obs: sac.predict(obs, deterministic=True)[0], args.eval_seeds)
+    expert_return = mean_return(sac, args.eval_seeds)
     cells: dict[str, dict[str, list[float]]] = {name: {"final": [], "wall": []} for name in [*PEERS, *OURS]}
     for seed in range(args.seeds):
         for name in [*PEERS, *OURS]:

@@ -86,7 +86,6 @@ def _die_with_parent(parent: int, queue: object = None) -> None:
     `reproduce` leaves no orphans racing with a rerun; a parent already gone ends it now.
     Its groups' bars report to `queue` (the parent draws them)."""
     import ctypes
-    import signal
 
     _QUEUE[:] = [queue] if queue is not None else []
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle: it ends the workers

@@ -70,7 +70,7 @@ class Expert(abc.ABC):
         as it runs (counters) overrides this with its settings alone."""
         cls = type(self)
         return {"expert": cls.__name__, "expert_class": f"{cls.__module__}:{cls.__qualname__}",
-                **settings_of(self, _NOT_SETTINGS, private=True)}
+                **settings_of(self, _NOT_SETTINGS)}
 
     def begin_episodes(self, episodes: np.ndarray, observations: Mapping[str, np.ndarray]) -> None:
         """Tells the expert that episodes `episodes` (ids) start at `observations` (stacked).

@@ -23,7 +23,6 @@ import torch
 
 from dropdagger.util import checks
 from dropdagger.experts.base import CheckedExpert, Expert
-from dropdagger.util.files import read_json
 from dropdagger.loop.identity import SCHEMA, identity_columns
 from dropdagger.util.progress import bar as progress_bar
 from dropdagger.novice import NoviceConfig, fit_many, make_novice, novice_from_state, optimiser_key, trainer_for
@@ -31,7 +30,7 @@ from dropdagger.loop.config import DaggerConfig
 from dropdagger.loop.rollout import (EnvBatch, EnvFactory, ExpertController, Rollouts, env_factory,
                                 episode_seeds, phase, rollout, run_episodes, stream)
 from dropdagger.rules import DecisionRule, DiscreteActions
-from dropdagger.loop.runs import RunFolder, RunFolderError, open_runs, recorded_identity
+from dropdagger.loop.runs import RunFolder, RunFolderError, open_runs
 
 __all__ = ["DaggerConfig", "RunSpec", "env_factory", "identity_columns", "load_run", "rollout", "run", "run_group"]
 
@@ -39,7 +38,6 @@ CHECKPOINT_KEYS = ("epoch", "records", "obs", "labels", "hold_obs", "hold_labels
 """What a run's checkpoint holds (beside its identity)."""
 COLUMNS = ("rule", "tau", "p", "dropout", "seed", "epoch", "safety_return", "learning_return", "novice_fraction",
            "crashes", "dataset_size")
-
 
 
 def task_identity(task: str | EnvFactory, name: str = "") -> str:
@@ -383,14 +381,13 @@ def load_run(out: str | Path) -> dict:
 
     Raises:
       FileNotFoundError: where `out` holds no checkpoint.
-      runs.RunFolderError: for a damaged checkpoint.
+      runs.RunFolderError: for a damaged checkpoint or config.json.
     """
     out = Path(out)
     config = out / "config.json"
     if not (out / "checkpoint.pt").exists() or not config.exists():
         raise FileNotFoundError(f"no checkpoint at {out / 'checkpoint.pt'}; pass the folder a run wrote (`out=`)")
-    saved = read_json(config, f"delete the folder {out} to rerun")
-    state = RunFolder(out, recorded_identity(saved)).load()
+    state = RunFolder.written(out).load()
     novice = novice_from_state(state["novice"])
     return {"records": list(state["records"]), "novice": novice, "epoch": int(state["epoch"]),
             "observations": state["obs"].numpy(), "labels": state["labels"].numpy(), "rule": dict(state.get("rule") or {})}

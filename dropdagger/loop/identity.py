@@ -57,6 +57,16 @@ ADDED = (
 )
 
 
+RECORD_KEYS = ("version", "run_hash", "identity_hash")
+"""What config.json holds beside the identity: the version, the folder's hash and (schema-0
+folders) the hash that tied a checkpoint to it."""
+
+
+def recorded_identity(saved: Mapping) -> dict:
+    """The identity a config.json records (its `RECORD_KEYS` left out)."""
+    return {k: v for k, v in saved.items() if k not in RECORD_KEYS}
+
+
 class NewerSchema(ValueError):
     """A record written by a newer version of the package, whose schema this one cannot read."""
 
@@ -92,6 +102,7 @@ def migrate(record: Mapping, current: Mapping | None = None) -> dict:
       NewerSchema: for a record of a newer schema.
     """
     ident = copy.deepcopy(dict(record))
+    current = current or {}
     if schema_of(ident) == 1:
         for added in ADDED:
             parent = added.parent(ident)
@@ -100,12 +111,12 @@ def migrate(record: Mapping, current: Mapping | None = None) -> dict:
         if "rule" in ident:
             ident.setdefault("rule_class", registered_class(ident["rule"]))
             ident.setdefault("rule_attributes", {})
-        expert, now = ident.get("expert"), (current or {}).get("expert") if isinstance(current, Mapping) else None
+        expert, now = ident.get("expert"), current.get("expert")
         if isinstance(expert, dict) and isinstance(now, Mapping) and "expert_class" in now and \
                 "expert_class" not in expert and {k: v for k, v in now.items() if k != "expert_class"} == expert:
             expert["expert_class"] = now["expert_class"]  # the default identity names the class's module now
         novice = ident.get("config", {}).get("novice") if isinstance(ident.get("config"), dict) else None
-        decided = (current or {}).get("config", {}).get("novice", {}) if isinstance(current, Mapping) else {}
+        decided = current.get("config", {}).get("novice", {})
         if isinstance(novice, dict) and novice.get("loss") == "mse" and decided.get("loss") == "cross_entropy" \
                 and current.get("task") == ident.get("task"):
             novice["loss"] = "cross_entropy"
@@ -135,8 +146,7 @@ def stamped(stamp: Mapping, recorded: Mapping | None, current: Mapping) -> dict 
         return migrate(stamp["identity"], current)
     tie = stamp.get("identity_hash")
     if isinstance(tie, str) and recorded is not None and recorded.get("identity_hash") == tie:
-        return migrate({k: v for k, v in recorded.items() if k not in ("version", "run_hash", "identity_hash")},
-                       current)
+        return migrate(recorded_identity(recorded), current)
     return None
 
 

@@ -31,6 +31,7 @@ from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 
 from dropdagger.loop import identity as schema
+from dropdagger.loop.identity import RECORD_KEYS, recorded_identity
 from dropdagger.util.files import atomic_write, read_json
 from dropdagger.util.tables import csv_text
 
@@ -95,16 +96,6 @@ def in_progress(folder: Path) -> bool:
     return False
 
 
-RECORD_KEYS = ("version", "run_hash", "identity_hash")
-"""What config.json holds beside the identity: the version, the folder's hash and (older
-folders) the hash that tied a checkpoint to it."""
-
-
-def recorded_identity(saved: Mapping) -> dict:
-    """The identity a config.json records (its `RECORD_KEYS` left out)."""
-    return {k: v for k, v in saved.items() if k not in RECORD_KEYS}
-
-
 class RunFolder:
     """One run's folder, locked while open (use as a context manager)."""
 
@@ -117,6 +108,19 @@ class RunFolder:
         self._recorded: dict | None = None  # what config.json records, once read
         self._lock = contextlib.ExitStack()
         self._verified: str | None = None  # checksum of the checkpoint on disk, once verified or written
+
+    @classmethod
+    def written(cls, out: str | Path) -> RunFolder:
+        """The folder a run wrote, with the identity its config.json records (to read its
+        checkpoint without opening it for writing).
+
+        Raises:
+          RunFolderError: where config.json cannot be read.
+        """
+        saved = read_json(Path(out) / "config.json", f"delete the folder {out} to rerun", RunFolderError)
+        folder = cls(out, recorded_identity(saved))
+        folder._recorded = saved
+        return folder
 
     @property
     def checkpoint(self) -> Path:
@@ -172,9 +176,6 @@ class RunFolder:
         """
         if not self.checkpoint.exists():
             return None
-        if self._recorded is None and (self.out / "config.json").exists():  # read without opening the folder
-            self._recorded = read_json(self.out / "config.json", f"delete the folder {self.out} to rerun",
-                                       RunFolderError)
         sidecar = self.out / "checkpoint.sha256"
         data = self.checkpoint.read_bytes()
         record = read_json(sidecar, f"so {self.checkpoint} cannot be verified: delete it to recompute the run",

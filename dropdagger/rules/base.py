@@ -91,7 +91,7 @@ class DecisionRule(abc.ABC):
         its plain attributes, public or private, less the private ones the package's own rules it
         derives from use (their learned state and scratch, which change as they run)."""
         fields = {f.name for f in dataclasses.fields(self)}
-        return settings_of(self, fields | _package_state(type(self)), private=True)
+        return settings_of(self, fields | _package_state(type(self)))
 
     def _named(self) -> str:
         """The rule as errors name it: its id and class."""

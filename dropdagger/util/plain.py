@@ -52,9 +52,9 @@ def _all(found: list | dict) -> object:
     return NO_SETTING if any(v is NO_SETTING for v in items) else found
 
 
-def settings_of(obj: object, skip: Collection[str] = (), private: bool = False) -> dict:
-    """`obj`'s instance attributes that are settings (`plain`), by name: the public ones, and
-    with `private` those of one leading underscore too (never dunder names or `skip`)."""
+def settings_of(obj: object, skip: Collection[str] = ()) -> dict:
+    """`obj`'s instance attributes that are settings (`plain`), by name: public ones and those of
+    one leading underscore (never dunder names or `skip`)."""
     found = {name: plain(value) for name, value in sorted(vars(obj).items())
-             if name not in skip and not name.startswith("__") and (private or not name.startswith("_"))}
+             if name not in skip and not name.startswith("__")}
     return {name: value for name, value in found.items() if value is not NO_SETTING}
